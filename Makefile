@@ -1,0 +1,41 @@
+# The README's entry points. `make demo` and `make test` each install what
+# they need (scripts/install-deps.sh), build into build/ and say what they do.
+BUILD ?= build
+CMAKE_FLAGS ?=
+JOBS ?= $(shell nproc)
+SOURCES := $(shell git ls-files '*.cc' '*.h' 2>/dev/null)
+
+.PHONY: all deps configure build test demo format check-format bench clean
+
+all: build
+
+deps:
+	@scripts/install-deps.sh
+
+configure: deps
+	@echo "== configuring $(BUILD)/ (Ninja, ccache)"
+	@cmake -S . -B $(BUILD) -G Ninja -DCMAKE_CXX_COMPILER_LAUNCHER=ccache $(CMAKE_FLAGS) >/dev/null
+
+build: configure
+	@echo "== building into $(BUILD)/ (binaries in $(BUILD)/bin/)"
+	@cmake --build $(BUILD) -j $(JOBS)
+
+test: build check-format
+	@echo "== running the tests"
+	@ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
+
+demo: build
+	@scripts/demo.sh $(BUILD)
+
+bench: build
+	@scripts/bench.sh $(BUILD)
+
+format:
+	@clang-format -i $(SOURCES)
+
+check-format: deps
+	@echo "== checking clang-format on $(words $(SOURCES)) files"
+	@clang-format --dry-run -Werror $(SOURCES)
+
+clean:
+	rm -rf $(BUILD)

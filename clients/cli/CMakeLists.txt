@@ -1,0 +1,12 @@
+add_library(wentwrong_cli_flags flags.cc)
+target_link_libraries(wentwrong_cli_flags PUBLIC absl::status absl::strings)
+
+add_executable(wentwrong
+  main.cc
+  simulate_command.cc
+  import_csv_command.cc
+  train_command.cc
+  eval_command.cc)
+target_link_libraries(wentwrong PRIVATE
+  wentwrong_cli_flags wentwrong_sim wentwrong_data wentwrong_features
+  wentwrong_engines wentwrong_model wentwrong_train wentwrong_eval)

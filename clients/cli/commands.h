@@ -1,0 +1,17 @@
+// The `wentwrong` subcommands. Each takes its arguments after the
+// subcommand name and returns the process exit code (0 ok, 1 failed, 2 usage).
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace wentwrong::cli {
+
+using Args = std::vector<std::string>;
+
+int RunSimulate(const Args& args);   // simulate_command.cc
+int RunImportCsv(const Args& args);  // import_csv_command.cc
+int RunTrain(const Args& args);      // train_command.cc
+int RunEval(const Args& args);       // eval_command.cc
+
+}  // namespace wentwrong::cli

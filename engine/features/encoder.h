@@ -1,0 +1,63 @@
+// Feature encoding: a fused observation becomes a fixed-size vector x_t.
+// The schema (names, kinds, scaling) is fitted on training data and stored in
+// every model bundle, so that serving encodes exactly as training did.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "engine/core/types.h"
+#include "engine/data/dataset.h"
+#include "wentwrong/v1/model.pb.h"
+#include "wentwrong/v1/observation.pb.h"
+
+namespace wentwrong {
+
+// Per-episode encoding state (e.g. where each object was last seen). Not
+// thread-safe; one per episode.
+class EncoderState {
+ public:
+  virtual ~EncoderState() = default;
+  // Writes the scaled feature vector of `observation` to out[0..size()).
+  // Observations must come in time order. Returns InvalidArgument naming the
+  // field for an observation of the wrong kind or with a non-finite value;
+  // the state is then unchanged.
+  [[nodiscard]] virtual absl::Status Encode(const v1::Observation& observation,
+                                            float* out) = 0;
+};
+
+// Immutable after Create; safe for concurrent use.
+class FeatureEncoder {
+ public:
+  virtual ~FeatureEncoder() = default;
+  FeatureEncoder(const FeatureEncoder&) = delete;
+  FeatureEncoder& operator=(const FeatureEncoder&) = delete;
+
+  // Builds the encoder that `schema.encoder` names ("manipulation/v1",
+  // "generic/v1"). InvalidArgument for an unknown encoder or a schema whose
+  // features do not match what that encoder produces.
+  [[nodiscard]] static absl::StatusOr<std::unique_ptr<FeatureEncoder>> Create(
+      const v1::FeatureSchema& schema);
+
+  virtual int size() const = 0;
+  virtual const v1::FeatureSchema& schema() const = 0;
+  virtual std::unique_ptr<EncoderState> NewState() const = 0;
+
+ protected:
+  FeatureEncoder() = default;
+};
+
+// The schema for `info`'s kind of observation, with the scaling of every
+// continuous feature fitted on `train` (mean and standard deviation over all
+// their steps). InvalidArgument if `train` is empty or an observation does
+// not encode.
+[[nodiscard]] absl::StatusOr<v1::FeatureSchema> FitSchema(
+    const v1::DatasetInfo& info, const std::vector<const Episode*>& train);
+
+// Encodes every step of `episode` with a fresh state: row t is x_t.
+[[nodiscard]] absl::StatusOr<FeatureMatrix> EncodeEpisode(
+    const FeatureEncoder& encoder, const Episode& episode);
+
+}  // namespace wentwrong

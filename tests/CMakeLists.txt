@@ -1,0 +1,4 @@
+# Mirrors the source tree; each folder lists its own tests.
+add_subdirectory(engine)
+add_subdirectory(sim)
+add_subdirectory(clients)

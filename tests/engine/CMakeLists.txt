@@ -1,0 +1,7 @@
+add_subdirectory(core)
+add_subdirectory(data)
+add_subdirectory(features)
+add_subdirectory(identify)
+add_subdirectory(model)
+add_subdirectory(train)
+add_subdirectory(eval)

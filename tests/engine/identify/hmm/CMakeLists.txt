@@ -1,0 +1,1 @@
+# Filled in by the folder's owner: explicit sources and dependencies.
