@@ -37,17 +37,31 @@ find_package(Threads REQUIRED)
 find_package(GTest REQUIRED)
 find_package(benchmark REQUIRED)
 
-# Generated code is not ours to warn about.
-add_library(wentwrong_proto
-  proto/wentwrong/v1/observation.proto
-  proto/wentwrong/v1/dataset.proto
-  proto/wentwrong/v1/model.proto)
+# Protobuf code generation: proto/wentwrong/v1/<name>.proto becomes
+# <build>/proto/wentwrong/v1/<name>.pb.{h,cc}, included as
+# "wentwrong/v1/<name>.pb.h".
+set(WENTWRONG_PROTO_DIR ${CMAKE_CURRENT_SOURCE_DIR}/proto)
+set(WENTWRONG_PROTO_OUT ${CMAKE_CURRENT_BINARY_DIR}/proto)
+set(WENTWRONG_PROTOS observation dataset model)
+set(proto_files "")
+set(proto_generated "")
+foreach(name ${WENTWRONG_PROTOS})
+  list(APPEND proto_files ${WENTWRONG_PROTO_DIR}/wentwrong/v1/${name}.proto)
+  list(APPEND proto_generated
+    ${WENTWRONG_PROTO_OUT}/wentwrong/v1/${name}.pb.cc
+    ${WENTWRONG_PROTO_OUT}/wentwrong/v1/${name}.pb.h)
+endforeach()
+file(MAKE_DIRECTORY ${WENTWRONG_PROTO_OUT})
+add_custom_command(
+  OUTPUT ${proto_generated}
+  COMMAND protobuf::protoc -I ${WENTWRONG_PROTO_DIR} --cpp_out=${WENTWRONG_PROTO_OUT} ${proto_files}
+  DEPENDS ${proto_files} protobuf::protoc
+  COMMENT "Generating C++ from proto/wentwrong/v1/*.proto")
+add_library(wentwrong_proto ${proto_generated})
 target_link_libraries(wentwrong_proto PUBLIC protobuf::libprotobuf)
-target_include_directories(wentwrong_proto SYSTEM PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/proto)
-target_compile_options(wentwrong_proto PRIVATE -Wno-error)
-protobuf_generate(TARGET wentwrong_proto LANGUAGE cpp
-  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}/proto
-  PROTOC_OUT_DIR ${CMAKE_CURRENT_BINARY_DIR}/proto)
+target_include_directories(wentwrong_proto SYSTEM PUBLIC ${WENTWRONG_PROTO_OUT})
+# Generated code is not ours to warn about.
+target_compile_options(wentwrong_proto PRIVATE -w)
 
 # Every library includes from the source root: #include "engine/core/types.h".
 include_directories(${CMAKE_CURRENT_SOURCE_DIR})

@@ -26,7 +26,8 @@ class FlagSet {
   // --name, --name=true|false, --noname.
   void AddBool(const std::string& name, bool* value, const std::string& help);
   // A flag that may repeat: --param a=1 --param b=2 (key=value pairs).
-  void AddKeyValues(const std::string& name, std::map<std::string, std::string>* values,
+  void AddKeyValues(const std::string& name,
+                    std::map<std::string, std::string>* values,
                     const std::string& help);
   // Marks --name as required: Parse fails naming it when it is absent.
   void Require(const std::string& name);

@@ -9,10 +9,10 @@
 #define WW_CONCAT_(a, b) WW_CONCAT_INNER_(a, b)
 
 // Returns `expr` from the enclosing function if it is not OK.
-#define WW_RETURN_IF_ERROR(expr)                   \
-  do {                                             \
-    const ::absl::Status ww_status_ = (expr);      \
-    if (!ww_status_.ok()) return ww_status_;       \
+#define WW_RETURN_IF_ERROR(expr)              \
+  do {                                        \
+    const ::absl::Status ww_status_ = (expr); \
+    if (!ww_status_.ok()) return ww_status_;  \
   } while (false)
 
 // WW_ASSIGN_OR_RETURN(auto x, MakeX()): declares x from an OK StatusOr or

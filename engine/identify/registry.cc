@@ -19,9 +19,8 @@ absl::StatusOr<const EngineKind*> FindEngineKind(std::string_view name) {
     if (kind.name == name) return &kind;
     names.push_back(kind.name);
   }
-  return absl::NotFoundError(absl::StrCat("unknown engine \"", name,
-                                          "\"; known: ",
-                                          absl::StrJoin(names, ", ")));
+  return absl::NotFoundError(absl::StrCat(
+      "unknown engine \"", name, "\"; known: ", absl::StrJoin(names, ", ")));
 }
 
 absl::StatusOr<std::unique_ptr<Engine>> LoadEngine(

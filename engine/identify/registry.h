@@ -30,8 +30,8 @@ struct TrainingSet {
 struct TrainProgress {
   int epoch = 0;  // 1-based
   int epochs = 0;
-  double loss = 0;          // mean per-step loss of the epoch
-  double f1 = 0;            // macro F-score of the training steps
+  double loss = 0;  // mean per-step loss of the epoch
+  double f1 = 0;    // macro F-score of the training steps
   double elapsed_seconds = 0;
   double remaining_seconds = 0;  // estimate
 };
@@ -58,8 +58,8 @@ struct TrainResult {
   std::vector<TrainProgress> curve;
 };
 
-using TrainFn = std::function<absl::StatusOr<TrainResult>(
-    const TrainingSet&, const TrainOptions&)>;
+using TrainFn = std::function<absl::StatusOr<TrainResult>(const TrainingSet&,
+                                                          const TrainOptions&)>;
 // Builds an engine from a complete bundle; InvalidArgument naming the
 // parameter for a bundle that is inconsistent (shapes, class count).
 using LoadFn = std::function<absl::StatusOr<std::unique_ptr<Engine>>(

@@ -17,13 +17,14 @@ struct VoteOptions {
 };
 
 struct Vote {
-  int cause = kSafeClass;    // the winning class; kSafeClass if none wins
-  std::vector<int> votes;    // steps per class, safe included
-  int onset_step = -1;       // first step of the cause's onset run; -1: safe
+  int cause = kSafeClass;  // the winning class; kSafeClass if none wins
+  std::vector<int> votes;  // steps per class, safe included
+  int onset_step = -1;     // first step of the cause's onset run; -1: safe
 };
 
 // The cause is the anomaly class (index >= 1) with most steps in `labels`.
-// Ties go to the class whose first sustained run starts earliest, then to the
+// Ties go to the class whose first sustained run starts earliest (a class
+// with a sustained run before one without), then to the
 // lower index. If the winner has fewer than min_anomaly_steps steps, or there
 // are no anomaly steps, the cause is kSafeClass with onset -1. The onset is
 // the first step of the first sustained run of the cause, or of its first

@@ -42,7 +42,8 @@ TEST(MajorityVoteTest, TieGoesToEarlierSustainedRun) {
 }
 
 TEST(MajorityVoteTest, ExactTieGoesToLowerIndex) {
-  const Vote vote = MajorityVote({1, 1, 1, 0, 2, 2, 2}, 3, {.sustained_run = 10});
+  const Vote vote =
+      MajorityVote({1, 1, 1, 0, 2, 2, 2}, 3, {.sustained_run = 10});
   // Neither runs 10 steps: onsets are first steps 0 and 4; 1 is earlier.
   EXPECT_EQ(vote.cause, 1);
   EXPECT_EQ(vote.onset_step, 0);
