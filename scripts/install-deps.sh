@@ -11,7 +11,7 @@ packages=(
   # libraries
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libabsl-dev libeigen3-dev libopencv-dev prometheus-cpp-dev libcpp-httplib-dev
-  liblbfgs-dev libgtest-dev libgmock-dev libbenchmark-dev
+  liblbfgs-dev libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev
 )
 
 missing=()
