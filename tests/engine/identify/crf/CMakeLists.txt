@@ -1,1 +1,3 @@
-# Filled in by the folder's owner: explicit sources and dependencies.
+ww_test(crf_features_test crf_features_test.cc LIBS wentwrong_crf)
+ww_test(crf_model_test crf_model_test.cc LIBS wentwrong_crf)
+ww_test(crf_engine_test crf_engine_test.cc LIBS wentwrong_crf absl::strings)

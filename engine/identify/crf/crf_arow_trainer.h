@@ -1,0 +1,86 @@
+// crf-arow: online training of the CRF with AROW, adaptive regularisation of
+// weight vectors (Crammer, Kulesza and Dredze 2009), in the structured form
+// CRFsuite uses. Every weight w_j has a confidence, the diagonal variance
+// S_j. For each training sequence, in a shuffled order each epoch:
+//   z = Viterbi labelling under w;  d = Hamming distance(gold, z)
+//   if d > 0:
+//     D = phi(x, gold) - phi(x, z)      (sparse)
+//     m = w . D,  v = sum_j S_j D_j^2,  beta = 1 / (v + r),
+//     alpha = max(0, d - m) * beta
+//     w_j += alpha S_j D_j,  S_j -= beta S_j^2 D_j^2.
+#pragma once
+
+#include <cstdint>
+#include <random>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "engine/identify/crf/crf_features.h"
+#include "engine/identify/crf/crf_model.h"
+#include "engine/identify/registry.h"
+
+namespace wentwrong::crf {
+
+struct ArowOptions {
+  // Initial variance S_j of every weight (> 0). Default 1, CRFsuite's.
+  double variance = 1.0;
+  // Regularisation r (> 0): larger makes smaller, more careful updates.
+  // Default 1, CRFsuite's "gamma".
+  double gamma = 1.0;
+  // Passes over the training set (>= 1). Default 50.
+  int epochs = 50;
+  // Visit the sequences in a new random order each epoch. Default true.
+  bool shuffle = true;
+  // Seed of the shuffling. Default 1.
+  uint64_t seed = 1;
+};
+
+struct ArowEpoch {
+  int64_t steps = 0;
+  int64_t errors = 0;  // steps whose Viterbi label was wrong before updating
+  int64_t updates = 0;
+  std::vector<int64_t> confusion;  // gold * L + predicted, before updating
+};
+
+// The trainer's state, for callers that run epochs one by one (TrainArow
+// below runs them all). `data` must outlive the trainer; Epoch allocates
+// nothing.
+class ArowTrainer {
+ public:
+  ArowTrainer(const AttributeSequences& data, const ArowOptions& options);
+  ArowTrainer(const ArowTrainer&) = delete;
+  ArowTrainer& operator=(const ArowTrainer&) = delete;
+
+  // One pass over every sequence; returns its statistics.
+  const ArowEpoch& Epoch();
+  const std::vector<double>& weights() const { return w_; }
+
+ private:
+  void Update(int s, int64_t hamming);
+  void Add(size_t k, double v);
+
+  const AttributeSequences& data_;
+  const ArowOptions options_;
+  const CrfShape shape_;
+  std::vector<double> w_;
+  std::vector<double> variance_;
+  std::vector<double> delta_;    // D, zero outside touched_
+  std::vector<uint8_t> marked_;  // k is in touched_
+  std::vector<int32_t> touched_;
+  std::vector<int32_t> order_;
+  std::vector<int32_t> viterbi_;
+  Workspace ws_;
+  std::mt19937_64 rng_;
+  ArowEpoch epoch_;
+};
+
+// Runs options.epochs epochs from w = 0 and returns the weights (CrfShape
+// layout). After each epoch calls `progress` (may be empty) and appends to
+// `curve` (may be null): loss is the fraction of training steps labelled
+// wrongly during the epoch, f1 their macro F-score. InvalidArgument for
+// options out of range or no training steps.
+[[nodiscard]] absl::StatusOr<std::vector<double>> TrainArow(
+    const AttributeSequences& data, const ArowOptions& options,
+    const ProgressFn& progress, std::vector<TrainProgress>* curve);
+
+}  // namespace wentwrong::crf

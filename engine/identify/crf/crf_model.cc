@@ -1,0 +1,261 @@
+#include "engine/identify/crf/crf_model.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace wentwrong::crf {
+namespace {
+
+// Every kernel is a template over the label count: kL > 0 fixes it at
+// compile time (the compiler then unrolls and vectorises the label loops),
+// kL == 0 takes the runtime value.
+template <int kL>
+constexpr int Labels(int runtime) {
+  return kL > 0 ? kL : runtime;
+}
+
+template <int kL>
+void StateScoresT(const double* __restrict state, int l_runtime, int T,
+                  const int32_t* __restrict step_begin,
+                  const int32_t* __restrict attrs, double* __restrict score) {
+  const int L = Labels<kL>(l_runtime);
+  for (int t = 0; t < T; ++t) {
+    double* __restrict s = score + static_cast<size_t>(t) * L;
+    for (int y = 0; y < L; ++y) s[y] = 0.0;
+    for (int32_t k = step_begin[t]; k < step_begin[t + 1]; ++k) {
+      const double* __restrict w = state + static_cast<size_t>(attrs[k]) * L;
+      for (int y = 0; y < L; ++y) s[y] += w[y];
+    }
+  }
+}
+
+// exp_state[t] = exp(score[t] - max); returns the sum of the maxima.
+template <int kL>
+double ExpStates(int l_runtime, int T, const double* __restrict score,
+                 double* __restrict exp_state) {
+  const int L = Labels<kL>(l_runtime);
+  double shift = 0.0;
+  for (int t = 0; t < T; ++t) {
+    const double* s = score + static_cast<size_t>(t) * L;
+    double* e = exp_state + static_cast<size_t>(t) * L;
+    double m = s[0];
+    for (int y = 1; y < L; ++y) m = std::max(m, s[y]);
+    for (int y = 0; y < L; ++y) e[y] = std::exp(s[y] - m);
+    shift += m;
+  }
+  return shift;
+}
+
+template <int kL>
+double ForwardBackwardT(const double* __restrict m, double trans_max,
+                        int l_runtime, int T, Workspace& ws) {
+  const int L = Labels<kL>(l_runtime);
+  const double shift =
+      ExpStates<kL>(L, T, ws.score.data(), ws.exp_state.data());
+  const double* __restrict e = ws.exp_state.data();
+  double* __restrict alpha = ws.alpha.data();
+  double* __restrict beta = ws.beta.data();
+  double* __restrict scale = ws.scale.data();
+  double log_scale = 0.0;
+  double sum = 0.0;
+  for (int y = 0; y < L; ++y) sum += alpha[y] = e[y];
+  scale[0] = 1.0 / sum;
+  for (int y = 0; y < L; ++y) alpha[y] *= scale[0];
+  log_scale += std::log(scale[0]);
+  for (int t = 1; t < T; ++t) {
+    const double* __restrict prev = alpha + static_cast<size_t>(t - 1) * L;
+    double* __restrict cur = alpha + static_cast<size_t>(t) * L;
+    const double* __restrict et = e + static_cast<size_t>(t) * L;
+    for (int j = 0; j < L; ++j) cur[j] = 0.0;
+    for (int i = 0; i < L; ++i) {
+      const double a = prev[i];
+      for (int j = 0; j < L; ++j) cur[j] += a * m[i * L + j];
+    }
+    sum = 0.0;
+    for (int j = 0; j < L; ++j) sum += cur[j] *= et[j];
+    scale[t] = 1.0 / sum;
+    for (int j = 0; j < L; ++j) cur[j] *= scale[t];
+    log_scale += std::log(scale[t]);
+  }
+  double* __restrict last = beta + static_cast<size_t>(T - 1) * L;
+  for (int y = 0; y < L; ++y) last[y] = scale[T - 1];
+  double* __restrict tmp = ws.row.data();
+  for (int t = T - 2; t >= 0; --t) {
+    const double* __restrict next = beta + static_cast<size_t>(t + 1) * L;
+    const double* __restrict en = e + static_cast<size_t>(t + 1) * L;
+    double* __restrict cur = beta + static_cast<size_t>(t) * L;
+    for (int j = 0; j < L; ++j) tmp[j] = en[j] * next[j];
+    for (int i = 0; i < L; ++i) {
+      double b = 0.0;
+      for (int j = 0; j < L; ++j) b += m[i * L + j] * tmp[j];
+      cur[i] = b * scale[t];
+    }
+  }
+  return shift + (T - 1) * trans_max - log_scale;
+}
+
+template <int kL>
+void AccumulateT(const double* __restrict m, int l_runtime, int T,
+                 const int32_t* __restrict step_begin,
+                 const int32_t* __restrict attrs, Workspace& ws,
+                 double* __restrict grad_state, double* __restrict grad_trans,
+                 int32_t* decoded) {
+  const int L = Labels<kL>(l_runtime);
+  const double* __restrict alpha = ws.alpha.data();
+  const double* __restrict beta = ws.beta.data();
+  const double* __restrict e = ws.exp_state.data();
+  constexpr int kStack = kL > 0 ? kL : 1;
+  double stack_row[kStack];
+  double* __restrict p = kL > 0 ? stack_row : ws.row.data();
+  for (int t = 0; t < T; ++t) {
+    const double* a = alpha + static_cast<size_t>(t) * L;
+    const double* b = beta + static_cast<size_t>(t) * L;
+    const double inv = 1.0 / ws.scale[t];
+    for (int y = 0; y < L; ++y) p[y] = a[y] * b[y] * inv;
+    for (int32_t k = step_begin[t]; k < step_begin[t + 1]; ++k) {
+      double* __restrict g = grad_state + static_cast<size_t>(attrs[k]) * L;
+      for (int y = 0; y < L; ++y) g[y] += p[y];
+    }
+    if (decoded != nullptr) {
+      decoded[t] = static_cast<int32_t>(std::max_element(p, p + L) - p);
+    }
+    if (t + 1 == T) break;
+    const double* bn = beta + static_cast<size_t>(t + 1) * L;
+    const double* en = e + static_cast<size_t>(t + 1) * L;
+    for (int j = 0; j < L; ++j) p[j] = en[j] * bn[j];
+    for (int i = 0; i < L; ++i) {
+      for (int j = 0; j < L; ++j)
+        grad_trans[i * L + j] += a[i] * m[i * L + j] * p[j];
+    }
+  }
+}
+
+template <int kL>
+double ViterbiT(const double* __restrict trans, int l_runtime, int T,
+                Workspace& ws, int32_t* labels) {
+  const int L = Labels<kL>(l_runtime);
+  const double* score = ws.score.data();
+  double* delta = ws.alpha.data();
+  int32_t* back = ws.back.data();
+  for (int y = 0; y < L; ++y) delta[y] = score[y];
+  for (int t = 1; t < T; ++t) {
+    const double* prev = delta + static_cast<size_t>(t - 1) * L;
+    double* cur = delta + static_cast<size_t>(t) * L;
+    int32_t* bp = back + static_cast<size_t>(t) * L;
+    for (int j = 0; j < L; ++j) {
+      double best = prev[0] + trans[j];
+      int32_t arg = 0;
+      for (int i = 1; i < L; ++i) {
+        const double v = prev[i] + trans[i * L + j];
+        if (v > best) best = v, arg = i;
+      }
+      cur[j] = best + score[static_cast<size_t>(t) * L + j];
+      bp[j] = arg;
+    }
+  }
+  const double* last = delta + static_cast<size_t>(T - 1) * L;
+  int32_t y = static_cast<int32_t>(std::max_element(last, last + L) - last);
+  const double best = last[y];
+  for (int t = T - 1; t >= 0; --t) {
+    labels[t] = y;
+    if (t > 0) y = back[static_cast<size_t>(t) * L + y];
+  }
+  return best;
+}
+
+}  // namespace
+
+void Workspace::Resize(int max_length, int num_labels) {
+  const size_t cells = static_cast<size_t>(max_length) * num_labels;
+  if (score.size() < cells) {
+    score.resize(cells);
+    exp_state.resize(cells);
+    alpha.resize(cells);
+    beta.resize(cells);
+    back.resize(cells);
+  }
+  if (scale.size() < static_cast<size_t>(max_length)) scale.resize(max_length);
+  if (row.size() < static_cast<size_t>(num_labels)) row.resize(num_labels);
+  capacity = std::max(capacity, max_length);
+}
+
+double ExpTransitions(const double* trans, int num_labels, double* m) {
+  const int n = num_labels * num_labels;
+  const double top = *std::max_element(trans, trans + n);
+  for (int k = 0; k < n; ++k) m[k] = std::exp(trans[k] - top);
+  return top;
+}
+
+void StateScores(const double* state, int num_labels, int T,
+                 const int32_t* step_begin, const int32_t* attrs,
+                 double* score) {
+  DispatchLabels(num_labels, [&](auto k) {
+    StateScoresT<decltype(k)::value>(state, num_labels, T, step_begin, attrs,
+                                     score);
+  });
+}
+
+double ForwardBackward(const double* exp_trans, double trans_max, int T,
+                       int num_labels, Workspace& ws) {
+  return DispatchLabels(num_labels, [&](auto k) {
+    return ForwardBackwardT<decltype(k)::value>(exp_trans, trans_max,
+                                                num_labels, T, ws);
+  });
+}
+
+void Marginals(int T, int num_labels, const Workspace& ws, double* out) {
+  for (int t = 0; t < T; ++t) {
+    const double inv = 1.0 / ws.scale[t];
+    for (int y = 0; y < num_labels; ++y) {
+      const size_t c = static_cast<size_t>(t) * num_labels + y;
+      out[c] = ws.alpha[c] * ws.beta[c] * inv;
+    }
+  }
+}
+
+void AccumulateExpectations(const double* exp_trans, int T, int num_labels,
+                            const int32_t* step_begin, const int32_t* attrs,
+                            Workspace& ws, double* grad_state,
+                            double* grad_trans, int32_t* decoded) {
+  DispatchLabels(num_labels, [&](auto k) {
+    AccumulateT<decltype(k)::value>(exp_trans, num_labels, T, step_begin, attrs,
+                                    ws, grad_state, grad_trans, decoded);
+  });
+}
+
+double Viterbi(const double* trans, int T, int num_labels, Workspace& ws,
+               int32_t* labels) {
+  return DispatchLabels(num_labels, [&](auto k) {
+    return ViterbiT<decltype(k)::value>(trans, num_labels, T, ws, labels);
+  });
+}
+
+void FilterStep(const double* exp_trans, const double* score, int num_labels,
+                const double* prev, double* next) {
+  const int L = num_labels;
+  const double top = *std::max_element(score, score + L);
+  for (int j = 0; j < L; ++j) next[j] = std::exp(score[j] - top);
+  if (prev != nullptr) {
+    for (int j = 0; j < L; ++j) {
+      double a = 0.0;
+      for (int i = 0; i < L; ++i) a += prev[i] * exp_trans[i * L + j];
+      next[j] *= a;
+    }
+  }
+  double sum = 0.0;
+  for (int j = 0; j < L; ++j) sum += next[j];
+  for (int j = 0; j < L; ++j) next[j] /= sum;
+}
+
+double PathScore(const double* trans, int T, int num_labels,
+                 const double* score, const int32_t* y) {
+  double s = 0.0;
+  for (int t = 0; t < T; ++t) {
+    s += score[static_cast<size_t>(t) * num_labels + y[t]];
+    if (t > 0) s += trans[y[t - 1] * num_labels + y[t]];
+  }
+  return s;
+}
+
+}  // namespace wentwrong::crf
