@@ -13,6 +13,12 @@
 
 namespace wentwrong {
 
+// DatasetInfo.observation_kind values.
+inline constexpr char kManipulationKind[] = "manipulation";
+inline constexpr char kGenericKind[] = "generic";
+// The highest action phase (push and put-down have six).
+inline constexpr uint32_t kMaxActionPhase = 6;
+
 // One episode: its manifest line and its steps in time order.
 struct Episode {
   v1::EpisodeInfo info;
@@ -43,7 +49,17 @@ struct DatasetReadOptions {
 [[nodiscard]] absl::StatusOr<Dataset> ReadDataset(
     const std::filesystem::path& dir, const DatasetReadOptions& options = {});
 
-// Checks one episode against the data set's info, as ReadDataset does.
+// Checks the data set's shared info: at least one class, class names unique
+// and non-empty, observation_kind "manipulation" or "generic", and for
+// generic sets at least one column, column names unique and categorical
+// values unique. InvalidArgument naming the field.
+[[nodiscard]] absl::Status ValidateDatasetInfo(const v1::DatasetInfo& info);
+
+// Checks one episode against the data set's info, as ReadDataset does: a
+// safe id, a known cause, at least one step, info.steps equal to the number
+// of steps, onset and cause steps inside the episode, and every step valid
+// (kind, finite values, known label, strictly increasing times; generic
+// steps carry exactly info.numeric_names and declared categorical values).
 // `where` prefixes the error message (e.g. the file name).
 [[nodiscard]] absl::Status ValidateEpisode(const v1::DatasetInfo& info,
                                            const Episode& episode,

@@ -1,1 +1,2 @@
-# Filled in by the folder's owner: explicit sources and dependencies.
+ww_test(dataset_test dataset_test.cc LIBS wentwrong_data)
+ww_test(csv_import_test csv_import_test.cc LIBS wentwrong_data)
