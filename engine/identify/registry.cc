@@ -2,6 +2,7 @@
 
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "engine/identify/crf/crf_kinds.h"
 #include "engine/identify/lstm/lstm_engine.h"
 
 namespace wentwrong {
@@ -9,6 +10,8 @@ namespace wentwrong {
 const std::vector<EngineKind>& EngineKinds() {
   static const std::vector<EngineKind>* kinds = new std::vector<EngineKind>{
       lstm::Kind(),
+      crf::LbfgsKind(),
+      crf::ArowKind(),
   };
   return *kinds;
 }
