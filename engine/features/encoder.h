@@ -56,7 +56,22 @@ class FeatureEncoder {
 [[nodiscard]] absl::StatusOr<v1::FeatureSchema> FitSchema(
     const v1::DatasetInfo& info, const std::vector<const Episode*>& train);
 
+// How FitSchema fits the scaling.
+struct FitSchemaOptions {
+  // Smallest scale a continuous feature gets (its fitted standard deviation
+  // is raised to this), so that constant features do not blow up. Default
+  // 1e-3.
+  double min_scale = 1e-3;
+};
+
+// FitSchema with explicit options. InvalidArgument also for a min_scale that
+// is not a positive finite number.
+[[nodiscard]] absl::StatusOr<v1::FeatureSchema> FitSchema(
+    const v1::DatasetInfo& info, const std::vector<const Episode*>& train,
+    const FitSchemaOptions& options);
+
 // Encodes every step of `episode` with a fresh state: row t is x_t.
+// InvalidArgument naming the episode and step when a step does not encode.
 [[nodiscard]] absl::StatusOr<FeatureMatrix> EncodeEpisode(
     const FeatureEncoder& encoder, const Episode& episode);
 

@@ -1,1 +1,3 @@
-# Filled in by the folder's owner: explicit sources and dependencies.
+ww_test(manipulation_encoder_test manipulation_encoder_test.cc
+  LIBS wentwrong_features)
+ww_test(generic_encoder_test generic_encoder_test.cc LIBS wentwrong_features)
