@@ -10,4 +10,4 @@ add_subdirectory(crf)
 add_library(wentwrong_engines registry.cc)
 target_link_libraries(wentwrong_engines
   PUBLIC wentwrong_identify_base
-  PRIVATE absl::strings wentwrong_lstm wentwrong_crf)
+  PRIVATE absl::strings wentwrong_lstm wentwrong_hmm wentwrong_crf)

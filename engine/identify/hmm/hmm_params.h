@@ -1,0 +1,43 @@
+// The HMM engine's hyper-parameters: parsed from TrainOptions.params
+// (--param key=value) and recorded in the bundle's hyperparameters.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "engine/identify/hmm/hmm_model.h"
+#include "engine/identify/registry.h"
+#include "wentwrong/v1/model.pb.h"
+
+namespace wentwrong::hmm {
+
+struct HmmParams {
+  // Baum-Welch iterations after the fit from the labelled steps (0: keep the
+  // labelled fit).
+  int iterations = 20;
+  // Baum-Welch stops for a class model once an iteration raises its
+  // log-likelihood by less than this many nats per training step.
+  double tolerance = 1e-4;
+  // Floors of the estimates (see FitOptions): Gaussian variance, initial and
+  // transition probabilities, Bernoulli p within [floor, 1 - floor].
+  FitOptions fit;
+  // 1: a one-state model of the safe steps competes with the class models;
+  // when it explains an episode best, every step is safe. 0: none.
+  bool safe_model = true;
+  // 1: columns whose training values are all exactly 0 or 1 get Bernoulli
+  // emissions; 0: every column is Gaussian.
+  bool detect_indicators = true;
+};
+
+// HmmParams from `params`; InvalidArgument naming an unknown key or a bad
+// value (non-numeric, out of range).
+[[nodiscard]] absl::StatusOr<HmmParams> ParseHmmParams(const ParamMap& params);
+
+// One line per key: "key (default): meaning".
+std::vector<std::string> HmmParamsHelp();
+
+// Writes every hyper-parameter into bundle->hyperparameters.
+void RecordHmmParams(const HmmParams& params, v1::ModelBundle* bundle);
+
+}  // namespace wentwrong::hmm
