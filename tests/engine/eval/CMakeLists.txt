@@ -1,1 +1,5 @@
-# Filled in by the folder's owner: explicit sources and dependencies.
+find_package(nlohmann_json 3 REQUIRED)
+ww_test(metrics_test metrics_test.cc LIBS wentwrong_eval_report)
+ww_test(split_test split_test.cc LIBS wentwrong_eval_report)
+ww_test(report_test report_test.cc
+  LIBS wentwrong_eval_report nlohmann_json::nlohmann_json opencv_imgcodecs)

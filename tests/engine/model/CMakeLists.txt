@@ -1,1 +1,2 @@
-# Filled in by the folder's owner: explicit sources and dependencies.
+ww_test(bundle_file_test bundle_file_test.cc LIBS wentwrong_model_files)
+ww_test(model_set_test model_set_test.cc LIBS wentwrong_model_files)

@@ -1,0 +1,251 @@
+#include "engine/eval/report.h"
+
+#include <cstdio>
+#include <fstream>
+#include <system_error>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "engine/core/status_macros.h"
+#include "nlohmann/json.hpp"
+
+namespace wentwrong::eval {
+namespace {
+
+using Json = nlohmann::ordered_json;
+
+struct MetricPick {
+  const char* name;   // as in the JSON
+  const char* title;  // as in the table
+  MeanStd MetricSummary::*field;
+};
+constexpr MetricPick kMetrics[] = {
+    {"precision", "precision", &MetricSummary::precision},
+    {"recall", "recall", &MetricSummary::recall},
+    {"f1", "F-score", &MetricSummary::f1},
+};
+
+// Each case matrix kind: its JSON key, its title and where it lives.
+struct CaseKind {
+  const char* key;
+  const char* title;
+  ConfusionMatrix EngineSummary::*matrix;
+  MeanStd EngineSummary::*accuracy;
+};
+constexpr CaseKind kCaseKinds[] = {
+    {"cases", "cases (anomalous episodes, majority vote)",
+     &EngineSummary::cases, &EngineSummary::case_accuracy},
+    {"cases_all", "cases (every episode, majority vote)",
+     &EngineSummary::cases_all, &EngineSummary::case_all_accuracy},
+};
+
+std::string Cell(const MeanStd& m) {
+  if (m.n == 0) return "-";
+  return absl::StrFormat("%.2f (%.2f)", m.mean, m.std);
+}
+
+Json MeanStdJson(const MeanStd& m) {
+  return Json{{"mean", m.mean}, {"std", m.std}};
+}
+
+Json MetricJson(const MetricSummary& s) {
+  Json j;
+  for (const MetricPick& p : kMetrics) j[p.name] = MeanStdJson(s.*p.field);
+  return j;
+}
+
+Json EngineJson(const EvalReport& report, const EngineSummary& e) {
+  Json j;
+  Json steps;
+  for (size_t c = 0; c < report.classes.size(); ++c) {
+    steps[report.classes[c]] = MetricJson(e.classes[c]);
+  }
+  steps["overall"] = MetricJson(e.overall);
+  j["steps"] = steps;
+  for (const CaseKind& k : kCaseKinds) {
+    const ConfusionMatrix& m = e.*k.matrix;
+    j[k.key] = Json{{"labels", report.classes},
+                    {"confusion", m.Rows()},
+                    {"accuracy", MeanStdJson(e.*k.accuracy)},
+                    {"episodes", m.Total()},
+                    {"normalised", m.RowNormalised()}};
+  }
+  j["train_seconds"] = e.train_seconds.mean;
+  j["train_seconds_std"] = e.train_seconds.std;
+  j["step_confusion"] = Json{{"labels", report.classes},
+                             {"confusion", e.steps.Rows()},
+                             {"normalised", e.steps.RowNormalised()}};
+  j["overall_per_split"] = MetricJson(e.overall_per_split);
+  return j;
+}
+
+// Appends `s` and spaces up to `width` characters (at least one space).
+void Pad(const std::string& s, size_t width, std::string* out) {
+  out->append(s);
+  out->append(s.size() >= width ? 1 : width - s.size(), ' ');
+}
+
+std::string MarkdownMatrix(const ConfusionMatrix& m,
+                           const std::vector<std::string>& labels,
+                           bool skip_empty_rows) {
+  std::string out =
+      "| gold \\ predicted | " + absl::StrJoin(labels, " | ") + " |\n|---|";
+  for (size_t i = 0; i < labels.size(); ++i) out += "---|";
+  out += "\n";
+  const std::vector<std::vector<double>> frac = m.RowNormalised();
+  for (int g = 0; g < m.size(); ++g) {
+    if (skip_empty_rows && m.RowTotal(g) == 0) continue;
+    absl::StrAppend(&out, "| ", labels[g], " |");
+    for (int p = 0; p < m.size(); ++p) {
+      out += absl::StrFormat(" %.2f (%d) |", frac[g][p], m.at(g, p));
+    }
+    out += "\n";
+  }
+  return out;
+}
+
+}  // namespace
+
+std::string HeatmapFileName(const std::string& engine,
+                            const std::string& kind) {
+  return absl::StrCat(engine, ".", kind, ".png");
+}
+
+std::string FormatTable(const EvalReport& report) {
+  constexpr size_t kCol = 14;
+  constexpr size_t kHead = 11;
+  std::string out;
+  Pad("metric", kHead, &out);
+  Pad("engine", kHead, &out);
+  for (const std::string& c : report.classes) Pad(c, kCol, &out);
+  out.append("Overall\n");
+  for (const MetricPick& p : kMetrics) {
+    for (const EngineSummary& e : report.engines) {
+      Pad(p.title, kHead, &out);
+      Pad(e.engine, kHead, &out);
+      for (const MetricSummary& c : e.classes)
+        Pad(Cell(c.*p.field), kCol, &out);
+      absl::StrAppend(&out, Cell(e.overall.*p.field), "\n");
+    }
+  }
+  out.append("\n");
+  Pad("engine", kHead, &out);
+  Pad("cases", kCol, &out);
+  Pad("cases_all", kCol, &out);
+  out.append("train s/split\n");
+  for (const EngineSummary& e : report.engines) {
+    Pad(e.engine, kHead, &out);
+    Pad(Cell(e.case_accuracy), kCol, &out);
+    Pad(Cell(e.case_all_accuracy), kCol, &out);
+    absl::StrAppend(&out, absl::StrFormat("%.2f\n", e.train_seconds.mean));
+  }
+  return out;
+}
+
+std::string ResultsJson(const EvalReport& report) {
+  Json j;
+  j["data"] = report.data;
+  j["splits"] = report.splits;
+  j["train_fraction"] = report.train_fraction;
+  j["seed"] = report.seed;
+  j["stratified"] = report.stratified;
+  j["classes"] = report.classes;
+  j["episodes"] = report.episodes;
+  j["test_episodes"] = report.test_episodes;
+  j["wall_seconds"] = report.wall_seconds;
+  Json engines = Json::object();
+  for (const EngineSummary& e : report.engines) {
+    engines[e.engine] = EngineJson(report, e);
+  }
+  j["engines"] = engines;
+  return j.dump(2) + "\n";
+}
+
+std::string ReportMarkdown(const EvalReport& report) {
+  std::string out = absl::StrFormat(
+      "# Evaluation of %s\n\nData set `%s`: %d episodes; %d random splits "
+      "(seed %d, %s), %.0f%% of the episodes for training, %d for testing "
+      "per split. Run time %.1f s.\n\n",
+      absl::StrJoin(
+          report.engines, ", ",
+          [](std::string* o, const EngineSummary& e) { o->append(e.engine); }),
+      report.data, report.episodes, report.splits, report.seed,
+      report.stratified ? "stratified by cause" : "not stratified",
+      100 * report.train_fraction, report.test_episodes, report.wall_seconds);
+  out += "## Steps: precision, recall and F-score, mean (std) over splits\n\n";
+  out += "| metric | engine | " + absl::StrJoin(report.classes, " | ") +
+         " | Overall |\n|---|---|";
+  for (size_t i = 0; i <= report.classes.size(); ++i) out += "---|";
+  out += "\n";
+  for (const MetricPick& p : kMetrics) {
+    for (const EngineSummary& e : report.engines) {
+      out += absl::StrCat("| ", p.title, " | ", e.engine, " |");
+      for (const MetricSummary& c : e.classes) {
+        absl::StrAppend(&out, " ", Cell(c.*p.field), " |");
+      }
+      absl::StrAppend(&out, " ", Cell(e.overall.*p.field), " |\n");
+    }
+  }
+  out +=
+      "\n## Cases: accuracy of the majority vote, mean (std) over splits\n\n"
+      "| engine | anomalous episodes | every episode | train s/split |\n"
+      "|---|---|---|---|\n";
+  for (const EngineSummary& e : report.engines) {
+    out += absl::StrFormat("| %s | %s | %s | %.2f |\n", e.engine,
+                           Cell(e.case_accuracy), Cell(e.case_all_accuracy),
+                           e.train_seconds.mean);
+  }
+  for (const EngineSummary& e : report.engines) {
+    out += absl::StrCat("\n## ", e.engine,
+                        "\n\nSteps, summed over splits "
+                        "(row fraction and count):\n\n",
+                        MarkdownMatrix(e.steps, report.classes, false), "\n![",
+                        e.engine, " steps](",
+                        HeatmapFileName(e.engine, "steps"), ")\n");
+    for (const CaseKind& k : kCaseKinds) {
+      out += absl::StrCat("\n", k.title, ":\n\n",
+                          MarkdownMatrix(e.*k.matrix, report.classes, true),
+                          "\n![", e.engine, " ", k.key, "](",
+                          HeatmapFileName(e.engine, k.key), ")\n");
+    }
+  }
+  return out;
+}
+
+absl::Status WriteReport(const EvalReport& report,
+                         const std::filesystem::path& dir,
+                         const HeatmapOptions& heatmap) {
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) {
+    return absl::InternalError(
+        absl::StrCat(dir.string(), ": cannot create: ", ec.message()));
+  }
+  const std::pair<const char*, std::string> files[] = {
+      {"results.json", ResultsJson(report)},
+      {"report.md", ReportMarkdown(report)},
+  };
+  for (const auto& [name, text] : files) {
+    std::ofstream out(dir / name, std::ios::trunc);
+    if (!(out << text) || !out.flush()) {
+      return absl::InternalError(
+          absl::StrCat((dir / name).string(), ": cannot write"));
+    }
+  }
+  for (const EngineSummary& e : report.engines) {
+    WW_RETURN_IF_ERROR(
+        WriteConfusionHeatmap(dir / HeatmapFileName(e.engine, "steps"), e.steps,
+                              report.classes, e.engine + ": steps", heatmap));
+    for (const CaseKind& k : kCaseKinds) {
+      HeatmapOptions options = heatmap;
+      options.skip_empty_rows = true;
+      WW_RETURN_IF_ERROR(WriteConfusionHeatmap(
+          dir / HeatmapFileName(e.engine, k.key), e.*k.matrix, report.classes,
+          absl::StrCat(e.engine, ": ", k.title), options));
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace wentwrong::eval

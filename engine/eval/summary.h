@@ -1,0 +1,71 @@
+// Per-split outcomes of an engine and their summary over the splits: the
+// numbers of the paper's table and confusion matrices.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "engine/eval/metrics.h"
+
+namespace wentwrong::eval {
+
+// What one engine did on the test episodes of one split.
+struct SplitOutcome {
+  ConfusionMatrix steps;      // every test step: gold label vs predicted
+  ConfusionMatrix cases;      // anomalous test episodes: cause vs voted cause
+  ConfusionMatrix cases_all;  // every test episode, safe ones included
+  double train_seconds = 0;
+};
+
+struct MetricSummary {
+  MeanStd precision;
+  MeanStd recall;
+  MeanStd f1;
+};
+
+struct EngineSummary {
+  std::string engine;
+  // Per class (index as in the class list), over the splits where the class
+  // is present (ClassScores::present).
+  std::vector<MetricSummary> classes;
+  // The paper's Overall column: the mean over the classes of their means,
+  // and the mean over the classes of their standard deviations.
+  MetricSummary overall;
+  // Another view of the same: each split's macro average over its present
+  // classes, then mean and standard deviation of those over the splits.
+  MetricSummary overall_per_split;
+  // Summed over the splits.
+  ConfusionMatrix steps;
+  ConfusionMatrix cases;
+  ConfusionMatrix cases_all;
+  // Fraction of episodes whose voted cause is right, over the splits that
+  // have such episodes.
+  MeanStd case_accuracy;
+  MeanStd case_all_accuracy;
+  MeanStd train_seconds;
+  std::vector<SplitOutcome> splits;
+};
+
+// Summarises `splits` (at least one, each with num_classes-class matrices).
+// InvalidArgument if there are none or their sizes differ.
+[[nodiscard]] absl::StatusOr<EngineSummary> SummariseEngine(
+    const std::string& engine, int num_classes,
+    std::vector<SplitOutcome> splits);
+
+// A whole evaluation: what was run and what every engine did.
+struct EvalReport {
+  std::string data;  // the data set's name
+  int splits = 0;
+  double train_fraction = 0;
+  uint64_t seed = 0;
+  bool stratified = true;
+  std::vector<std::string> classes;  // 0 is safe
+  int episodes = 0;                  // in the data set
+  int test_episodes = 0;             // per split
+  std::vector<EngineSummary> engines;
+  double wall_seconds = 0;
+};
+
+}  // namespace wentwrong::eval

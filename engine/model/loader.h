@@ -1,0 +1,46 @@
+// Loading a model set into engines ready to serve.
+#pragma once
+
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "engine/identify/engine.h"
+#include "engine/model/model_set.h"
+#include "wentwrong/v1/model.pb.h"
+
+namespace wentwrong::model {
+
+// The engines of one complete version. Immutable; engines are shared so
+// that sessions may keep them alive across a reload.
+struct LoadedModelSet {
+  std::string name;
+  std::string version;
+  std::filesystem::path dir;
+  std::vector<std::string> classes;  // shared by every engine; 0 is safe
+  v1::FeatureSchema schema;          // shared by every engine
+  std::vector<v1::ModelBundle> bundles;
+  std::vector<std::shared_ptr<const Engine>> engines;  // as bundles
+
+  // The engine named `engine`, or nullptr.
+  std::shared_ptr<const Engine> Find(const std::string& engine) const;
+};
+
+// Builds the engines of `set` with LoadEngine (engine/identify/registry.h).
+// Errors name the bundle file; an engine this build does not know is
+// NotFound.
+[[nodiscard]] absl::StatusOr<LoadedModelSet> LoadEngines(
+    const ModelSetVersion& set);
+
+// The newest complete version of root/name (FindNewestComplete), loaded.
+// A version whose bundles do not load into engines is skipped like an
+// incomplete one. NotFound if none loads.
+[[nodiscard]] absl::StatusOr<LoadedModelSet> LoadModelSet(
+    const std::filesystem::path& root, const std::string& name,
+    const ModelSetReadOptions& options = {},
+    std::vector<std::pair<std::string, std::string>>* skipped = nullptr);
+
+}  // namespace wentwrong::model
