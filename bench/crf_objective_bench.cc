@@ -63,7 +63,7 @@ TrainingSet Synthetic(uint64_t seed) {
       seq.y.push_back(y);
       for (int j = 0; j < kFeatures; ++j) {
         // A few features carry the label, weakly; the rest are noise.
-        const float signal = (j % 8 == y) ? 0.8f : 0.0f;
+        const float signal = (j % 8 == y) ? 0.3f : 0.0f;
         seq.x(t, j) = signal + noise(rng);
       }
     }
@@ -146,13 +146,16 @@ void BenchArow(const AttributeSequences& data, int epochs) {
     errors = epoch.errors;
     updates = epoch.updates;
   }
+  const double first = seconds.front();
   const Timing t = Summarise(seconds);
   const double steps = data.num_steps();
   std::printf(
       "AROW epoch          threads 1: best %.3f us/step (%.2f ms/epoch), "
-      "median %.3f us/step  [last epoch: %lld wrong steps, %lld updates]\n",
+      "median %.3f, first epoch %.3f us/step  [last epoch: %lld wrong "
+      "steps, %lld updates]\n",
       t.best * 1e6 / steps, t.best * 1e3, t.median * 1e6 / steps,
-      static_cast<long long>(errors), static_cast<long long>(updates));
+      first * 1e6 / steps, static_cast<long long>(errors),
+      static_cast<long long>(updates));
 }
 
 double TrainAccuracy(const AttributeSequences& data,
