@@ -123,6 +123,29 @@ absl::Status Finite(double v, absl::string_view field) {
   return Bad(field, absl::StrCat("is ", v, "; it must be finite"));
 }
 
+// Object i of `m`: an id of its own and finite coordinates. Builds field
+// names only on failure (this runs for every object of every step).
+absl::Status CheckObject(const v1::ManipulationObservation& m, int i) {
+  const v1::ObjectBelief& o = m.objects(i);
+  if (o.id().empty()) return Bad(absl::StrCat("objects[", i, "]"), "has no id");
+  const double values[] = {o.position().x(), o.position().y(), o.position().z(),
+                           o.offset().x(),   o.offset().y(),   o.offset().z()};
+  constexpr const char* kNames[] = {"position.x", "position.y", "position.z",
+                                    "offset.x",   "offset.y",   "offset.z"};
+  for (int k = 0; k < 6; ++k) {
+    if (!std::isfinite(values[k])) {
+      return Finite(values[k], absl::StrCat("objects[", i, "].", kNames[k]));
+    }
+  }
+  for (int j = 0; j < i; ++j) {
+    if (m.objects(j).id() == o.id()) {
+      return Bad(absl::StrCat("objects[", i, "]"),
+                 absl::StrCat("repeats the id \"", o.id(), "\""));
+    }
+  }
+  return absl::OkStatus();
+}
+
 // Everything Encode needs to hold before it changes any state.
 absl::Status CheckObservation(const v1::ManipulationObservation& m) {
   WW_RETURN_IF_ERROR(Finite(m.laser_distance_m(), "laser_distance_m"));
@@ -137,18 +160,7 @@ absl::Status CheckObservation(const v1::ManipulationObservation& m) {
                             kMaxActionPhase));
   }
   for (int i = 0; i < m.objects_size(); ++i) {
-    const v1::ObjectBelief& o = m.objects(i);
-    const std::string field = absl::StrCat("objects[", i, "]");
-    if (o.id().empty()) return Bad(field, "has no id");
-    for (double v : {o.position().x(), o.position().y(), o.position().z(),
-                     o.offset().x(), o.offset().y(), o.offset().z()}) {
-      WW_RETURN_IF_ERROR(Finite(v, absl::StrCat(field, ".position/offset")));
-    }
-    for (int j = 0; j < i; ++j) {
-      if (m.objects(j).id() == o.id()) {
-        return Bad(field, absl::StrCat("repeats the id \"", o.id(), "\""));
-      }
-    }
+    WW_RETURN_IF_ERROR(CheckObject(m, i));
   }
   return absl::OkStatus();
 }
