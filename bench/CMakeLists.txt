@@ -1,1 +1,12 @@
-# Filled in by the folder's owner: explicit sources and dependencies.
+# Benchmarks: plain programs printing their figures (see docs/performance.md).
+
+# LSTM training and inference speed on data of the default data set's size.
+add_executable(lstm_train_bench lstm_train_bench.cc)
+target_link_libraries(lstm_train_bench PRIVATE wentwrong_lstm)
+# GCC 12 reports a false maybe-uninitialized inside Eigen's AVX-512 packing.
+target_compile_options(lstm_train_bench PRIVATE -Wno-maybe-uninitialized)
+
+# CRF: one objective-and-gradient pass and one AROW epoch, per step.
+add_executable(crf_objective_bench crf_objective_bench.cc)
+target_link_libraries(crf_objective_bench
+  PRIVATE wentwrong_crf wentwrong_features wentwrong_data absl::strings)

@@ -1,0 +1,74 @@
+// Training of the LSTM classifier: Adam on the mean cross-entropy of every
+// step, minibatches of whole episodes, gradient clipping by global norm, and
+// data parallelism over a fixed split of each minibatch.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "engine/identify/lstm/lstm_params.h"
+#include "engine/identify/registry.h"
+
+namespace wentwrong::lstm {
+
+struct LstmTrainOptions {
+  // Hidden units H of the LSTM layer.
+  int hidden = 64;
+  // Passes over the training episodes.
+  int epochs = 500;
+  // Adam's step size (the paper's 0.001) and moment decay rates and epsilon
+  // (PyTorch's defaults).
+  double learning_rate = 0.001;
+  double beta1 = 0.9;
+  double beta2 = 0.999;
+  double epsilon = 1e-8;
+  // The gradient's global L2 norm is clipped to this; 0 turns clipping off.
+  double clip_norm = 5;
+  // Episodes per Adam update; the loss is the mean cross-entropy over all
+  // their steps.
+  int batch = 8;
+  // Episodes one worker steps in lockstep. A minibatch is split into
+  // ceil(batch / lanes) slices whose gradients are summed in slice order, so
+  // the result does not depend on `threads`.
+  int lanes = 4;
+  // Weigh each class's steps by N / (C * N_c) (N steps, N_c of class c) in
+  // the cross-entropy; off by default, as in the paper.
+  bool class_weighted = false;
+  // Seeds the initialisation U(-1/sqrt(H), 1/sqrt(H)) (PyTorch's) and the
+  // episode order of every epoch.
+  uint64_t seed = 1;
+  // Worker threads (>= 1).
+  int threads = 2;
+  // Called after every epoch; may be empty.
+  ProgressFn progress;
+};
+
+// One line per key of ParseLstmParams: "key (default): meaning".
+std::vector<std::string> LstmParamsHelp();
+
+// Applies --param keys (hidden, epochs, lr, clip, batch, lanes, weighted)
+// and the generic seed, threads and progress of `options` to the defaults.
+// InvalidArgument naming the key for an unknown key or a bad value.
+[[nodiscard]] absl::StatusOr<LstmTrainOptions> ParseLstmParams(
+    const TrainOptions& options);
+
+struct TrainedLstm {
+  LstmParams<float> params;
+  std::vector<TrainProgress> curve;
+};
+
+// Trains on `data`. InvalidArgument naming the episode for an inconsistent
+// training set (no episodes, fewer than two classes, a sequence of the wrong
+// width, an empty sequence, a label out of range, a non-finite feature) or
+// options out of range.
+[[nodiscard]] absl::StatusOr<TrainedLstm> TrainLstm(
+    const TrainingSet& data, const LstmTrainOptions& options);
+
+// Macro F-score over the classes of a confusion matrix (gold-major,
+// classes x classes); classes with neither gold nor predicted steps are left
+// out of the average.
+double MacroF1(const std::vector<long>& confusion, int classes);
+
+}  // namespace wentwrong::lstm
