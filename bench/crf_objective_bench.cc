@@ -196,7 +196,7 @@ void BenchTraining(const AttributeSequences& data) {
   const double s = Seconds(start);
   if (w.ok()) {
     std::printf(
-        "crf-arow training   threads 1: %.2f s, 50 epochs, training "
+        "crf-arow training   threads 1: %.2f s, 100 epochs, training "
         "accuracy %.4f\n",
         s, TrainAccuracy(data, *w));
   }

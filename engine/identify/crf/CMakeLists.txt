@@ -9,7 +9,8 @@ add_library(wentwrong_crf
   crf_lbfgs_trainer.cc
   crf_arow_trainer.cc
   crf_engine.cc
-  crf_kinds.cc)
+  crf_kinds.cc
+  crf_export.cc)
 target_include_directories(wentwrong_crf SYSTEM PRIVATE ${LBFGS_INCLUDE_DIR})
 target_link_libraries(wentwrong_crf
   PUBLIC wentwrong_identify_base absl::status absl::statusor

@@ -94,7 +94,11 @@ void ArowTrainer::Update(int s, int64_t hamming) {
     for (int32_t k : touched_) {
       const double d = delta_[k];
       w_[k] += alpha * variance_[k] * d;
-      variance_[k] -= beta * variance_[k] * variance_[k] * d * d;
+      if (options_.inverse_variance_update) {
+        variance_[k] = 1.0 / (1.0 / variance_[k] + d * d / options_.gamma);
+      } else {
+        variance_[k] -= beta * variance_[k] * variance_[k] * d * d;
+      }
     }
   }
   for (int32_t k : touched_) {

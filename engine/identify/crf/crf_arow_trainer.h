@@ -7,7 +7,9 @@
 //     D = phi(x, gold) - phi(x, z)      (sparse)
 //     m = w . D,  v = sum_j S_j D_j^2,  beta = 1 / (v + r),
 //     alpha = max(0, d - m) * beta
-//     w_j += alpha S_j D_j,  S_j -= beta S_j^2 D_j^2.
+//     w_j += alpha S_j D_j,  S_j -= beta S_j^2 D_j^2
+// (the paper's update of the diagonal; options.inverse_variance_update
+// selects CRFsuite's form, 1 / S_j += D_j^2 / r, instead).
 #pragma once
 
 #include <cstdint>
@@ -27,12 +29,15 @@ struct ArowOptions {
   // Regularisation r (> 0): larger makes smaller, more careful updates.
   // Default 1, CRFsuite's "gamma".
   double gamma = 1.0;
-  // Passes over the training set (>= 1). Default 50.
-  int epochs = 50;
+  // Passes over the training set (>= 1). Default 100, CRFsuite's.
+  int epochs = 100;
   // Visit the sequences in a new random order each epoch. Default true.
   bool shuffle = true;
   // Seed of the shuffling. Default 1.
   uint64_t seed = 1;
+  // false: S_j -= beta S_j^2 D_j^2 (Crammer et al.'s update, diagonal);
+  // true: 1 / S_j += D_j^2 / r (CRFsuite's). Default false.
+  bool inverse_variance_update = false;
 };
 
 struct ArowEpoch {

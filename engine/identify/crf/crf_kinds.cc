@@ -88,7 +88,7 @@ std::vector<Param> LbfgsParams(BinningOptions& bins, LbfgsOptions& o) {
 }
 
 std::vector<Param> ArowParams(BinningOptions& bins, ArowOptions& o,
-                              int& shuffle) {
+                              int& shuffle, int& inverse) {
   return {
       {"bins", nullptr, &bins.bins, "quantile bins per continuous feature"},
       {"variance", &o.variance, nullptr, "initial variance of every weight"},
@@ -97,6 +97,9 @@ std::vector<Param> ArowParams(BinningOptions& bins, ArowOptions& o,
       {"epochs", nullptr, &o.epochs, "passes over the training set"},
       {"shuffle", nullptr, &shuffle,
        "1: visit sequences in a new random order each epoch (seed: --seed)"},
+      {"inverse_variance_update", nullptr, &inverse,
+       "0: S -= beta S^2 D^2 (Crammer et al.); 1: 1/S += D^2/gamma "
+       "(CRFsuite)"},
   };
 }
 
@@ -144,11 +147,13 @@ absl::StatusOr<TrainResult> TrainArowKind(const TrainingSet& set,
   BinningOptions bins;
   ArowOptions arow;
   int shuffle = 1;
+  int inverse = 0;
   TrainResult result;
   WW_RETURN_IF_ERROR(Apply(kArowEngine, options.params,
-                           ArowParams(bins, arow, shuffle),
+                           ArowParams(bins, arow, shuffle, inverse),
                            result.bundle.mutable_hyperparameters()));
   arow.shuffle = shuffle != 0;
+  arow.inverse_variance_update = inverse != 0;
   arow.seed = options.seed;
   WW_ASSIGN_OR_RETURN(Prepared prepared, Prepare(set, bins));
   WW_ASSIGN_OR_RETURN(
@@ -176,10 +181,12 @@ EngineKind ArowKind() {
   BinningOptions bins;
   ArowOptions arow;
   int shuffle = 1;
+  int inverse = 0;
   return {kArowEngine,
           "linear-chain CRF trained online with AROW (adaptive "
           "regularisation of weights)",
-          Help(ArowParams(bins, arow, shuffle)), TrainArowKind, LoadCrfEngine};
+          Help(ArowParams(bins, arow, shuffle, inverse)), TrainArowKind,
+          LoadCrfEngine};
 }
 
 }  // namespace wentwrong::crf

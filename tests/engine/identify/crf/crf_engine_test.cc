@@ -99,6 +99,16 @@ TEST(CrfEngineTest, ArowRecoversPlantedLabelling) {
   EXPECT_GT(Accuracy(*engine, test), 0.9);
 }
 
+TEST(CrfEngineTest, ArowWithCrfsuiteVarianceUpdateRecoversPlantedLabelling) {
+  const TrainingSet train = Planted(30, 60, 3), test = Planted(10, 60, 4);
+  std::vector<TrainProgress> seen;
+  auto engine =
+      TrainAndLoad(ArowKind(), train,
+                   {{"epochs", "10"}, {"inverse_variance_update", "1"}}, &seen);
+  ASSERT_NE(engine, nullptr);
+  EXPECT_GT(Accuracy(*engine, test), 0.9);
+}
+
 TEST(CrfEngineTest, StepFiltersAndLabelIsConsistent) {
   const TrainingSet train = Planted(10, 40, 5);
   std::vector<TrainProgress> seen;
@@ -219,7 +229,7 @@ TEST(CrfEngineTest, ParametersAreCheckedAndDocumented) {
   EXPECT_THAT(LbfgsKind().params_help,
               ::testing::Contains(HasSubstr("c2 (1)")));
   EXPECT_THAT(ArowKind().params_help,
-              ::testing::Contains(HasSubstr("epochs (50)")));
+              ::testing::Contains(HasSubstr("epochs (100)")));
 }
 
 }  // namespace
