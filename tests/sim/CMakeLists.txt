@@ -1,1 +1,3 @@
-# Filled in by the folder's owner: explicit sources and dependencies.
+ww_test(sim_world_test world_test.cc LIBS wentwrong_sim)
+ww_test(sim_sensors_test sensors_test.cc LIBS wentwrong_sim)
+ww_test(sim_simulator_test simulator_test.cc LIBS wentwrong_sim wentwrong_data)

@@ -1,0 +1,108 @@
+// wentwrong simulate: makes a data set of simulated manipulation episodes.
+#include <cstdio>
+#include <map>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "clients/cli/commands.h"
+#include "clients/cli/flags.h"
+#include "engine/data/dataset.h"
+#include "sim/simulator.h"
+
+namespace wentwrong::cli {
+namespace {
+
+// The command line that remakes the set, without the output folder.
+std::string Source(const Args& args) {
+  std::vector<std::string> kept;
+  for (size_t i = 0; i < args.size(); ++i) {
+    if (args[i] == "--out") {
+      ++i;
+      continue;
+    }
+    if (args[i].rfind("--out=", 0) == 0) continue;
+    kept.push_back(args[i]);
+  }
+  return absl::StrCat("wentwrong simulate", kept.empty() ? "" : " ",
+                      absl::StrJoin(kept, " "));
+}
+
+}  // namespace
+
+int RunSimulate(const Args& args) {
+  sim::SimulationPlan plan;
+  sim::SimulatorOptions options;
+  std::string out;
+  int64_t seed = 1;
+  int64_t dis = plan.dis;
+  int64_t loc = plan.loc;
+  int64_t tower = plan.tower;
+  int64_t safe = plan.safe_per_scenario;
+  int64_t threads = options.threads;
+  int64_t max_steps = options.episode.max_steps;
+  FlagSet flags("wentwrong simulate --out DIR [--seed N] [flags]");
+  flags.AddString("out", &out, "folder to write the data set to (required)");
+  flags.AddInt("seed", &seed, "random seed; the same seed makes the same set");
+  flags.AddInt("episodes-dis", &dis,
+               "DIS episodes (object taken away), over push, pick and tower");
+  flags.AddInt("episodes-loc", &loc,
+               "LOC episodes (target moved), over push, pick and tower");
+  flags.AddInt("episodes-tower", &tower,
+               "tower episodes with offset placements (UNB or holding)");
+  flags.AddDouble("unb-fraction", &plan.unb_fraction,
+                  "share of the tower episodes that collapse (UNB)");
+  flags.AddInt("safe", &safe, "purely safe episodes added per scenario");
+  flags.AddString("name", &plan.name, "data set name (dataset.json)");
+  flags.AddInt("max-steps", &max_steps, "longest episode, steps (10 Hz)");
+  flags.AddInt("threads", &threads,
+               "threads simulating in parallel (same result for any count)");
+  flags.Require("out");
+  const absl::Status parsed = flags.Parse(args);
+  if (flags.help_requested()) {
+    std::printf("%s", flags.Usage().c_str());
+    return 0;
+  }
+  if (!parsed.ok()) {
+    std::fprintf(stderr, "wentwrong simulate: %s\n\n%s",
+                 std::string(parsed.message()).c_str(), flags.Usage().c_str());
+    return 2;
+  }
+  plan.dis = static_cast<int>(dis);
+  plan.loc = static_cast<int>(loc);
+  plan.tower = static_cast<int>(tower);
+  plan.safe_per_scenario = static_cast<int>(safe);
+  plan.source = Source(args);
+  options.threads = static_cast<int>(threads);
+  options.episode.max_steps = static_cast<int>(max_steps);
+
+  absl::StatusOr<Dataset> dataset =
+      sim::SimulateDataset(plan, options, static_cast<uint64_t>(seed));
+  if (!dataset.ok()) {
+    std::fprintf(stderr, "wentwrong simulate: %s\n",
+                 std::string(dataset.status().message()).c_str());
+    return 1;
+  }
+  const absl::Status written = WriteDataset(*dataset, out);
+  if (!written.ok()) {
+    std::fprintf(stderr, "wentwrong simulate: %s\n",
+                 std::string(written.message()).c_str());
+    return 1;
+  }
+  std::map<std::string, int> causes;
+  size_t steps = 0;
+  for (const Episode& e : dataset->episodes) {
+    ++causes[e.info.cause()];
+    steps += e.steps.size();
+  }
+  std::vector<std::string> parts;
+  for (const std::string& c : dataset->info.classes()) {
+    parts.push_back(absl::StrCat(c, " ", causes[c]));
+  }
+  std::printf("wrote %zu episodes (%s; %zu steps) to %s\n",
+              dataset->episodes.size(), absl::StrJoin(parts, ", ").c_str(),
+              steps, out.c_str());
+  return 0;
+}
+
+}  // namespace wentwrong::cli
