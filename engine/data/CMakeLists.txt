@@ -6,5 +6,5 @@ add_library(wentwrong_data
   json_lines.cc
   csv_import.cc)
 target_link_libraries(wentwrong_data
-  PUBLIC wentwrong_proto wentwrong_core absl::status absl::statusor
+  PUBLIC wentwrong_proto wentwrong_core absl::status absl::statusor Threads::Threads
   PRIVATE absl::strings absl::str_format absl::flat_hash_map absl::flat_hash_set)

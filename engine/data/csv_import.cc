@@ -268,6 +268,11 @@ absl::StatusOr<Row> ParseRow(const std::vector<std::string>& fields, int line,
   for (size_t k = 0; k < columns.categorical.size(); ++k) {
     row.categorical.emplace_back(
         absl::StripAsciiWhitespace(fields[columns.categorical[k]]));
+    if (row.categorical.back().empty()) {
+      return LineError(
+          line, absl::StrCat("column \"", columns.names[columns.categorical[k]],
+                             "\": empty category"));
+    }
     table.categories[k].insert(row.categorical.back());
   }
   return row;

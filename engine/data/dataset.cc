@@ -1,10 +1,12 @@
 // Reading and writing the data set folder (docs/dataset.md).
 #include "engine/data/dataset.h"
 
+#include <algorithm>
 #include <fstream>
 #include <optional>
 #include <string>
 #include <system_error>
+#include <thread>
 #include <utility>
 
 #include "absl/container/flat_hash_map.h"
@@ -148,6 +150,31 @@ absl::StatusOr<std::vector<v1::EpisodeStep>> ReadSteps(
   return steps;
 }
 
+// Reads and checks the file of one manifest entry into *episode.
+absl::Status ReadEpisode(const fs::path& dir, const ManifestEntry& entry,
+                         const v1::DatasetInfo& info,
+                         const DatasetReadOptions& options, Episode* episode) {
+  const std::string where =
+      absl::StrCat((dir / kManifestFile).string(), ":", entry.line);
+  const fs::path path = dir / kEpisodesDir / EpisodeFileName(entry.info.id());
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) {
+    return absl::NotFoundError(absl::StrCat(where, ": episode \"",
+                                            entry.info.id(), "\" has no file ",
+                                            path.string()));
+  }
+  WW_ASSIGN_OR_RETURN(episode->steps, ReadSteps(path, info, options));
+  if (episode->steps.empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path.string(), ": empty episode: it has no steps"));
+  }
+  WW_RETURN_IF_ERROR(data_internal::ValidateStepCount(
+      entry.info, episode->steps.size(),
+      absl::StrCat(where, " (", path.string(), ")")));
+  episode->info = entry.info;
+  return absl::OkStatus();
+}
+
 // Writes `lines` to `path` through a temporary file renamed into place.
 absl::Status WriteLines(const fs::path& path,
                         const std::vector<std::string>& lines) {
@@ -197,28 +224,25 @@ absl::StatusOr<Dataset> ReadDataset(const fs::path& dir,
   WW_RETURN_IF_ERROR(Annotate(ValidateDatasetInfo(dataset.info), dir.string()));
   WW_ASSIGN_OR_RETURN(std::vector<ManifestEntry> entries,
                       ReadManifest(dir, dataset.info, options));
-  dataset.episodes.reserve(entries.size());
-  const fs::path manifest = dir / kManifestFile;
-  for (ManifestEntry& entry : entries) {
-    const std::string where = absl::StrCat(manifest.string(), ":", entry.line);
-    const fs::path path = dir / kEpisodesDir / EpisodeFileName(entry.info.id());
-    std::error_code ec;
-    if (!fs::is_regular_file(path, ec)) {
-      return absl::NotFoundError(
-          absl::StrCat(where, ": episode \"", entry.info.id(),
-                       "\" has no file ", path.string()));
+  dataset.episodes.resize(entries.size());
+  std::vector<absl::Status> statuses(entries.size());
+  size_t threads = options.threads > 0 ? options.threads
+                                       : std::thread::hardware_concurrency();
+  threads = std::clamp<size_t>(threads, 1, std::max<size_t>(entries.size(), 1));
+  // Thread k reads episodes k, k + threads, ... and stops at its first
+  // error; the error of the earliest failing episode is then always found.
+  auto read_some = [&](size_t first) {
+    for (size_t i = first; i < entries.size(); i += threads) {
+      statuses[i] = ReadEpisode(dir, entries[i], dataset.info, options,
+                                &dataset.episodes[i]);
+      if (!statuses[i].ok()) return;
     }
-    Episode& episode = dataset.episodes.emplace_back();
-    WW_ASSIGN_OR_RETURN(episode.steps, ReadSteps(path, dataset.info, options));
-    if (episode.steps.empty()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(path.string(), ": empty episode: it has no steps"));
-    }
-    WW_RETURN_IF_ERROR(data_internal::ValidateStepCount(
-        entry.info, episode.steps.size(),
-        absl::StrCat(where, " (", path.string(), ")")));
-    episode.info = std::move(entry.info);
-  }
+  };
+  std::vector<std::thread> pool;
+  for (size_t k = 1; k < threads; ++k) pool.emplace_back(read_some, k);
+  read_some(0);
+  for (std::thread& t : pool) t.join();
+  for (const absl::Status& status : statuses) WW_RETURN_IF_ERROR(status);
   return dataset;
 }
 

@@ -39,6 +39,10 @@ struct DatasetReadOptions {
   size_t max_episodes = 100'000;
   // Most steps in one episode.
   size_t max_steps_per_episode = 1'000'000;
+  // Threads reading episode files in parallel; 0: one per core. The result
+  // and the error reported (that of the first bad episode in manifest
+  // order) do not depend on it.
+  size_t threads = 0;
 };
 
 // Reads and validates the data set in `dir`. On success every episode has at

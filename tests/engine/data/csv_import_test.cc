@@ -232,6 +232,13 @@ TEST(CsvImportTest, EmptyEpisodeOrLabelValue) {
   ExpectError("run,time,x,label\na,0,1, \n", "line 2: column \"label\": empty");
 }
 
+TEST(CsvImportTest, EmptyCategory) {
+  CsvImportOptions options = RowLabels();
+  options.categorical_columns = {"mode"};
+  ExpectError("run,time,mode,label\na,0,fast,S\na,1,,S\n",
+              "line 3: column \"mode\": empty category", options);
+}
+
 TEST(CsvImportTest, UnclosedQuote) {
   ExpectError("run,time,x,label\na,0,1,\"S\n",
               "line 2: quoted field is not "

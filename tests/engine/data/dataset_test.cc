@@ -311,6 +311,29 @@ TEST(DatasetTest, WriteRefusesDuplicateIdsAndWrongCounts) {
               HasSubstr("steps is 0 but the episode has 6"));
 }
 
+TEST(DatasetTest, ThreadsChangeNeitherResultNorError) {
+  Dataset d;
+  d.info = testing::ManipulationInfo();
+  for (int i = 0; i < 7; ++i) {
+    d.episodes.push_back(testing::PickEpisode("e" + std::to_string(i), 5 + i));
+  }
+  const fs::path dir = Written(d);
+  for (size_t threads : {1, 2, 3, 8}) {
+    DatasetReadOptions options;
+    options.threads = threads;
+    const auto read = ReadDataset(dir, options);
+    ASSERT_TRUE(read.ok()) << read.status();
+    ExpectSame(d, *read);
+  }
+  ReplaceLine(dir / "episodes" / "e5.jsonl", 2, "{");
+  ReplaceLine(dir / "episodes" / "e2.jsonl", 3, "{");
+  for (size_t threads : {1, 2, 3, 8}) {
+    DatasetReadOptions options;
+    options.threads = threads;
+    ExpectInvalid(dir, "e2.jsonl:3:", "invalid JSON", options);
+  }
+}
+
 TEST(DatasetTest, ClassIndex) {
   const v1::DatasetInfo info = testing::ManipulationInfo();
   EXPECT_EQ(ClassIndex(info, "SAFE"), 0);
