@@ -153,9 +153,10 @@ absl::StatusOr<int> FindColumn(const std::vector<std::string>& names,
                       "); the header has: ", absl::StrJoin(names, ", ")));
 }
 
-absl::StatusOr<Columns> ResolveColumns(std::vector<std::string> header,
-                                       const CsvImportOptions& options) {
-  Columns columns;
+// The header's names, trimmed; each must be non-empty and unique.
+absl::StatusOr<std::vector<std::string>> HeaderNames(
+    const std::vector<std::string>& header) {
+  std::vector<std::string> names;
   absl::flat_hash_set<std::string> seen;
   for (size_t i = 0; i < header.size(); ++i) {
     std::string name(absl::StripAsciiWhitespace(header[i]));
@@ -165,8 +166,15 @@ absl::StatusOr<Columns> ResolveColumns(std::vector<std::string> header,
     if (!seen.insert(name).second) {
       return LineError(1, absl::StrCat("column \"", name, "\" appears twice"));
     }
-    columns.names.push_back(std::move(name));
+    names.push_back(std::move(name));
   }
+  return names;
+}
+
+absl::StatusOr<Columns> ResolveColumns(const std::vector<std::string>& header,
+                                       const CsvImportOptions& options) {
+  Columns columns;
+  WW_ASSIGN_OR_RETURN(columns.names, HeaderNames(header));
   const bool by_episode = !options.episode_label_column.empty();
   WW_ASSIGN_OR_RETURN(
       columns.episode,
@@ -373,6 +381,22 @@ std::string UniqueId(const std::string& key,
   return id;
 }
 
+v1::EpisodeStep MakeStep(const Row& row, const v1::DatasetInfo& info) {
+  v1::EpisodeStep step;
+  step.set_label(row.label);
+  v1::Observation* obs = step.mutable_observation();
+  obs->set_t(row.t);
+  auto* numeric = obs->mutable_generic()->mutable_numeric();
+  for (int k = 0; k < info.numeric_names_size(); ++k) {
+    (*numeric)[info.numeric_names(k)] = row.numeric[k];
+  }
+  auto* categorical = obs->mutable_generic()->mutable_categorical();
+  for (int k = 0; k < info.categorical_size(); ++k) {
+    (*categorical)[info.categorical(k).name()] = row.categorical[k];
+  }
+  return step;
+}
+
 absl::StatusOr<Episode> BuildEpisode(RawEpisode& raw,
                                      const v1::DatasetInfo& info,
                                      const CsvImportOptions& options,
@@ -390,18 +414,7 @@ absl::StatusOr<Episode> BuildEpisode(RawEpisode& raw,
                                               row.t, " (the other on line ",
                                               raw.rows[i - 1].line, ")"));
     }
-    v1::EpisodeStep& step = episode.steps.emplace_back();
-    step.set_label(row.label);
-    v1::Observation* obs = step.mutable_observation();
-    obs->set_t(row.t);
-    auto* numeric = obs->mutable_generic()->mutable_numeric();
-    for (int k = 0; k < info.numeric_names_size(); ++k) {
-      (*numeric)[info.numeric_names(k)] = row.numeric[k];
-    }
-    auto* categorical = obs->mutable_generic()->mutable_categorical();
-    for (int k = 0; k < info.categorical_size(); ++k) {
-      (*categorical)[info.categorical(k).name()] = row.categorical[k];
-    }
+    episode.steps.push_back(MakeStep(row, info));
     const int label = ClassIndex(info, row.label);
     ++counts[label];
     if (label != kSafeClass && !episode.info.has_onset_step()) {
