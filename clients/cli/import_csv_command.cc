@@ -40,87 +40,103 @@ int Fail(const std::string& message) {
   return 1;
 }
 
-}  // namespace
-
-int RunImportCsv(const Args& args) {
+// The command's settings, filled from the flags.
+struct Settings {
   CsvImportOptions options;
   std::string csv, out, categorical;
-  int64_t max_rows = static_cast<int64_t>(options.max_rows);
-  int64_t max_columns = static_cast<int64_t>(options.max_columns);
-  int64_t max_field_bytes = static_cast<int64_t>(options.max_field_bytes);
-  FlagSet flags(kUsage);
-  flags.AddString("csv", &csv, "the CSV file, with a header line");
-  flags.AddString("out", &out, "folder to write the data set to");
-  flags.AddString("episode-column", &options.episode_column,
+  int64_t max_rows = static_cast<int64_t>(CsvImportOptions().max_rows);
+  int64_t max_columns = static_cast<int64_t>(CsvImportOptions().max_columns);
+  int64_t max_field_bytes =
+      static_cast<int64_t>(CsvImportOptions().max_field_bytes);
+};
+
+void AddFlags(Settings& s, FlagSet& flags) {
+  CsvImportOptions& o = s.options;
+  flags.AddString("csv", &s.csv, "the CSV file, with a header line");
+  flags.AddString("out", &s.out, "folder to write the data set to");
+  flags.AddString("episode-column", &o.episode_column,
                   "column naming each row's episode");
-  flags.AddString("time-column", &options.time_column,
+  flags.AddString("time-column", &o.time_column,
                   "column with the step time in seconds");
-  flags.AddString("label-column", &options.label_column,
+  flags.AddString("label-column", &o.label_column,
                   "column with each row's label");
-  flags.AddString("episode-label-column", &options.episode_label_column,
+  flags.AddString("episode-label-column", &o.episode_label_column,
                   "column with the episode's label, the same on all its rows; "
                   "every step of the episode gets it");
-  flags.AddString("categorical", &categorical,
+  flags.AddString("categorical", &s.categorical,
                   "comma-separated columns read as categories; every other "
                   "column is numeric");
-  flags.AddString("safe-label", &options.safe_label,
+  flags.AddString("safe-label", &o.safe_label,
                   "the label of safe steps (class 0)");
-  flags.AddString("name", &options.name,
+  flags.AddString("name", &o.name,
                   "data set name (dataset.json); default: the CSV file's stem");
-  flags.AddString("scenario", &options.scenario,
+  flags.AddString("scenario", &o.scenario,
                   "scenario written for every episode (manifest.jsonl)");
-  flags.AddInt("max-rows", &max_rows, "most data rows accepted");
-  flags.AddInt("max-columns", &max_columns, "most columns accepted");
-  flags.AddInt("max-field-bytes", &max_field_bytes,
+  flags.AddInt("max-rows", &s.max_rows, "most data rows accepted");
+  flags.AddInt("max-columns", &s.max_columns, "most columns accepted");
+  flags.AddInt("max-field-bytes", &s.max_field_bytes,
                "longest field accepted, bytes");
   for (const char* name : {"csv", "out", "episode-column", "time-column"}) {
     flags.Require(name);
   }
+}
+
+// Checks what the flag parser cannot and completes the options.
+absl::Status Finish(const Args& args, const FlagSet& flags, Settings& s) {
+  CsvImportOptions& o = s.options;
+  if (o.label_column.empty() == o.episode_label_column.empty()) {
+    return absl::InvalidArgumentError(
+        "give exactly one of --label-column and --episode-label-column");
+  }
+  if (s.max_rows < 1 || s.max_columns < 1 || s.max_field_bytes < 1) {
+    return absl::InvalidArgumentError(
+        "--max-rows, --max-columns and --max-field-bytes must be positive");
+  }
+  if (!s.categorical.empty()) {
+    o.categorical_columns =
+        absl::StrSplit(s.categorical, ',', absl::SkipWhitespace());
+  }
+  o.max_rows = static_cast<size_t>(s.max_rows);
+  o.max_columns = static_cast<size_t>(s.max_columns);
+  o.max_field_bytes = static_cast<size_t>(s.max_field_bytes);
+  o.source = Source(args);
+  if (!flags.was_set("name")) {
+    o.name = std::filesystem::path(s.csv).stem().string();
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int RunImportCsv(const Args& args) {
+  Settings s;
+  FlagSet flags(kUsage);
+  AddFlags(s, flags);
   absl::Status parsed = flags.Parse(args);
   if (flags.help_requested()) {
     std::printf("%s", flags.Usage().c_str());
     return 0;
   }
-  if (parsed.ok() &&
-      options.label_column.empty() == options.episode_label_column.empty()) {
-    parsed = absl::InvalidArgumentError(
-        "give exactly one of --label-column and --episode-label-column");
-  }
-  if (parsed.ok() && (max_rows < 1 || max_columns < 1 || max_field_bytes < 1)) {
-    parsed = absl::InvalidArgumentError(
-        "--max-rows, --max-columns and --max-field-bytes must be positive");
-  }
+  if (parsed.ok()) parsed = Finish(args, flags, s);
   if (!parsed.ok()) {
     std::fprintf(stderr, "wentwrong import-csv: %s\n\n%s",
                  std::string(parsed.message()).c_str(), flags.Usage().c_str());
     return 2;
   }
-  if (!categorical.empty()) {
-    options.categorical_columns =
-        absl::StrSplit(categorical, ',', absl::SkipWhitespace());
-  }
-  options.max_rows = static_cast<size_t>(max_rows);
-  options.max_columns = static_cast<size_t>(max_columns);
-  options.max_field_bytes = static_cast<size_t>(max_field_bytes);
-  options.source = Source(args);
-  if (!flags.was_set("name")) {
-    options.name = std::filesystem::path(csv).stem().string();
-  }
-
-  std::ifstream in(csv, std::ios::binary);
-  if (!in) return Fail(absl::StrCat(csv, ": cannot open"));
-  absl::StatusOr<Dataset> dataset = ImportCsv(in, options);
+  std::ifstream in(s.csv, std::ios::binary);
+  if (!in) return Fail(absl::StrCat(s.csv, ": cannot open"));
+  absl::StatusOr<Dataset> dataset = ImportCsv(in, s.options);
   if (!dataset.ok()) {
-    return Fail(absl::StrCat(csv, ": ", dataset.status().message()));
+    return Fail(absl::StrCat(s.csv, ": ", dataset.status().message()));
   }
-  const absl::Status written = WriteDataset(*dataset, out);
+  const absl::Status written = WriteDataset(*dataset, s.out);
   if (!written.ok()) return Fail(std::string(written.message()));
   size_t steps = 0;
   for (const Episode& e : dataset->episodes) steps += e.steps.size();
   std::printf(
       "wrote %s: %zu episodes, %zu steps, %d numeric and %d categorical "
       "columns, classes %s\n",
-      out.c_str(), dataset->episodes.size(), steps,
+      s.out.c_str(), dataset->episodes.size(), steps,
       dataset->info.numeric_names_size(), dataset->info.categorical_size(),
       absl::StrJoin(dataset->info.classes(), ", ").c_str());
   return 0;
