@@ -280,15 +280,18 @@ void ManipulationState::UpdateTracks(const v1::ManipulationObservation& m) {
     Track& track = tracks_[it->second];
     const std::array<double, 3> p = {o.position().x(), o.position().y(),
                                      o.position().z()};
-    track.since_seen = track.seen ? Distance(p, track.last) : 0.0;
-    track.since_start = track.seen ? Distance(p, track.first) : 0.0;
-    track.height_change = track.seen ? p[2] - track.first[2] : 0.0;
-    const std::array<double, 3> zero{};
-    track.offset =
-        Distance({o.offset().x(), o.offset().y(), o.offset().z()}, zero);
     track.existence = o.existence() == v1::EXISTENCE_UNSPECIFIED
                           ? v1::EXISTENCE_UNKNOWN
                           : o.existence();
+    // The position of an object believed gone means nothing (a world model
+    // may keep the last one or zero it): no displacement then.
+    const bool placed = track.seen && track.existence != v1::EXISTENCE_NO;
+    track.since_seen = placed ? Distance(p, track.last) : 0.0;
+    track.since_start = placed ? Distance(p, track.first) : 0.0;
+    track.height_change = placed ? p[2] - track.first[2] : 0.0;
+    const std::array<double, 3> zero{};
+    track.offset =
+        Distance({o.offset().x(), o.offset().y(), o.offset().z()}, zero);
     track.stamp = step_;
     if (track.existence == v1::EXISTENCE_YES) {
       if (!track.seen) track.first = p;

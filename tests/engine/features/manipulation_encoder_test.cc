@@ -141,12 +141,14 @@ TEST(ManipulationEncoderTest, DisplacementSinceLastSeenAndSinceStart) {
       Step(0.1, v1::EXISTENCE_UNKNOWN, 0.4, 0.0, true),
       Step(0.2, v1::EXISTENCE_UNKNOWN, 0.5, 0.0, true),
       Step(0.3, v1::EXISTENCE_YES, 0.7, 0.0, false),
-      Step(0.4, v1::EXISTENCE_YES, 0.7, 0.1, true)};
-  const double expected_seen[] = {0, 0, 0.1, 0.3, 0.1};
-  const double expected_start[] = {0, 0, 0.1, 0.3, std::sqrt(0.1)};
-  const double expected_height[] = {0, 0, 0, 0, 0.1};
-  const float expected_unknown[] = {0, 1, 1, 0, 0};
-  const float expected_missing[] = {0, 0, 0, 1, 0};
+      Step(0.4, v1::EXISTENCE_YES, 0.7, 0.1, true),
+      Step(0.5, v1::EXISTENCE_NO, 0.0, 0.0, true),  // gone: position void
+      Step(0.6, v1::EXISTENCE_YES, 0.7, 0.0, true)};
+  const double expected_seen[] = {0, 0, 0.1, 0.3, 0.1, 0, 0.1};
+  const double expected_start[] = {0, 0, 0.1, 0.3, std::sqrt(0.1), 0, 0.3};
+  const double expected_height[] = {0, 0, 0, 0, 0.1, 0, 0};
+  const float expected_unknown[] = {0, 1, 1, 0, 0, 0, 0};
+  const float expected_missing[] = {0, 0, 0, 1, 0, 0, 0};
   auto state = encoder->NewState();
   std::vector<float> x(encoder->size());
   for (size_t t = 0; t < steps.size(); ++t) {
