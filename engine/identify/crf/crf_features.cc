@@ -5,6 +5,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "engine/core/status_macros.h"
 
 namespace wentwrong::crf {
 namespace {
@@ -23,6 +24,25 @@ std::vector<float> QuantileEdges(std::vector<float>& values, int bins) {
     }
   }
   return edges;
+}
+
+// Every training value of column j, in order; InvalidArgument naming the
+// sequence and step of a value that is not finite.
+absl::Status GatherColumn(const std::vector<LabelledSequence>& sequences, int j,
+                          std::vector<float>& values) {
+  values.clear();
+  for (const LabelledSequence& s : sequences) {
+    for (Eigen::Index t = 0; t < s.x.rows(); ++t) {
+      const float v = s.x(t, j);
+      if (!std::isfinite(v)) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("sequence \"", s.id, "\" step ", t, " feature ", j,
+                         " is not finite"));
+      }
+      values.push_back(v);
+    }
+  }
+  return absl::OkStatus();
 }
 
 bool IsIndicator(const std::vector<float>& values) {
@@ -60,18 +80,7 @@ absl::StatusOr<AttributeMap> AttributeMap::Fit(
   std::vector<float> values;
   values.reserve(steps);
   for (int j = 0; j < num_features; ++j) {
-    values.clear();
-    for (const LabelledSequence& s : sequences) {
-      for (Eigen::Index t = 0; t < s.x.rows(); ++t) {
-        const float v = s.x(t, j);
-        if (!std::isfinite(v)) {
-          return absl::InvalidArgumentError(
-              absl::StrCat("sequence \"", s.id, "\" step ", t, " feature ", j,
-                           " is not finite"));
-        }
-        values.push_back(v);
-      }
-    }
+    WW_RETURN_IF_ERROR(GatherColumn(sequences, j, values));
     if (IsIndicator(values)) {
       map.edge_counts_.push_back(kIndicator);
       continue;

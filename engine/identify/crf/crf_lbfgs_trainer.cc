@@ -7,6 +7,7 @@
 #include <memory>
 
 #include "absl/strings/str_cat.h"
+#include "engine/core/status_macros.h"
 #include "engine/identify/crf/crf_objective.h"
 
 namespace wentwrong::crf {
@@ -65,11 +66,7 @@ bool EndsNormally(int code) {
   }
 }
 
-}  // namespace
-
-absl::StatusOr<std::vector<double>> TrainLbfgs(
-    const AttributeSequences& data, const LbfgsOptions& options,
-    const ProgressFn& progress, std::vector<TrainProgress>* curve) {
+absl::Status Validate(const LbfgsOptions& options) {
   if (options.c2 < 0 || options.max_iterations < 1 || !(options.epsilon > 0) ||
       options.past < 0 || options.delta < 0 || options.memories < 1 ||
       options.max_linesearch < 1 || options.threads < 1) {
@@ -78,6 +75,28 @@ absl::StatusOr<std::vector<double>> TrainLbfgs(
         "epsilon > 0, past >= 0, delta >= 0, memories >= 1, "
         "max_linesearch >= 1, threads >= 1");
   }
+  return absl::OkStatus();
+}
+
+lbfgs_parameter_t Parameters(const LbfgsOptions& options) {
+  lbfgs_parameter_t param;
+  lbfgs_parameter_init(&param);
+  param.m = options.memories;
+  param.epsilon = options.epsilon;
+  param.past = options.past;
+  param.delta = options.delta;
+  param.max_iterations = options.max_iterations;
+  param.max_linesearch = options.max_linesearch;
+  param.linesearch = LBFGS_LINESEARCH_MORETHUENTE;
+  return param;
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<double>> TrainLbfgs(
+    const AttributeSequences& data, const LbfgsOptions& options,
+    const ProgressFn& progress, std::vector<TrainProgress>* curve) {
+  WW_RETURN_IF_ERROR(Validate(options));
   if (data.num_steps() == 0) {
     return absl::InvalidArgumentError("no training steps");
   }
@@ -88,16 +107,7 @@ absl::StatusOr<std::vector<double>> TrainLbfgs(
   if (x == nullptr) return absl::ResourceExhaustedError("lbfgs_malloc");
   std::fill(x.get(), x.get() + n, 0.0);
 
-  lbfgs_parameter_t param;
-  lbfgs_parameter_init(&param);
-  param.m = options.memories;
-  param.epsilon = options.epsilon;
-  param.past = options.past;
-  param.delta = options.delta;
-  param.max_iterations = options.max_iterations;
-  param.max_linesearch = options.max_linesearch;
-  param.linesearch = LBFGS_LINESEARCH_MORETHUENTE;
-
+  lbfgs_parameter_t param = Parameters(options);
   Run run{&objective, &options,         &progress,
           curve,      data.num_steps(), std::chrono::steady_clock::now()};
   lbfgsfloatval_t fx = 0;

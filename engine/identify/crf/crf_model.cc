@@ -47,22 +47,19 @@ double ExpStates(int l_runtime, int T, const double* __restrict score,
   return shift;
 }
 
+// Scaled forward recursion over ws.exp_state; returns sum_t log scale[t].
 template <int kL>
-double ForwardBackwardT(const double* __restrict m, double trans_max,
-                        int l_runtime, int T, Workspace& ws) {
+double ForwardT(const double* __restrict m, int l_runtime, int T,
+                Workspace& ws) {
   const int L = Labels<kL>(l_runtime);
-  const double shift =
-      ExpStates<kL>(L, T, ws.score.data(), ws.exp_state.data());
   const double* __restrict e = ws.exp_state.data();
   double* __restrict alpha = ws.alpha.data();
-  double* __restrict beta = ws.beta.data();
   double* __restrict scale = ws.scale.data();
-  double log_scale = 0.0;
   double sum = 0.0;
   for (int y = 0; y < L; ++y) sum += alpha[y] = e[y];
   scale[0] = 1.0 / sum;
   for (int y = 0; y < L; ++y) alpha[y] *= scale[0];
-  log_scale += std::log(scale[0]);
+  double log_scale = std::log(scale[0]);
   for (int t = 1; t < T; ++t) {
     const double* __restrict prev = alpha + static_cast<size_t>(t - 1) * L;
     double* __restrict cur = alpha + static_cast<size_t>(t) * L;
@@ -78,6 +75,17 @@ double ForwardBackwardT(const double* __restrict m, double trans_max,
     for (int j = 0; j < L; ++j) cur[j] *= scale[t];
     log_scale += std::log(scale[t]);
   }
+  return log_scale;
+}
+
+// Scaled backward recursion with the forward pass's scaling factors.
+template <int kL>
+void BackwardT(const double* __restrict m, int l_runtime, int T,
+               Workspace& ws) {
+  const int L = Labels<kL>(l_runtime);
+  const double* __restrict e = ws.exp_state.data();
+  const double* __restrict scale = ws.scale.data();
+  double* __restrict beta = ws.beta.data();
   double* __restrict last = beta + static_cast<size_t>(T - 1) * L;
   for (int y = 0; y < L; ++y) last[y] = scale[T - 1];
   double* __restrict tmp = ws.row.data();
@@ -92,6 +100,17 @@ double ForwardBackwardT(const double* __restrict m, double trans_max,
       cur[i] = b * scale[t];
     }
   }
+}
+
+// log Z = the shifts taken out of the state scores and the transitions,
+// minus the log scaling factors.
+template <int kL>
+double ForwardBackwardT(const double* m, double trans_max, int l_runtime, int T,
+                        Workspace& ws) {
+  const double shift =
+      ExpStates<kL>(l_runtime, T, ws.score.data(), ws.exp_state.data());
+  const double log_scale = ForwardT<kL>(m, l_runtime, T, ws);
+  BackwardT<kL>(m, l_runtime, T, ws);
   return shift + (T - 1) * trans_max - log_scale;
 }
 

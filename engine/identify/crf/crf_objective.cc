@@ -1,6 +1,7 @@
 #include "engine/identify/crf/crf_objective.h"
 
 #include <algorithm>
+#include <exception>
 #include <thread>
 
 namespace wentwrong::crf {
@@ -86,9 +87,18 @@ double CrfObjective::Evaluate(const double* w, double* grad) {
     RunBlock(blocks_[0], w);
   } else {
     std::vector<std::thread> workers;
-    workers.reserve(blocks_.size() - 1);
-    for (size_t b = 1; b < blocks_.size(); ++b) {
-      workers.emplace_back([this, b, w] { RunBlock(blocks_[b], w); });
+    size_t b = 1;
+    // A thread that cannot start leaves its block (and the rest) to this
+    // one: no exception escapes into liblbfgs.
+    try {
+      workers.reserve(blocks_.size() - 1);
+      for (; b < blocks_.size(); ++b) {
+        workers.emplace_back([this, b, w] { RunBlock(blocks_[b], w); });
+      }
+    } catch (const std::exception&) {
+    }
+    for (size_t rest = b; rest < blocks_.size(); ++rest) {
+      RunBlock(blocks_[rest], w);
     }
     RunBlock(blocks_[0], w);
     for (std::thread& worker : workers) worker.join();
