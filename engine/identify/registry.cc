@@ -24,8 +24,9 @@ absl::StatusOr<const EngineKind*> FindEngineKind(std::string_view name) {
     if (kind.name == name) return &kind;
     names.push_back(kind.name);
   }
-  return absl::NotFoundError(absl::StrCat(
-      "unknown engine \"", name, "\"; known: ", absl::StrJoin(names, ", ")));
+  return absl::NotFoundError(
+      absl::StrCat("unknown engine \"", std::string(name),
+                   "\"; known: ", absl::StrJoin(names, ", ")));
 }
 
 absl::StatusOr<std::unique_ptr<Engine>> LoadEngine(
@@ -38,7 +39,10 @@ absl::StatusOr<std::unique_ptr<Engine>> LoadEngine(
 absl::StatusOr<std::vector<std::string>> ParseEngineList(
     std::string_view list) {
   std::vector<std::string> names;
-  for (std::string_view part : absl::StrSplit(list, ',', absl::SkipEmpty())) {
+  // Debian's Abseil has its own string_view, distinct from std::string_view.
+  const std::vector<std::string> parts =
+      absl::StrSplit(std::string(list), ',', absl::SkipEmpty());
+  for (const std::string& part : parts) {
     if (part == "all") {
       for (const EngineKind& kind : EngineKinds()) names.push_back(kind.name);
       continue;
