@@ -1,6 +1,8 @@
 // Small data sets built in code for the data and feature tests.
 #pragma once
 
+#include <unistd.h>
+
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -13,12 +15,14 @@
 namespace wentwrong::testing {
 
 // A fresh, empty folder under the test temporary directory, named after the
-// running test.
+// running test and the process (several builds may run the same test at
+// once).
 inline std::filesystem::path FreshDir(const std::string& suffix = "") {
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  std::filesystem::path dir = std::filesystem::path(::testing::TempDir()) /
-                              (std::string("ww_") + info->test_suite_name() +
-                               "_" + info->name() + suffix);
+  std::filesystem::path dir =
+      std::filesystem::path(::testing::TempDir()) /
+      (std::string("ww_") + info->test_suite_name() + "_" + info->name() + "_" +
+       std::to_string(::getpid()) + suffix);
   std::filesystem::remove_all(dir);
   return dir;
 }
