@@ -3,9 +3,17 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "google/protobuf/descriptor.h"
+#include "google/protobuf/io/coded_stream.h"
+#include "google/protobuf/io/zero_copy_stream_impl_lite.h"
 #include "google/protobuf/util/json_util.h"
+#include "google/protobuf/util/type_resolver.h"
+#include "google/protobuf/util/type_resolver_util.h"
 
 namespace wentwrong::data_internal {
+namespace {
+constexpr char kTypeUrlPrefix[] = "type.googleapis.com";
+}  // namespace
 
 absl::StatusOr<bool> LineReader::Next(std::string* line) {
   line->clear();
@@ -46,11 +54,27 @@ absl::Status ParseJson(absl::string_view text,
 }
 
 absl::StatusOr<std::string> ToJson(const google::protobuf::Message& message) {
+  // Serialise deterministically first so that map entries come out sorted by
+  // key: the same data set always gives the same bytes.
+  std::string binary;
+  {
+    google::protobuf::io::StringOutputStream stream(&binary);
+    google::protobuf::io::CodedOutputStream coded(&stream);
+    coded.SetSerializationDeterministic(true);
+    if (!message.SerializeToCodedStream(&coded)) {
+      return absl::InternalError(
+          absl::StrCat("cannot serialise ", message.GetTypeName()));
+    }
+  }
+  static google::protobuf::util::TypeResolver* const resolver =
+      google::protobuf::util::NewTypeResolverForDescriptorPool(
+          kTypeUrlPrefix, google::protobuf::DescriptorPool::generated_pool());
   google::protobuf::util::JsonPrintOptions options;
   options.preserve_proto_field_names = true;
   std::string out;
-  const auto status =
-      google::protobuf::util::MessageToJsonString(message, &out, options);
+  const auto status = google::protobuf::util::BinaryToJsonString(
+      resolver, absl::StrCat(kTypeUrlPrefix, "/", message.GetTypeName()),
+      binary, &out, options);
   if (!status.ok()) {
     return absl::InternalError(absl::StrCat(
         "cannot print ", message.GetTypeName(), " as JSON: ",

@@ -40,7 +40,8 @@ class LineReader {
 [[nodiscard]] absl::Status ParseJson(absl::string_view text,
                                      google::protobuf::Message* message);
 
-// Prints `message` as one line of protobuf JSON with the .proto field names.
+// Prints `message` as one line of protobuf JSON with the .proto field names,
+// map entries sorted by key (the same message always prints the same).
 [[nodiscard]] absl::StatusOr<std::string> ToJson(
     const google::protobuf::Message& message);
 

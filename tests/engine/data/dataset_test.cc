@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <string>
 
+#include "absl/strings/str_cat.h"
 #include "gmock/gmock.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "gtest/gtest.h"
@@ -98,6 +99,33 @@ TEST(DatasetTest, ExactDoublesSurvive) {
       read->episodes[0].steps[1].observation().generic().numeric().at("speed"),
       0.1 + 0.2);
   EXPECT_EQ(read->episodes[0].steps[2].observation().t(), 1.0000000000000002);
+}
+
+TEST(DatasetTest, MapEntriesAreWrittenSortedByKey) {
+  Dataset d;
+  d.info.add_classes("SAFE");
+  d.info.set_observation_kind(kGenericKind);
+  Episode& e = d.episodes.emplace_back();
+  e.info.set_id("e");
+  e.info.set_cause("SAFE");
+  e.info.set_steps(1);
+  auto* numeric = e.steps.emplace_back()
+                      .mutable_observation()
+                      ->mutable_generic()
+                      ->mutable_numeric();
+  e.steps[0].set_label("SAFE");
+  std::string expected;
+  for (char c = 'z'; c >= 'a'; --c) {
+    d.info.add_numeric_names(std::string(1, c));
+    (*numeric)[std::string(1, c)] = c;
+  }
+  for (char c = 'a'; c <= 'z'; ++c) {
+    expected += absl::StrCat(expected.empty() ? "" : ",", "\"",
+                             std::string(1, c), "\":", static_cast<int>(c));
+  }
+  const std::string text =
+      testing::ReadText(Written(d) / "episodes" / "e.jsonl");
+  EXPECT_THAT(text, HasSubstr(expected));
 }
 
 TEST(DatasetTest, BlankLinesAreSkippedAndLinesStillCounted) {
