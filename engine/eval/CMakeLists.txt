@@ -7,10 +7,8 @@ target_link_libraries(wentwrong_eval_report
           opencv_core opencv_imgproc opencv_imgcodecs)
 
 # The paper's protocol: splits, training, labelling, voting, summaries.
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/protocol.cc)
 add_library(wentwrong_eval protocol.cc)
 target_link_libraries(wentwrong_eval
   PUBLIC wentwrong_eval_report wentwrong_train wentwrong_data
          wentwrong_identify_base
   PRIVATE wentwrong_engines wentwrong_features absl::strings Threads::Threads)
-endif()

@@ -6,7 +6,7 @@ target_link_libraries(wentwrong_train_curve
           opencv_imgcodecs)
 
 # The train pipeline: schema fitting, encoding, training, provenance.
-add_library(wentwrong_train train.cc)
+add_library(wentwrong_train train.cc params.cc)
 target_compile_definitions(wentwrong_train
   PRIVATE WENTWRONG_VERSION="${PROJECT_VERSION}")
 target_link_libraries(wentwrong_train

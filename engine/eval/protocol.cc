@@ -1,0 +1,179 @@
+#include "engine/eval/protocol.h"
+
+#include <atomic>
+#include <chrono>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "engine/core/status_macros.h"
+#include "engine/train/train.h"
+
+namespace wentwrong::eval {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// The gold cause of an episode: its manifest cause, or, when that is not a
+// class, the majority of its gold step labels.
+int GoldCause(const Dataset& dataset, const Episode& episode,
+              const Labels& gold, int num_classes) {
+  const int cause = ClassIndex(dataset.info, episode.info.cause());
+  if (cause >= 0) return cause;
+  return MajorityVote(gold, num_classes, {1, 1}).cause;
+}
+
+struct Job {
+  int split;
+  int engine;
+};
+
+absl::StatusOr<SplitOutcome> RunJob(const Dataset& dataset, const Split& split,
+                                    int split_index, const std::string& engine,
+                                    const EvalOptions& options) {
+  TrainOptions train_options;
+  train_options.seed = options.split.seed + static_cast<uint64_t>(split_index);
+  train_options.threads = 1;
+  auto params = options.params.find(engine);
+  if (params != options.params.end()) train_options.params = params->second;
+  WW_ASSIGN_OR_RETURN(
+      TrainResult trained,
+      train::TrainEngine(dataset, split.train, engine, train_options));
+  WW_ASSIGN_OR_RETURN(std::unique_ptr<Engine> model,
+                      LoadEngine(trained.bundle));
+  WW_ASSIGN_OR_RETURN(
+      std::vector<LabelledSequence> test,
+      train::EncodeEpisodes(trained.bundle, dataset, split.test));
+  WW_ASSIGN_OR_RETURN(
+      SplitOutcome outcome,
+      ScoreOnTest(*model, dataset, split.test, test, options.vote));
+  outcome.train_seconds = trained.bundle.provenance().train_seconds();
+  return outcome;
+}
+
+absl::Status CheckOptions(const EvalOptions& options) {
+  if (options.engines.empty()) {
+    return absl::InvalidArgumentError("no engine to evaluate");
+  }
+  if (options.threads < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("threads is ", options.threads, ", at least 1 needed"));
+  }
+  for (const std::string& e : options.engines) {
+    WW_RETURN_IF_ERROR(FindEngineKind(e).status());
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<SplitOutcome> ScoreOnTest(
+    const Engine& engine, const Dataset& dataset, const std::vector<int>& test,
+    const std::vector<LabelledSequence>& sequences, const VoteOptions& vote) {
+  const int n = engine.num_classes();
+  if (test.size() != sequences.size()) {
+    return absl::InvalidArgumentError("test episodes and sequences differ");
+  }
+  SplitOutcome out{ConfusionMatrix(n), ConfusionMatrix(n), ConfusionMatrix(n),
+                   0.0};
+  for (size_t i = 0; i < test.size(); ++i) {
+    const LabelledSequence& seq = sequences[i];
+    absl::StatusOr<Labelling> labelled = engine.Label(seq.x);
+    if (!labelled.ok()) {
+      return absl::Status(
+          labelled.status().code(),
+          absl::StrCat("episode ", seq.id, ": ", labelled.status().message()));
+    }
+    WW_RETURN_IF_ERROR(out.steps.AddLabels(seq.y, labelled->labels));
+    const int gold = GoldCause(dataset, dataset.episodes[test[i]], seq.y, n);
+    const int voted = MajorityVote(labelled->labels, n, vote).cause;
+    WW_RETURN_IF_ERROR(out.cases_all.Add(gold, voted));
+    if (gold != kSafeClass) WW_RETURN_IF_ERROR(out.cases.Add(gold, voted));
+  }
+  return out;
+}
+
+absl::StatusOr<EvalReport> RunEvaluation(const Dataset& dataset,
+                                         const EvalOptions& options) {
+  WW_RETURN_IF_ERROR(CheckOptions(options));
+  std::vector<std::string> causes;
+  for (const Episode& e : dataset.episodes) causes.push_back(e.info.cause());
+  WW_ASSIGN_OR_RETURN(std::vector<Split> splits,
+                      MakeSplits(causes, options.split));
+  std::vector<Job> jobs;
+  for (int s = 0; s < static_cast<int>(splits.size()); ++s) {
+    for (int e = 0; e < static_cast<int>(options.engines.size()); ++e) {
+      jobs.push_back({s, e});
+    }
+  }
+  std::vector<std::optional<absl::StatusOr<SplitOutcome>>> results(jobs.size());
+  std::atomic<size_t> next{0};
+  std::atomic<bool> failed{false};
+  std::mutex mu;
+  int done = 0;
+  const auto start = Clock::now();
+  auto worker = [&] {
+    for (size_t j = next++; j < jobs.size() && !failed; j = next++) {
+      const Job& job = jobs[j];
+      const std::string& engine = options.engines[job.engine];
+      absl::StatusOr<SplitOutcome> r =
+          RunJob(dataset, splits[job.split], job.split, engine, options);
+      if (!r.ok()) failed = true;
+      std::lock_guard<std::mutex> lock(mu);
+      ++done;
+      if (r.ok() && options.progress) {
+        const double elapsed =
+            std::chrono::duration<double>(Clock::now() - start).count();
+        options.progress({done, static_cast<int>(jobs.size()), job.split,
+                          engine, r->train_seconds, elapsed,
+                          elapsed / done * (jobs.size() - done)});
+      }
+      results[j] = std::move(r);
+    }
+  };
+  const int workers =
+      std::min<int>(options.threads, static_cast<int>(jobs.size()));
+  std::vector<std::thread> threads;
+  for (int t = 1; t < workers; ++t) threads.emplace_back(worker);
+  worker();
+  for (std::thread& t : threads) t.join();
+
+  for (size_t j = 0; j < jobs.size(); ++j) {
+    if (results[j].has_value() && !results[j]->ok()) {
+      const absl::Status& s = results[j]->status();
+      return absl::Status(
+          s.code(),
+          absl::StrCat("split ", jobs[j].split + 1, ", ",
+                       options.engines[jobs[j].engine], ": ", s.message()));
+    }
+  }
+  EvalReport report;
+  report.data = dataset.info.name();
+  report.splits = static_cast<int>(splits.size());
+  report.train_fraction = options.split.train_fraction;
+  report.seed = options.split.seed;
+  report.stratified = options.split.stratify;
+  report.classes.assign(dataset.info.classes().begin(),
+                        dataset.info.classes().end());
+  report.episodes = static_cast<int>(dataset.episodes.size());
+  report.test_episodes = static_cast<int>(splits[0].test.size());
+  for (size_t e = 0; e < options.engines.size(); ++e) {
+    std::vector<SplitOutcome> outcomes;
+    for (size_t j = 0; j < jobs.size(); ++j) {
+      if (jobs[j].engine == static_cast<int>(e)) {
+        outcomes.push_back(std::move(**results[j]));
+      }
+    }
+    WW_ASSIGN_OR_RETURN(EngineSummary summary,
+                        SummariseEngine(options.engines[e],
+                                        static_cast<int>(report.classes.size()),
+                                        std::move(outcomes)));
+    report.engines.push_back(std::move(summary));
+  }
+  report.wall_seconds =
+      std::chrono::duration<double>(Clock::now() - start).count();
+  return report;
+}
+
+}  // namespace wentwrong::eval

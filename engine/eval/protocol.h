@@ -1,0 +1,64 @@
+// The paper's evaluation protocol: N random splits; on each, every engine is
+// trained on the training episodes and labels the test episodes; per-class
+// step scores, step and case confusion matrices and case accuracies are
+// summarised over the splits.
+#pragma once
+
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "engine/data/dataset.h"
+#include "engine/eval/split.h"
+#include "engine/eval/summary.h"
+#include "engine/identify/registry.h"
+#include "engine/identify/vote.h"
+
+namespace wentwrong::eval {
+
+// Reported when a (split, engine) job finishes.
+struct EvalProgress {
+  int done = 0;   // jobs finished so far
+  int total = 0;  // splits x engines
+  int split = 0;  // 0-based
+  std::string engine;
+  double train_seconds = 0;
+  double elapsed_seconds = 0;
+  double remaining_seconds = 0;  // estimate
+};
+
+struct EvalOptions {
+  // The splits (default: 10 stratified 80/20 splits, seed 1).
+  SplitOptions split;
+  // Registry names of the engines to evaluate (default: none; required).
+  std::vector<std::string> engines;
+  // Hyper-parameters per engine, as train::ResolveParams gives them
+  // (default: none, every engine's defaults).
+  std::map<std::string, ParamMap> params;
+  // Jobs (one engine on one split) run at once (default 2, >= 1). Each job
+  // trains with one thread and a seed that depends only on the split
+  // (split.seed + split index), so the results do not depend on `threads`.
+  int threads = 2;
+  // How a labelled test episode becomes a case verdict (default: the
+  // vote's defaults).
+  VoteOptions vote;
+  // Called after every job, one call at a time; may be empty.
+  std::function<void(const EvalProgress&)> progress;
+};
+
+// Runs the protocol on `dataset`. InvalidArgument for bad options (no
+// engine, threads < 1, bad splits) or data; otherwise the first error of a
+// job in (split, engine) order, prefixed with the split and engine.
+[[nodiscard]] absl::StatusOr<EvalReport> RunEvaluation(
+    const Dataset& dataset, const EvalOptions& options);
+
+// What `engine` does on the `test` episodes, given the encoded test
+// sequences: step confusion, case confusion over the anomalous episodes
+// (gold cause from the manifest) and over every episode. Exposed for tests.
+[[nodiscard]] absl::StatusOr<SplitOutcome> ScoreOnTest(
+    const Engine& engine, const Dataset& dataset, const std::vector<int>& test,
+    const std::vector<LabelledSequence>& sequences, const VoteOptions& vote);
+
+}  // namespace wentwrong::eval
