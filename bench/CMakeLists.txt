@@ -5,6 +5,11 @@ add_executable(lstm_train_bench lstm_train_bench.cc)
 target_link_libraries(lstm_train_bench PRIVATE wentwrong_lstm)
 # GCC 12 reports a false maybe-uninitialized inside Eigen's AVX-512 packing.
 target_compile_options(lstm_train_bench PRIVATE -Wno-maybe-uninitialized)
+# The LSTM on a manipulation data set (simulated by default): one 80/20 split.
+add_executable(lstm_data_bench lstm_data_bench.cc)
+target_link_libraries(lstm_data_bench
+  PRIVATE wentwrong_lstm wentwrong_sim wentwrong_data wentwrong_features)
+target_compile_options(lstm_data_bench PRIVATE -Wno-maybe-uninitialized)
 
 # CRF: one objective-and-gradient pass and one AROW epoch, per step.
 add_executable(crf_objective_bench crf_objective_bench.cc)

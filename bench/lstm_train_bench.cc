@@ -29,18 +29,21 @@ constexpr int kEpisodes = 96;
 constexpr int kFeatures = 40;
 constexpr int kClasses = 4;
 
-// Episodes with a learnable structure that needs memory: safe until a random
-// onset, then the cause (1..3). A cue in feature `cause` lasts only three
-// steps from the onset; afterwards a shared anomaly feature and weak
-// cause-specific drifts remain, all under Gaussian noise.
-TrainingSet MakeData(uint64_t seed) {
+// Episodes with a learnable structure that needs memory. Every episode has
+// short cue pulses (three steps in feature 1, 2 or 3) at random times; an
+// anomaly starts with a pulse and raises a shared anomaly feature (10) from
+// then on, and its class is the feature of that last pulse. Safe until the
+// onset; a quarter of the episodes stay safe. All under Gaussian noise, with
+// a phase-like nuisance signal.
+TrainingSet MakeData(int episodes, uint64_t seed) {
   std::mt19937_64 rng(seed);
-  std::normal_distribution<float> noise(0.0f, 0.5f);
+  std::normal_distribution<float> noise(0.0f, 0.3f);
   std::uniform_int_distribution<int> length(270, 330);
+  std::uniform_int_distribution<int> cue_of(1, kClasses - 1);
   TrainingSet data;
   data.classes = {"safe", "a", "b", "c"};
   data.num_features = kFeatures;
-  for (int e = 0; e < kEpisodes; ++e) {
+  for (int e = 0; e < episodes; ++e) {
     const int steps = length(rng);
     const int cause = e % kClasses;  // 0: a safe episode
     const int onset = cause == 0 ? steps
@@ -50,15 +53,24 @@ TrainingSet MakeData(uint64_t seed) {
     seq.id = "episode-" + std::to_string(e);
     seq.x.resize(steps, kFeatures);
     seq.y.resize(steps);
+    int pulse = 0, pulse_left = 0;
     for (int t = 0; t < steps; ++t) {
       for (int k = 0; k < kFeatures; ++k) seq.x(t, k) = noise(rng);
-      seq.x(t, 20) += std::sin(0.05f * t);  // a phase-like signal
+      seq.x(t, 20) += std::sin(0.05f * t);
+      if (t == onset) {
+        pulse = cause;
+        pulse_left = 3;
+      } else if (t < onset && pulse_left == 0 && rng() % 40 == 0) {
+        pulse = cue_of(rng);  // a distractor before the onset
+        pulse_left = 3;
+      }
+      if (pulse_left > 0) {
+        seq.x(t, pulse) += 1.5f;
+        --pulse_left;
+      }
       const bool anomalous = t >= onset;
+      if (anomalous) seq.x(t, 10) += 1.0f;
       seq.y[t] = anomalous ? cause : 0;
-      if (!anomalous) continue;
-      if (t < onset + 3) seq.x(t, cause) += 3.0f;
-      seq.x(t, 10) += 1.5f;
-      seq.x(t, 10 + cause) += 0.3f;
     }
     data.sequences.push_back(std::move(seq));
   }
@@ -106,9 +118,37 @@ Flags ParseFlags(int argc, char** argv) {
   return f;
 }
 
+// The engine of `trained`, through a bundle as the service would load it.
+std::unique_ptr<Engine> MakeEngine(const TrainingSet& data,
+                                   const TrainedLstm& trained) {
+  v1::ModelBundle bundle;
+  bundle.set_engine("lstm");
+  for (const std::string& c : data.classes) bundle.add_classes(c);
+  StoreParams(trained.params, &bundle);
+  absl::StatusOr<std::unique_ptr<Engine>> engine = LoadLstm(bundle);
+  if (!engine.ok()) {
+    std::fprintf(stderr, "%s\n", engine.status().ToString().c_str());
+    std::exit(1);
+  }
+  return *std::move(engine);
+}
+
+// Macro F-score of the steps of `test` labelled by `engine`.
+double HeldOutF1(const Engine& engine, const TrainingSet& test) {
+  std::vector<long> confusion(kClasses * kClasses, 0);
+  for (const LabelledSequence& s : test.sequences) {
+    absl::StatusOr<Labelling> l = engine.Label(s.x);
+    if (!l.ok()) continue;
+    for (size_t t = 0; t < s.y.size(); ++t) {
+      ++confusion[s.y[t] * kClasses + l->labels[t]];
+    }
+  }
+  return MacroF1(confusion, kClasses);
+}
+
 // Trains `epochs` epochs and prints the timing line; returns the model.
-TrainedLstm TimeTraining(const TrainingSet& data, const Flags& flags,
-                         int threads, int epochs) {
+TrainedLstm TimeTraining(const TrainingSet& data, const TrainingSet& test,
+                         const Flags& flags, int threads, int epochs) {
   LstmTrainOptions o;
   o.epochs = epochs;
   o.threads = threads;
@@ -128,23 +168,17 @@ TrainedLstm TimeTraining(const TrainingSet& data, const Flags& flags,
   const double per_epoch = seconds / epochs;
   std::printf(
       "train  threads=%d  epochs=%d  wall %.4f s/epoch (%.3f us/step, "
-      "500 epochs: %.1f s)  cpu %.4f s/epoch  loss %.4f  F1 %.3f\n",
+      "500 epochs: %.1f s)  cpu %.4f s/epoch  loss %.4f  train F1 %.3f  "
+      "held-out F1 %.3f\n",
       threads, epochs, per_epoch, per_epoch / steps * 1e6, per_epoch * 500,
-      cpu / epochs, trained->curve.back().loss, trained->curve.back().f1);
+      cpu / epochs, trained->curve.back().loss, trained->curve.back().f1,
+      HeldOutF1(*MakeEngine(data, *trained), test));
   return *std::move(trained);
 }
 
 // Times Step() over every episode and Label() of every episode.
 void TimeInference(const TrainingSet& data, const TrainedLstm& trained) {
-  v1::ModelBundle bundle;
-  bundle.set_engine("lstm");
-  for (const std::string& c : data.classes) bundle.add_classes(c);
-  StoreParams(trained.params, &bundle);
-  absl::StatusOr<std::unique_ptr<Engine>> engine = LoadLstm(bundle);
-  if (!engine.ok()) {
-    std::fprintf(stderr, "%s\n", engine.status().ToString().c_str());
-    std::exit(1);
-  }
+  const std::unique_ptr<Engine> engine = MakeEngine(data, trained);
   long steps = 0;
   for (const LabelledSequence& s : data.sequences) steps += s.x.rows();
   std::vector<float> probs(kClasses);
@@ -153,7 +187,7 @@ void TimeInference(const TrainingSet& data, const TrainedLstm& trained) {
     auto start = std::chrono::steady_clock::now();
     double cpu = CpuSeconds();
     for (const LabelledSequence& s : data.sequences) {
-      std::unique_ptr<EngineState> state = (*engine)->NewState();
+      std::unique_ptr<EngineState> state = engine->NewState();
       for (int t = 0; t < s.x.rows(); ++t) {
         state->Step(s.x.row(t).data(), probs.data());
         sink += probs[1];
@@ -164,7 +198,7 @@ void TimeInference(const TrainingSet& data, const TrainedLstm& trained) {
     start = std::chrono::steady_clock::now();
     cpu = CpuSeconds();
     for (const LabelledSequence& s : data.sequences) {
-      absl::StatusOr<Labelling> l = (*engine)->Label(s.x);
+      absl::StatusOr<Labelling> l = engine->Label(s.x);
       if (l.ok()) sink += l->posteriors(0, 1);
     }
     const double label_us = Seconds(start) / steps * 1e6;
@@ -183,7 +217,8 @@ void TimeInference(const TrainingSet& data, const TrainedLstm& trained) {
 int main(int argc, char** argv) {
   using namespace wentwrong::lstm;
   const Flags flags = ParseFlags(argc, argv);
-  const wentwrong::TrainingSet data = MakeData(7);
+  const wentwrong::TrainingSet data = MakeData(kEpisodes, 7);
+  const wentwrong::TrainingSet test = MakeData(kEpisodes / 4, 8);
   long steps = 0;
   for (const auto& s : data.sequences) steps += s.y.size();
   std::printf(
@@ -191,9 +226,9 @@ int main(int argc, char** argv) {
       "batch %d, lanes %d\n",
       kEpisodes, steps, kFeatures, kClasses, LstmTrainOptions().hidden,
       flags.batch, flags.lanes);
-  TimeTraining(data, flags, 1, flags.epochs);
-  TrainedLstm trained = TimeTraining(data, flags, 2, flags.epochs);
-  if (flags.full) trained = TimeTraining(data, flags, 2, 500);
+  TimeTraining(data, test, flags, 1, flags.epochs);
+  TrainedLstm trained = TimeTraining(data, test, flags, 2, flags.epochs);
+  if (flags.full) trained = TimeTraining(data, test, flags, 2, 500);
   TimeInference(data, trained);
   return 0;
 }
