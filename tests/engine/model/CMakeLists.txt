@@ -1,2 +1,3 @@
 ww_test(bundle_file_test bundle_file_test.cc LIBS wentwrong_model_files)
 ww_test(model_set_test model_set_test.cc LIBS wentwrong_model_files)
+ww_test(loader_test loader_test.cc LIBS wentwrong_model wentwrong_train wentwrong_engines)
