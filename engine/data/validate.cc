@@ -26,36 +26,56 @@ absl::Status CheckFinite(double value, absl::string_view field,
                                      "; every number must be finite"));
 }
 
-absl::Status CheckVec3(const v1::Vec3& v, absl::string_view field,
-                       const std::string& where) {
-  WW_RETURN_IF_ERROR(CheckFinite(v.x(), absl::StrCat(field, ".x"), where));
-  WW_RETURN_IF_ERROR(CheckFinite(v.y(), absl::StrCat(field, ".y"), where));
-  return CheckFinite(v.z(), absl::StrCat(field, ".z"), where);
+// Checks a vector's coordinates; the field name is built only on failure.
+absl::Status CheckVec3(const v1::Vec3& v, absl::string_view prefix, int index,
+                       absl::string_view field, const std::string& where) {
+  const double values[] = {v.x(), v.y(), v.z()};
+  constexpr const char* kAxes[] = {".x", ".y", ".z"};
+  for (int k = 0; k < 3; ++k) {
+    if (std::isfinite(values[k])) continue;
+    return CheckFinite(
+        values[k],
+        absl::StrCat(prefix, "objects[", index, "].", field, kAxes[k]), where);
+  }
+  return absl::OkStatus();
 }
 
-absl::Status ValidateObject(const v1::ObjectBelief& object,
-                            absl::string_view field, const std::string& where) {
-  if (object.id().empty())
-    return Invalid(where, absl::StrCat(field, ".id is empty"));
+absl::Status ValidateObject(const v1::ManipulationObservation& m, int i,
+                            absl::string_view prefix,
+                            const std::string& where) {
+  const v1::ObjectBelief& object = m.objects(i);
+  if (object.id().empty()) {
+    return Invalid(where, absl::StrCat(prefix, "objects[", i, "].id is empty"));
+  }
   if (!v1::Existence_IsValid(object.existence())) {
-    return Invalid(where, absl::StrCat(field, ".existence ",
+    return Invalid(where, absl::StrCat(prefix, "objects[", i, "].existence ",
                                        static_cast<int>(object.existence()),
                                        " is not defined"));
   }
   WW_RETURN_IF_ERROR(
-      CheckVec3(object.position(), absl::StrCat(field, ".position"), where));
-  return CheckVec3(object.offset(), absl::StrCat(field, ".offset"), where);
+      CheckVec3(object.position(), prefix, i, "position", where));
+  WW_RETURN_IF_ERROR(CheckVec3(object.offset(), prefix, i, "offset", where));
+  for (int j = 0; j < i; ++j) {
+    if (m.objects(j).id() == object.id()) {
+      return Invalid(where,
+                     absl::StrCat(prefix, "objects[", i, "].id \"", object.id(),
+                                  "\" repeats objects[", j, "]"));
+    }
+  }
+  return absl::OkStatus();
 }
 
 absl::Status ValidateManipulation(const v1::ManipulationObservation& m,
                                   const std::string& where) {
   constexpr absl::string_view kPrefix = "observation.manipulation.";
-  WW_RETURN_IF_ERROR(CheckFinite(
-      m.laser_distance_m(), absl::StrCat(kPrefix, "laser_distance_m"), where));
-  WW_RETURN_IF_ERROR(CheckFinite(
-      m.finger_position(), absl::StrCat(kPrefix, "finger_position"), where));
-  WW_RETURN_IF_ERROR(CheckFinite(
-      m.gripper_force(), absl::StrCat(kPrefix, "gripper_force"), where));
+  const double scalars[] = {m.laser_distance_m(), m.finger_position(),
+                            m.gripper_force()};
+  constexpr const char* kScalars[] = {"laser_distance_m", "finger_position",
+                                      "gripper_force"};
+  for (int k = 0; k < 3; ++k) {
+    if (std::isfinite(scalars[k])) continue;
+    return CheckFinite(scalars[k], absl::StrCat(kPrefix, kScalars[k]), where);
+  }
   if (!v1::GripperState_IsValid(m.gripper()) ||
       !v1::SoundClass_IsValid(m.sound()) ||
       !v1::ActionType_IsValid(m.action().type())) {
@@ -69,14 +89,7 @@ absl::Status ValidateManipulation(const v1::ManipulationObservation& m,
                                 "; phases are 0..", kMaxActionPhase));
   }
   for (int i = 0; i < m.objects_size(); ++i) {
-    const std::string field = absl::StrCat(kPrefix, "objects[", i, "]");
-    WW_RETURN_IF_ERROR(ValidateObject(m.objects(i), field, where));
-    for (int j = 0; j < i; ++j) {
-      if (m.objects(j).id() == m.objects(i).id()) {
-        return Invalid(where, absl::StrCat(field, ".id \"", m.objects(i).id(),
-                                           "\" repeats objects[", j, "]"));
-      }
-    }
+    WW_RETURN_IF_ERROR(ValidateObject(m, i, kPrefix, where));
   }
   return absl::OkStatus();
 }
@@ -93,9 +106,11 @@ absl::Status ValidateNumeric(const v1::DatasetInfo& info,
                               g.numeric().size(), " given, ",
                               info.numeric_names_size(), " expected)"));
     }
-    WW_RETURN_IF_ERROR(CheckFinite(
-        it->second, absl::StrCat("observation.generic.numeric[\"", name, "\"]"),
-        where));
+    if (!std::isfinite(it->second)) {
+      return CheckFinite(
+          it->second,
+          absl::StrCat("observation.generic.numeric[\"", name, "\"]"), where);
+    }
   }
   if (static_cast<int>(g.numeric().size()) == info.numeric_names_size()) {
     return absl::OkStatus();

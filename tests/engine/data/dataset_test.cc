@@ -175,6 +175,20 @@ TEST(DatasetTest, InfinityInAnObjectIsRejected) {
   ExpectInvalid(dir, "pick-0.jsonl:3:", "objects[0].position.y is -inf");
 }
 
+TEST(DatasetTest, RepeatedObjectIdAndBadPhase) {
+  const fs::path dir = Written(TinyManipulation());
+  ReplaceLine(dir / "episodes" / "pick-0.jsonl", 2,
+              R"({"observation":{"t":0.1,"manipulation":{"objects":)"
+              R"([{"id":"cube"},{"id":"milk"},{"id":"cube"}]}},)"
+              R"("label":"SAFE"})");
+  ExpectInvalid(dir,
+                "pick-0.jsonl:2:", "objects[2].id \"cube\" repeats objects[0]");
+  ReplaceLine(dir / "episodes" / "pick-0.jsonl", 2,
+              R"({"observation":{"t":0.1,"manipulation":{"action":)"
+              R"({"type":"ACTION_TYPE_PUSH","phase":7}}},"label":"SAFE"})");
+  ExpectInvalid(dir, "pick-0.jsonl:2:", "action.phase is 7; phases are 0..6");
+}
+
 TEST(DatasetTest, EmptyEpisode) {
   const fs::path dir = Written(TinyManipulation());
   WriteText(dir / "episodes" / "pick-0.jsonl", "\n");
