@@ -42,7 +42,6 @@ class CrfEngine final : public Engine {
   const double* transitions() const {
     return weights_.data() + shape_.trans_offset();
   }
-  const double* exp_transitions() const { return exp_trans_.data(); }
 
  private:
   const std::string name_;
@@ -54,8 +53,8 @@ class CrfEngine final : public Engine {
   double trans_max_ = 0;
 };
 
-// Forward filtering: alpha_t = P(y_t | x_0..t), O(active attributes * L +
-// L^2) per step.
+// Forward filtering in log space: alpha_t = log P(y_t | x_0..t),
+// O(active attributes * L + L^2) per step.
 class CrfState final : public EngineState {
  public:
   explicit CrfState(const CrfEngine& engine)
@@ -71,11 +70,13 @@ class CrfState final : public EngineState {
     step_begin_[1] = engine_.map().Extract(x, attrs_.data());
     StateScores(engine_.weights(), L, 1, step_begin_, attrs_.data(),
                 score_.data());
-    FilterStep(engine_.exp_transitions(), score_.data(), L,
+    FilterStep(engine_.transitions(), score_.data(), L,
                started_ ? alpha_.data() : nullptr, next_.data());
     alpha_.swap(next_);
     started_ = true;
-    for (int y = 0; y < L; ++y) probs[y] = static_cast<float>(alpha_[y]);
+    for (int y = 0; y < L; ++y) {
+      probs[y] = static_cast<float>(std::exp(alpha_[y]));
+    }
   }
 
  private:
@@ -83,7 +84,7 @@ class CrfState final : public EngineState {
   std::vector<int32_t> attrs_;
   int32_t step_begin_[2];
   std::vector<double> score_;
-  std::vector<double> alpha_;
+  std::vector<double> alpha_;  // log P(y_{t-1} | x_0..t-1)
   std::vector<double> next_;
   bool started_ = false;
 };
@@ -113,9 +114,18 @@ absl::StatusOr<Labelling> CrfEngine::Label(const FeatureMatrix& history) const {
               ws.score.data());
   std::vector<int32_t> path(T);
   Viterbi(transitions(), T, L, ws, path.data());
-  ForwardBackward(exp_trans_.data(), trans_max_, T, L, ws);
+  const double log_z = ForwardBackward(exp_trans_.data(), trans_max_, T, L, ws);
   std::vector<double> marginals(static_cast<size_t>(T) * L);
   Marginals(T, L, ws, marginals.data());
+  if (!std::isfinite(log_z) ||
+      !std::all_of(marginals.begin(), marginals.end(),
+                   [](double p) { return std::isfinite(p); })) {
+    // Weights so large that exp-space scaling under- or overflows: redo the
+    // sequence in log space.
+    std::vector<double> scratch(2 * marginals.size());
+    LogSpaceMarginals(transitions(), ws.score.data(), T, L, scratch.data(),
+                      marginals.data());
+  }
   Labelling out;
   out.posteriors =
       Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,

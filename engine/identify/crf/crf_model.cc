@@ -59,7 +59,10 @@ double ForwardT(const double* __restrict m, int l_runtime, int T,
   for (int y = 0; y < L; ++y) sum += alpha[y] = e[y];
   scale[0] = 1.0 / sum;
   for (int y = 0; y < L; ++y) alpha[y] *= scale[0];
-  double log_scale = std::log(scale[0]);
+  // sum_t log scale[t], with one log per run of factors whose product stays
+  // within [1e-200, 1e200] instead of one per step.
+  double log_scale = 0.0;
+  double product = scale[0];
   for (int t = 1; t < T; ++t) {
     const double* __restrict prev = alpha + static_cast<size_t>(t - 1) * L;
     double* __restrict cur = alpha + static_cast<size_t>(t) * L;
@@ -73,9 +76,17 @@ double ForwardT(const double* __restrict m, int l_runtime, int T,
     for (int j = 0; j < L; ++j) sum += cur[j] *= et[j];
     scale[t] = 1.0 / sum;
     for (int j = 0; j < L; ++j) cur[j] *= scale[t];
-    log_scale += std::log(scale[t]);
+    if (scale[t] < 1e-100 || scale[t] > 1e100) {
+      log_scale += std::log(scale[t]);  // extreme weights: no overflow
+      continue;
+    }
+    product *= scale[t];
+    if (product < 1e-200 || product > 1e200) {
+      log_scale += std::log(product);
+      product = 1.0;
+    }
   }
-  return log_scale;
+  return log_scale + std::log(product);
 }
 
 // Scaled backward recursion with the forward pass's scaling factors.
@@ -250,21 +261,73 @@ double Viterbi(const double* trans, int T, int num_labels, Workspace& ws,
   });
 }
 
-void FilterStep(const double* exp_trans, const double* score, int num_labels,
+namespace {
+
+// log sum_k exp(v[k * stride]) over n values.
+double LogSumExp(const double* v, int n, int stride) {
+  double top = v[0];
+  for (int k = 1; k < n; ++k) top = std::max(top, v[k * stride]);
+  if (std::isinf(top)) return top;
+  double sum = 0.0;
+  for (int k = 0; k < n; ++k) sum += std::exp(v[k * stride] - top);
+  return top + std::log(sum);
+}
+
+}  // namespace
+
+void FilterStep(const double* trans, const double* score, int num_labels,
                 const double* prev, double* next) {
   const int L = num_labels;
-  const double top = *std::max_element(score, score + L);
-  for (int j = 0; j < L; ++j) next[j] = std::exp(score[j] - top);
-  if (prev != nullptr) {
+  constexpr int kMaxStack = 64;
+  double stack[kMaxStack];
+  std::vector<double> heap(L > kMaxStack ? L : 0);
+  double* terms = L > kMaxStack ? heap.data() : stack;
+  for (int j = 0; j < L; ++j) {
+    double a = 0.0;
+    if (prev != nullptr) {
+      for (int i = 0; i < L; ++i) terms[i] = prev[i] + trans[i * L + j];
+      a = LogSumExp(terms, L, 1);
+    }
+    next[j] = a + score[j];
+  }
+  const double norm = LogSumExp(next, L, 1);
+  for (int j = 0; j < L; ++j) next[j] -= norm;
+}
+
+double LogSpaceMarginals(const double* trans, const double* score, int T,
+                         int num_labels, double* scratch, double* out) {
+  const int L = num_labels;
+  const auto cell = [L](int t, int y) {
+    return static_cast<size_t>(t) * L + y;
+  };
+  double* la = scratch;                               // log alpha, T x L
+  double* lb = scratch + static_cast<size_t>(T) * L;  // log beta, T x L
+  std::vector<double> terms(L);
+  for (int y = 0; y < L; ++y) la[y] = score[y];
+  for (int t = 1; t < T; ++t) {
     for (int j = 0; j < L; ++j) {
-      double a = 0.0;
-      for (int i = 0; i < L; ++i) a += prev[i] * exp_trans[i * L + j];
-      next[j] *= a;
+      for (int i = 0; i < L; ++i)
+        terms[i] = la[cell(t - 1, i)] + trans[i * L + j];
+      la[cell(t, j)] = score[cell(t, j)] + LogSumExp(terms.data(), L, 1);
     }
   }
-  double sum = 0.0;
-  for (int j = 0; j < L; ++j) sum += next[j];
-  for (int j = 0; j < L; ++j) next[j] /= sum;
+  for (int y = 0; y < L; ++y) lb[cell(T - 1, y)] = 0.0;
+  for (int t = T - 2; t >= 0; --t) {
+    for (int i = 0; i < L; ++i) {
+      for (int j = 0; j < L; ++j) {
+        terms[j] =
+            trans[i * L + j] + score[cell(t + 1, j)] + lb[cell(t + 1, j)];
+      }
+      lb[cell(t, i)] = LogSumExp(terms.data(), L, 1);
+    }
+  }
+  const double log_z = LogSumExp(la + cell(T - 1, 0), L, 1);
+  for (int t = 0; t < T; ++t) {
+    for (int y = 0; y < L; ++y) {
+      out[cell(t, y)] = std::exp(la[cell(t, y)] + lb[cell(t, y)] - log_z);
+    }
+  }
+  return log_z;
 }
 
 double PathScore(const double* trans, int T, int num_labels,

@@ -86,11 +86,18 @@ void AccumulateExpectations(const double* exp_trans, int T, int num_labels,
 double Viterbi(const double* trans, int T, int num_labels, Workspace& ws,
                int32_t* labels);
 
-// One step of forward filtering: next[j] = P(y_t = j | x_0..t), from
-// prev[i] = P(y_{t-1} = i | x_0..t-1) (nullptr at t = 0) and the step's
-// state scores. next must not alias prev.
-void FilterStep(const double* exp_trans, const double* score, int num_labels,
+// One step of forward filtering in log space: next[j] = log P(y_t = j |
+// x_0..t), from prev[i] = log P(y_{t-1} = i | x_0..t-1) (nullptr at t = 0)
+// and the step's state scores. next must not alias prev.
+void FilterStep(const double* trans, const double* score, int num_labels,
                 const double* prev, double* next);
+
+// Forward-backward in log space (log-sum-exp per cell): slower than
+// ForwardBackward but immune to any weight magnitude. Writes
+// out[t * L + y] = P(y_t = y | x) for score (T x L) and returns log Z(x).
+// `scratch` needs 2 * T * L doubles.
+double LogSpaceMarginals(const double* trans, const double* score, int T,
+                         int num_labels, double* scratch, double* out);
 
 // The unnormalised log score of labelling y (T labels) of ws.score.
 double PathScore(const double* trans, int T, int num_labels,

@@ -173,6 +173,32 @@ TEST(CrfEngineTest, BundleRoundTripGivesIdenticalOutputs) {
   }
 }
 
+TEST(CrfEngineTest, HugeWeightsStillGiveProbabilities) {
+  // One indicator feature; label 1's bias is 2000 and every transition but
+  // 0 -> 0 costs 800 nats.
+  auto map = AttributeMap::FromBins({AttributeMap::kIndicator}, {});
+  ASSERT_TRUE(map.ok());
+  std::vector<double> weights(2 * 2 + 2 * 2, 0.0);
+  weights[1] = 2000.0;  // state[bias][1]
+  weights[5] = weights[6] = weights[7] = -800.0;
+  auto engine = LoadCrfEngine(
+      MakeCrfBundle(kArowEngine, {"safe", "anomaly"}, *map, weights));
+  ASSERT_TRUE(engine.ok()) << engine.status();
+  const FeatureMatrix x = FeatureMatrix::Ones(5, 1);
+  auto labelling = (*engine)->Label(x);
+  ASSERT_TRUE(labelling.ok());
+  for (int t = 0; t < 5; ++t) {
+    EXPECT_EQ(labelling->labels[t], 1);
+    EXPECT_NEAR(labelling->posteriors(t, 1), 1.0f, 1e-6);
+  }
+  auto state = (*engine)->NewState();
+  float probs[2];
+  for (int t = 0; t < 5; ++t) {
+    state->Step(x.row(t).data(), probs);
+    EXPECT_NEAR(probs[1], 1.0f, 1e-6);
+  }
+}
+
 TEST(CrfEngineTest, InconsistentBundlesAreRefusedNamingTheParameter) {
   const v1::ModelBundle good =
       TrainBundle(LbfgsKind(), {{"max_iterations", "5"}});

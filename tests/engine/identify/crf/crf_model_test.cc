@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <vector>
@@ -102,12 +103,10 @@ TEST_P(CrfModelTest, FilteringEqualsBruteForcePrefixMarginals) {
   std::vector<double> score(T * L);
   StateScores(w.data(), L, T, c.step_begin.data(), c.attrs.data(),
               score.data());
-  std::vector<double> m(L * L);
-  ExpTransitions(trans, L, m.data());
   std::vector<double> alpha(L), next(L);
   for (int t = 0; t < T; ++t) {
-    FilterStep(m.data(), score.data() + t * L, L,
-               t == 0 ? nullptr : alpha.data(), next.data());
+    FilterStep(trans, score.data() + t * L, L, t == 0 ? nullptr : alpha.data(),
+               next.data());
     alpha.swap(next);
     // P(y_t | x_0..t): the last marginal of the chain cut after step t.
     std::vector<double> brute(L, 0.0);
@@ -117,7 +116,9 @@ TEST_P(CrfModelTest, FilteringEqualsBruteForcePrefixMarginals) {
                 z += std::exp(s);
                 brute[y[t]] += std::exp(s);
               });
-    for (int y = 0; y < L; ++y) EXPECT_NEAR(alpha[y], brute[y] / z, 1e-10);
+    for (int y = 0; y < L; ++y) {
+      EXPECT_NEAR(std::exp(alpha[y]), brute[y] / z, 1e-10);
+    }
   }
 }
 
@@ -145,6 +146,70 @@ TEST(CrfModelTest, LargeScoresDoNotOverflow) {
     double sum = 0;
     for (int y = 0; y < L; ++y) sum += marg[t * L + y];
     EXPECT_NEAR(sum, 1.0, 1e-12);
+  }
+}
+
+TEST(CrfModelTest, ExtremeWeightsMatchLogSpaceEnumeration) {
+  // Weights of hundreds of nats: every exp-space quantity would overflow
+  // without the shifts and the scaling.
+  const int L = 3, T = 5;
+  const CrfShape shape{L, 4};
+  std::mt19937 rng(21);
+  const Chain c = RandomChain(rng, T, shape.num_attributes);
+  const std::vector<double> w = RandomWeights(rng, shape, 400.0);
+  const double* trans = w.data() + shape.trans_offset();
+  Workspace ws;
+  ws.Resize(T, L);
+  StateScores(w.data(), L, T, c.step_begin.data(), c.attrs.data(),
+              ws.score.data());
+  std::vector<double> m(L * L);
+  const double top = ExpTransitions(trans, L, m.data());
+  const double log_z = ForwardBackward(m.data(), top, T, L, ws);
+  std::vector<double> scores;
+  std::vector<std::vector<int32_t>> paths;
+  Enumerate(T, L, trans, ws.score.data(),
+            [&](const std::vector<int32_t>& y, double s) {
+              scores.push_back(s);
+              paths.push_back(y);
+            });
+  const double best = *std::max_element(scores.begin(), scores.end());
+  double z = 0;
+  for (double s : scores) z += std::exp(s - best);
+  EXPECT_NEAR(log_z, best + std::log(z), 1e-9 * std::abs(log_z));
+  std::vector<double> marg(T * L), brute(T * L, 0.0);
+  Marginals(T, L, ws, marg.data());
+  for (size_t k = 0; k < scores.size(); ++k) {
+    for (int t = 0; t < T; ++t) {
+      brute[t * L + paths[k][t]] += std::exp(scores[k] - best) / z;
+    }
+  }
+  for (int k = 0; k < T * L; ++k) EXPECT_NEAR(marg[k], brute[k], 1e-9);
+  std::vector<double> scratch(2 * T * L), log_marg(T * L);
+  EXPECT_NEAR(LogSpaceMarginals(trans, ws.score.data(), T, L, scratch.data(),
+                                log_marg.data()),
+              best + std::log(z), 1e-9 * std::abs(log_z));
+  for (int k = 0; k < T * L; ++k) EXPECT_NEAR(log_marg[k], brute[k], 1e-9);
+}
+
+TEST(CrfModelTest, LogSpaceSurvivesWhatExpSpaceCannot) {
+  // Label 1 wins every step by 2000 nats but every transition into or out
+  // of it costs 800: exp(-800) underflows, so the scaled recursions break
+  // down; the log-space ones do not.
+  const int L = 2, T = 4;
+  const double trans[] = {0.0, -800.0, -800.0, -800.0};
+  std::vector<double> score(T * L);
+  for (int t = 0; t < T; ++t) score[t * L + 1] = 2000.0;
+  std::vector<double> scratch(2 * T * L), marg(T * L);
+  const double log_z =
+      LogSpaceMarginals(trans, score.data(), T, L, scratch.data(), marg.data());
+  EXPECT_NEAR(log_z, T * 2000.0 - (T - 1) * 800.0, 1e-6);
+  for (int t = 0; t < T; ++t) EXPECT_NEAR(marg[t * L + 1], 1.0, 1e-12);
+  std::vector<double> alpha(L), next(L);
+  for (int t = 0; t < T; ++t) {
+    FilterStep(trans, score.data() + t * L, L, t == 0 ? nullptr : alpha.data(),
+               next.data());
+    alpha.swap(next);
+    EXPECT_NEAR(std::exp(alpha[1]), 1.0, 1e-12);
   }
 }
 
