@@ -6,8 +6,11 @@
 //   transition     [C-1, 2, 2]  row-stochastic per class model
 //   mean           [C-1, 2, F]  Gaussian mean or Bernoulli p
 //   variance       [C-1, 2, F]  Gaussian variance (0 for Bernoulli)
-//   safe_mean      [F]          the safe-only model, if any
-//   safe_variance  [F]
+// and, if there is a safe model with S (1 or 2) states:
+//   safe_initial   [S]
+//   safe_transition [S, S]
+//   safe_mean      [S, F]
+//   safe_variance  [S, F]
 // Rows of untrained class models hold placeholders and are not used.
 #include <cmath>
 #include <string>
@@ -78,6 +81,58 @@ HmmParameters ClassParameters(const v1::Tensor& initial,
   return p;
 }
 
+// The entries of `m` in row-major order.
+std::vector<double> RowMajor(const Eigen::MatrixXd& m) {
+  std::vector<double> out;
+  for (int r = 0; r < m.rows(); ++r) {
+    for (int k = 0; k < m.cols(); ++k) out.push_back(m(r, k));
+  }
+  return out;
+}
+
+// Fills `out` (rows x cols) from a row-major tensor.
+void FillRowMajor(const v1::Tensor& t, Eigen::MatrixXd* out) {
+  for (int r = 0; r < out->rows(); ++r) {
+    for (int k = 0; k < out->cols(); ++k) {
+      (*out)(r, k) = t.values(r * out->cols() + k);
+    }
+  }
+}
+
+// The safe model from the safe_* tensors (one or two states).
+absl::StatusOr<HmmModel> ReadSafeModel(const v1::ModelBundle& bundle,
+                                       const std::vector<EmissionKind>& kinds) {
+  const v1::Tensor& initial_t = bundle.parameters().at("safe_initial");
+  if (initial_t.shape_size() != 1 || initial_t.shape(0) < 1 ||
+      initial_t.shape(0) > 2) {
+    return absl::InvalidArgumentError(
+        "hmm bundle: parameter \"safe_initial\" must have shape [1] or [2]");
+  }
+  const int s = static_cast<int>(initial_t.shape(0));
+  const int f = static_cast<int>(kinds.size());
+  WW_ASSIGN_OR_RETURN(const v1::Tensor* initial,
+                      Get(bundle, "safe_initial", {s}));
+  WW_ASSIGN_OR_RETURN(const v1::Tensor* transition,
+                      Get(bundle, "safe_transition", {s, s}));
+  WW_ASSIGN_OR_RETURN(const v1::Tensor* mean, Get(bundle, "safe_mean", {s, f}));
+  WW_ASSIGN_OR_RETURN(const v1::Tensor* variance,
+                      Get(bundle, "safe_variance", {s, f}));
+  HmmParameters p{Eigen::VectorXd(s), Eigen::MatrixXd(s, s),
+                  Eigen::MatrixXd(s, f), Eigen::MatrixXd(s, f)};
+  Eigen::MatrixXd initial_row(1, s);
+  FillRowMajor(*initial, &initial_row);
+  p.initial = initial_row.row(0).transpose();
+  FillRowMajor(*transition, &p.transition);
+  FillRowMajor(*mean, &p.mean);
+  FillRowMajor(*variance, &p.variance);
+  absl::StatusOr<HmmModel> model = HmmModel::Create(kinds, std::move(p));
+  if (!model.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("hmm bundle: safe model: ", model.status().message()));
+  }
+  return model;
+}
+
 }  // namespace
 
 void WriteHmmSet(const HmmSet& set, v1::ModelBundle* bundle) {
@@ -108,10 +163,11 @@ void WriteHmmSet(const HmmSet& set, v1::ModelBundle* bundle) {
   Put("variance", {c - 1, 2, f}, variance, bundle);
   if (set.models()[0].has_value()) {
     const HmmParameters& p = set.models()[0]->parameters();
-    Put("safe_mean", {f}, std::vector<double>(p.mean.data(), p.mean.data() + f),
-        bundle);
-    Put("safe_variance", {f},
-        std::vector<double>(p.variance.data(), p.variance.data() + f), bundle);
+    const int s = static_cast<int>(p.initial.size());
+    Put("safe_initial", {s}, RowMajor(p.initial), bundle);
+    Put("safe_transition", {s, s}, RowMajor(p.transition), bundle);
+    Put("safe_mean", {s, f}, RowMajor(p.mean), bundle);
+    Put("safe_variance", {s, f}, RowMajor(p.variance), bundle);
   }
 }
 
@@ -162,21 +218,8 @@ absl::StatusOr<HmmSet> ReadHmmSet(const v1::ModelBundle& bundle) {
     }
     models[m + 1] = *std::move(model);
   }
-  if (bundle.parameters().contains("safe_mean") ||
-      bundle.parameters().contains("safe_variance")) {
-    WW_ASSIGN_OR_RETURN(const v1::Tensor* sm, Get(bundle, "safe_mean", {f}));
-    WW_ASSIGN_OR_RETURN(const v1::Tensor* sv,
-                        Get(bundle, "safe_variance", {f}));
-    HmmParameters p{Eigen::VectorXd::Ones(1), Eigen::MatrixXd::Ones(1, 1),
-                    Eigen::MatrixXd(1, f), Eigen::MatrixXd(1, f)};
-    for (int j = 0; j < f; ++j) p.mean(0, j) = sm->values(j);
-    for (int j = 0; j < f; ++j) p.variance(0, j) = sv->values(j);
-    absl::StatusOr<HmmModel> model = HmmModel::Create(kinds, std::move(p));
-    if (!model.ok()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("hmm bundle: safe model: ", model.status().message()));
-    }
-    models[0] = *std::move(model);
+  if (bundle.parameters().contains("safe_initial")) {
+    WW_ASSIGN_OR_RETURN(models[0], ReadSafeModel(bundle, kinds));
   }
   absl::StatusOr<HmmSet> set = HmmSet::Create(kinds, std::move(models));
   if (!set.ok()) {

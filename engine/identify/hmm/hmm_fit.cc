@@ -105,14 +105,14 @@ absl::StatusOr<HmmModel> HmmModel::Maximize(const SufficientStats& stats,
   return Create(kinds_, Estimate(kinds_, stats, params_, options));
 }
 
-absl::StatusOr<HmmModel> HmmModel::FitFromLabels(
-    int num_states, std::vector<EmissionKind> kinds,
+absl::StatusOr<SufficientStats> LabelledStats(
+    int num_states, const std::vector<EmissionKind>& kinds,
     const std::vector<const FeatureMatrix*>& sequences,
-    const std::vector<const Labels*>& states, const FitOptions& options) {
+    const std::vector<const Labels*>& states) {
   const int f = static_cast<int>(kinds.size());
   if (num_states < 1 || f < 1 || sequences.size() != states.size()) {
     return absl::InvalidArgumentError(
-        "FitFromLabels: needs states, features and one label list per "
+        "labelled fit: needs states, features and one label list per "
         "sequence");
   }
   // Hard-assignment statistics, plus the statistics of every step.
@@ -123,7 +123,7 @@ absl::StatusOr<HmmModel> HmmModel::FitFromLabels(
     const Labels& y = *states[i];
     if (x.cols() != f || static_cast<long>(y.size()) != x.rows()) {
       return absl::InvalidArgumentError(absl::StrCat(
-          "FitFromLabels: sequence ", i, " has ", x.cols(), " columns and ",
+          "labelled fit: sequence ", i, " has ", x.cols(), " columns and ",
           y.size(), " labels for ", x.rows(), " rows; want ", f, " columns"));
     }
     for (int t = 0; t < x.rows(); ++t) {
@@ -143,7 +143,7 @@ absl::StatusOr<HmmModel> HmmModel::FitFromLabels(
     }
   }
   if (all.occupancy(0) == 0) {
-    return absl::InvalidArgumentError("FitFromLabels: no steps to fit");
+    return absl::InvalidArgumentError("labelled fit: no steps to fit");
   }
   for (int s = 0; s < num_states; ++s) {
     if (stats.occupancy(s) > 0) continue;
@@ -151,6 +151,16 @@ absl::StatusOr<HmmModel> HmmModel::FitFromLabels(
     stats.sum_x.row(s) = all.sum_x.row(0);
     stats.sum_xx.row(s) = all.sum_xx.row(0);
   }
+  return stats;
+}
+
+absl::StatusOr<HmmModel> HmmModel::FitFromLabels(
+    int num_states, std::vector<EmissionKind> kinds,
+    const std::vector<const FeatureMatrix*>& sequences,
+    const std::vector<const Labels*>& states, const FitOptions& options) {
+  WW_ASSIGN_OR_RETURN(const SufficientStats stats,
+                      LabelledStats(num_states, kinds, sequences, states));
+  const int f = static_cast<int>(kinds.size());
   HmmParameters uniform{
       Eigen::VectorXd::Constant(num_states, 1.0 / num_states),
       Eigen::MatrixXd::Constant(num_states, num_states, 1.0 / num_states),

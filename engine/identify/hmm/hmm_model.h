@@ -69,10 +69,7 @@ class HmmModel {
   [[nodiscard]] static absl::StatusOr<HmmModel> Create(
       std::vector<EmissionKind> kinds, HmmParameters params);
 
-  // Maximum-likelihood parameters from labelled steps: states[i][t] in
-  // [0, num_states) is the state of step t of sequence i, or -1 to leave the
-  // step out. A state without steps takes the statistics of all the steps.
-  // InvalidArgument if there is no step at all or shapes disagree.
+  // Maximum-likelihood parameters from labelled steps (see LabelledStats).
   [[nodiscard]] static absl::StatusOr<HmmModel> FitFromLabels(
       int num_states, std::vector<EmissionKind> kinds,
       const std::vector<const FeatureMatrix*>& sequences,
@@ -129,6 +126,15 @@ class HmmModel {
   Eigen::MatrixXd log_transition_;
   Eigen::VectorXd log_initial_;
 };
+
+// The hard-assignment statistics of labelled steps: states[i][t] in
+// [0, num_states) is the state of step t of sequence i, or -1 to leave the
+// step out. A state without steps takes the statistics of all the steps.
+// InvalidArgument if there is no step at all or shapes disagree.
+[[nodiscard]] absl::StatusOr<SufficientStats> LabelledStats(
+    int num_states, const std::vector<EmissionKind>& kinds,
+    const std::vector<const FeatureMatrix*>& sequences,
+    const std::vector<const Labels*>& states);
 
 // log(alpha_t(s)) = log P(x_0..t, y_t = s), unscaled, from `fb`.
 Eigen::MatrixXd LogAlpha(const ForwardBackward& fb);

@@ -43,10 +43,12 @@ const std::vector<Key>& Keys() {
        false, [](HmmParams& p, double v) { p.fit.bernoulli_floor = v; },
        [](const HmmParams& p) { return p.fit.bernoulli_floor; }},
       {"safe_model",
-       "1: a one-state model of safe steps competes with the class models "
-       "(it winning labels every step safe); 0: none",
-       0, 1, true, [](HmmParams& p, double v) { p.safe_model = v != 0; },
-       [](const HmmParams& p) { return p.safe_model ? 1.0 : 0.0; }},
+       "a model of safe behaviour competes with the class models (it winning "
+       "labels every step safe); 0: none, 1: one state over every SAFE step, "
+       "2: two safe states fitted on the safe episodes (1 without any)",
+       0, 2, true,
+       [](HmmParams& p, double v) { p.safe_model = static_cast<int>(v); },
+       [](const HmmParams& p) { return static_cast<double>(p.safe_model); }},
       {"detect_indicators",
        "1: 0/1-valued columns get Bernoulli emissions; 0: all Gaussian", 0, 1,
        true, [](HmmParams& p, double v) { p.detect_indicators = v != 0; },

@@ -14,17 +14,23 @@ namespace wentwrong::hmm {
 
 struct HmmParams {
   // Baum-Welch iterations after the fit from the labelled steps (0: keep the
-  // labelled fit).
-  int iterations = 20;
+  // labelled fit). A few: Baum-Welch moves the anomaly state towards where
+  // the data change, away from the annotated onsets (docs/engines.md).
+  int iterations = 5;
   // Baum-Welch stops for a class model once an iteration raises its
   // log-likelihood by less than this many nats per training step.
   double tolerance = 1e-4;
-  // Floors of the estimates (see FitOptions): Gaussian variance, initial and
-  // transition probabilities, Bernoulli p within [floor, 1 - floor].
-  FitOptions fit;
-  // 1: a one-state model of the safe steps competes with the class models;
-  // when it explains an episode best, every step is safe. 0: none.
-  bool safe_model = true;
+  // Floors of the estimates (see FitOptions): Gaussian variance (default
+  // 0.1 here: with features scaled to unit variance, a near-constant feature
+  // must not dominate the likelihood), initial and transition probabilities
+  // (1e-6), Bernoulli p within [floor, 1 - floor] (1e-3).
+  FitOptions fit = {.variance_floor = 0.1};
+  // A model of safe behaviour competes with the class models; when it
+  // explains an episode best, every step is safe. 0: none; 1: one state
+  // fitted on every SAFE step; 2: two states (both safe) fitted with
+  // Baum-Welch on the safe episodes, as flexible as a class model (falls
+  // back to 1 without safe episodes).
+  int safe_model = 2;
   // 1: columns whose training values are all exactly 0 or 1 get Bernoulli
   // emissions; 0: every column is Gaussian.
   bool detect_indicators = true;

@@ -38,11 +38,11 @@ absl::StatusOr<HmmSet> HmmSet::Create(
   bool any_class = false;
   for (size_t m = 0; m < models.size(); ++m) {
     if (!models[m].has_value()) continue;
-    const int want_states = m == 0 ? 1 : 2;
-    if (models[m]->num_states() != want_states) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("model ", m, " has ", models[m]->num_states(),
-                       " states, want ", want_states));
+    const int states = models[m]->num_states();
+    if (m == 0 ? states > 2 : states != 2) {
+      return absl::InvalidArgumentError(absl::StrCat("model ", m, " has ",
+                                                     states, " states, want ",
+                                                     m == 0 ? "1 or 2" : "2"));
     }
     if (models[m]->kinds() != kinds) {
       return absl::InvalidArgumentError(
@@ -78,11 +78,13 @@ Labelling HmmSet::Label(const FeatureMatrix& x,
   for (int m = 0; m < k_count; ++m) {
     if (p_model[m] == 0) continue;
     for (int t = 0; t < t_count; ++t) {
+      if (m == 0) {  // every state of the safe model is safe
+        out.posteriors(t, kSafeClass) += static_cast<float>(p_model[0]);
+        continue;
+      }
       out.posteriors(t, kSafeClass) +=
           static_cast<float>(p_model[m] * gamma[m](t, 0));
-      if (m > 0) {
-        out.posteriors(t, m) += static_cast<float>(p_model[m] * gamma[m](t, 1));
-      }
+      out.posteriors(t, m) += static_cast<float>(p_model[m] * gamma[m](t, 1));
     }
   }
   out.labels.assign(t_count, kSafeClass);

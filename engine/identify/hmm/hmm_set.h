@@ -1,7 +1,7 @@
 // The HMM engine's models and how their verdicts combine: one two-state HMM
 // per anomaly class (state 0 safe, state 1 that class's anomaly) and an
-// optional one-state model of safe steps. Model m stands for class m; the
-// safe-only model is model 0.
+// optional model of safe behaviour (one or two states, all safe). Model m
+// stands for class m; the safe model is model 0.
 #pragma once
 
 #include <optional>
@@ -17,11 +17,11 @@ namespace wentwrong::hmm {
 
 class HmmSet {
  public:
-  // models.size() is the number of classes (>= 2). models[0] is the
-  // one-state safe model or empty; models[k] (k >= 1) is class k's two-state
-  // model, or empty when no training episode had that cause (the class is
-  // then never chosen). At least one class model must be present and every
-  // model must share `kinds`. InvalidArgument otherwise.
+  // models.size() is the number of classes (>= 2). models[0] is the safe
+  // model (one or two states, all of them safe) or empty; models[k] (k >= 1) is
+  // class k's two-state model, or empty when no training episode had that cause
+  // (the class is then never chosen). At least one class model must be present
+  // and every model must share `kinds`. InvalidArgument otherwise.
   [[nodiscard]] static absl::StatusOr<HmmSet> Create(
       std::vector<EmissionKind> kinds,
       std::vector<std::optional<HmmModel>> models);

@@ -1,5 +1,6 @@
 #include "engine/identify/hmm/hmm_train.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <optional>
@@ -75,6 +76,7 @@ int CauseOf(const Labels& y, int num_classes) {
 
 // The sequences and state labels one model is fitted on.
 struct ModelData {
+  int num_states = 2;
   std::vector<const FeatureMatrix*> x;
   std::vector<Labels> states;
   long steps = 0;
@@ -108,24 +110,40 @@ double MacroF1(const std::vector<Labels>& gold, const std::vector<Labels>& pred,
 }
 
 // Splits the training set into the data of each model (index 0: the safe
-// model; k: class k).
-std::vector<ModelData> SplitByModel(const TrainingSet& data) {
+// model; k: class k). safe_model 1 (or 2 without safe episodes): one state
+// over every SAFE step. 2: two states over the safe episodes, the first half
+// of each episode initialising state 0 and the second half state 1.
+std::vector<ModelData> SplitByModel(const TrainingSet& data, int safe_model) {
   const int c = static_cast<int>(data.classes.size());
   std::vector<ModelData> out(c);
+  std::vector<int> causes;
   for (const LabelledSequence& seq : data.sequences) {
-    Labels safe_states(seq.y.size()), class_states(seq.y.size());
-    for (size_t t = 0; t < seq.y.size(); ++t) {
-      safe_states[t] = seq.y[t] == kSafeClass ? 0 : -1;
+    causes.push_back(CauseOf(seq.y, c));
+  }
+  const bool two_state =
+      safe_model == 2 && std::count(causes.begin(), causes.end(), 0) > 0;
+  out[0].num_states = two_state ? 2 : 1;
+  for (size_t i = 0; i < data.sequences.size(); ++i) {
+    const LabelledSequence& seq = data.sequences[i];
+    const int t_count = static_cast<int>(seq.y.size());
+    Labels safe_states(t_count), class_states(t_count);
+    for (int t = 0; t < t_count; ++t) {
+      safe_states[t] = two_state                ? (2 * t < t_count ? 0 : 1)
+                       : seq.y[t] == kSafeClass ? 0
+                                                : -1;
       class_states[t] = seq.y[t] == kSafeClass ? 0 : 1;
     }
-    out[0].x.push_back(&seq.x);
-    out[0].states.push_back(std::move(safe_states));
-    out[0].steps += seq.x.rows();
-    const int cause = CauseOf(seq.y, c);
-    if (cause == kSafeClass) continue;
-    out[cause].x.push_back(&seq.x);
-    out[cause].states.push_back(std::move(class_states));
-    out[cause].steps += seq.x.rows();
+    const int cause = causes[i];
+    ModelData* targets[2] = {
+        !two_state || cause == kSafeClass ? &out[0] : nullptr,
+        cause == kSafeClass ? nullptr : &out[cause]};
+    Labels* labels[2] = {&safe_states, &class_states};
+    for (int k = 0; k < 2; ++k) {
+      if (targets[k] == nullptr) continue;
+      targets[k]->x.push_back(&seq.x);
+      targets[k]->states.push_back(std::move(*labels[k]));
+      targets[k]->steps += seq.x.rows();
+    }
   }
   return out;
 }
@@ -173,23 +191,23 @@ absl::StatusOr<TrainState> InitialFit(const TrainingSet& data,
                                       const HmmParams& params) {
   TrainState st;
   st.kinds = DetectKinds(data, params.detect_indicators);
-  st.data = SplitByModel(data);
+  st.data = SplitByModel(data, params.safe_model);
   const int c = static_cast<int>(data.classes.size());
   st.models.resize(c);
   st.stats.resize(c);
   st.converged.assign(c, true);
   bool any_class = false;
   for (int m = 0; m < c; ++m) {
-    if (m == 0 && !params.safe_model) continue;
+    if (m == 0 && params.safe_model == 0) continue;
     if (st.data[m].x.empty()) continue;
     std::vector<const Labels*> states;
     for (const Labels& s : st.data[m].states) states.push_back(&s);
     WW_ASSIGN_OR_RETURN(HmmModel model, HmmModel::FitFromLabels(
-                                            m == 0 ? 1 : 2, st.kinds,
+                                            st.data[m].num_states, st.kinds,
                                             st.data[m].x, states, params.fit));
     st.models[m] = std::move(model);
-    if (m == 0) continue;
-    any_class = true;
+    any_class = any_class || m > 0;
+    if (st.data[m].num_states < 2) continue;  // nothing to re-estimate
     st.stats[m] = EStep(*st.models[m], st.data[m]);
     st.converged[m] = false;
   }
@@ -201,9 +219,9 @@ absl::StatusOr<TrainState> InitialFit(const TrainingSet& data,
   return st;
 }
 
-// One Baum-Welch iteration of every class model that has not converged.
+// One Baum-Welch iteration of every model that has not converged.
 absl::Status Iterate(const HmmParams& params, TrainState* st) {
-  for (size_t m = 1; m < st->models.size(); ++m) {
+  for (size_t m = 0; m < st->models.size(); ++m) {
     if (st->converged[m]) continue;
     const double before = st->stats[m].log_likelihood;
     WW_ASSIGN_OR_RETURN(HmmModel next,
@@ -224,8 +242,8 @@ absl::StatusOr<TrainProgress> Measure(const TrainingSet& data,
                                       Clock::time_point start) {
   double log_lik = 0;
   long steps = 0;
-  for (size_t m = 1; m < st.models.size(); ++m) {
-    if (!st.models[m].has_value()) continue;
+  for (size_t m = 0; m < st.models.size(); ++m) {
+    if (!st.models[m].has_value() || st.data[m].num_states < 2) continue;
     log_lik += st.stats[m].log_likelihood;
     steps += st.data[m].steps;
   }

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
+#include "engine/identify/hmm/hmm_params.h"
 #include "engine/identify/vote.h"
 
 namespace wentwrong::hmm {
@@ -110,7 +112,11 @@ TEST_F(HmmEngineTest, BundleDescribesTheEngine) {
   const v1::Tensor& kind = bundle_->parameters().at("feature_kind");
   EXPECT_EQ(std::vector<float>(kind.values().begin(), kind.values().end()),
             (std::vector<float>{0, 0, 0, 1, 1, 1}));
-  EXPECT_EQ(bundle_->hyperparameters().at("iterations"), 20);
+  EXPECT_EQ(bundle_->hyperparameters().at("iterations"),
+            HmmParams{}.iterations);
+  // The default safe model has two states, fitted on the safe episodes.
+  EXPECT_EQ(bundle_->parameters().at("safe_transition").shape_size(), 2);
+  EXPECT_EQ(bundle_->parameters().at("safe_mean").shape(0), 2);
   EXPECT_GE(bundle_->hyperparameters().at("iterations_run"), 1);
 }
 
@@ -166,7 +172,7 @@ TEST_F(HmmEngineTest, TrainingReportsEveryIteration) {
   for (size_t i = 0; i < curve_->size(); ++i) {
     const TrainProgress& p = (*curve_)[i];
     EXPECT_EQ(p.epoch, static_cast<int>(i) + 1);
-    EXPECT_EQ(p.epochs, 20);
+    EXPECT_EQ(p.epochs, HmmParams{}.iterations);
     EXPECT_GT(p.f1, 0.8);
     // Baum-Welch never raises the loss.
     if (i > 0) {
@@ -266,7 +272,10 @@ TEST(HmmTrainTest, ParamsAreCheckedAndDocumented) {
   EXPECT_FALSE(Kind().train(set, options).ok());
   bool documented = false;
   for (const std::string& line : Kind().params_help) {
-    documented = documented || line.rfind("iterations (20): ", 0) == 0;
+    documented =
+        documented ||
+        line.rfind(absl::StrCat("iterations (", HmmParams{}.iterations, "): "),
+                   0) == 0;
   }
   EXPECT_TRUE(documented);
 }
@@ -280,7 +289,7 @@ TEST(HmmTrainTest, ZeroIterationsKeepsTheLabelledFit) {
   ASSERT_TRUE(trained.ok()) << trained.status();
   EXPECT_EQ(calls, 1);
   EXPECT_EQ(trained->bundle.hyperparameters().at("iterations_run"), 0);
-  EXPECT_FALSE(trained->bundle.parameters().contains("safe_mean"));
+  EXPECT_FALSE(trained->bundle.parameters().contains("safe_initial"));
 }
 
 TEST(HmmTrainTest, SafeEpisodesAreLabelledSafe) {
@@ -293,6 +302,39 @@ TEST(HmmTrainTest, SafeEpisodesAreLabelledSafe) {
     safe += MajorityVote(engine->Label(seq.x)->labels, 4).cause == kSafeClass;
   }
   EXPECT_GE(safe, 9);
+}
+
+// States of the bundle's safe model; 0 if it has none.
+int SafeStates(const v1::ModelBundle& bundle) {
+  auto it = bundle.parameters().find("safe_initial");
+  return it == bundle.parameters().end() ? 0 : it->second.shape(0);
+}
+
+TEST(HmmTrainTest, EverySafeModelVariantRoundTrips) {
+  const TrainingSet with_safe = MakeSet(3, 3, 12);
+  const TrainingSet without_safe = MakeSet(3, 0, 12);
+  struct Case {
+    const char* safe_model;
+    const TrainingSet* data;
+    int states;
+  };
+  for (const Case& c :
+       {Case{"0", &with_safe, 0}, Case{"1", &with_safe, 1},
+        Case{"2", &with_safe, 2}, Case{"2", &without_safe, 1}}) {
+    TrainOptions options;
+    options.params = {{"safe_model", c.safe_model}};
+    absl::StatusOr<TrainResult> trained = Kind().train(*c.data, options);
+    ASSERT_TRUE(trained.ok()) << trained.status();
+    EXPECT_EQ(SafeStates(trained->bundle), c.states) << c.safe_model;
+    v1::ModelBundle copy;
+    ASSERT_TRUE(copy.ParseFromString(trained->bundle.SerializeAsString()));
+    absl::StatusOr<std::unique_ptr<Engine>> a = Kind().load(trained->bundle);
+    absl::StatusOr<std::unique_ptr<Engine>> b = Kind().load(copy);
+    ASSERT_TRUE(a.ok() && b.ok()) << a.status() << b.status();
+    for (const LabelledSequence& seq : with_safe.sequences) {
+      EXPECT_EQ((*a)->Label(seq.x)->posteriors, (*b)->Label(seq.x)->posteriors);
+    }
+  }
 }
 
 TEST(HmmTrainTest, AClassWithoutEpisodesIsNeverChosen) {
