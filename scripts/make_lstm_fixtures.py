@@ -4,9 +4,12 @@
 Each case holds random weights of a PyTorch module (nn.LSTM with one layer,
 then nn.Linear and a softmax over the classes) as a wentwrong ModelBundle in
 protobuf's JSON mapping, an input sequence, and what PyTorch computes for it:
-the LSTM's hidden states and the class probabilities of every step.
-tests/engine/identify/lstm/lstm_torch_test.cc checks that the engine computes
-the same.
+the LSTM's hidden states and the class probabilities of every step. Each
+case also records a few training steps from those weights on per-step
+labels: the mean cross-entropy before each step, and the parameters after
+torch.nn.utils.clip_grad_norm_ and torch.optim.Adam. The tests check that
+the engine and its trainer compute the same
+(tests/engine/identify/lstm/lstm_torch_test.cc).
 
 Rerun (needs Debian's python3-torch: apt-get install python3-torch), from the
 repository root:
@@ -37,6 +40,11 @@ CASES = [
     ("tiny", 3, 4, 3, 7, 1.0, 11),
     ("tiles", 12, 20, 4, 12, 2.0, 12),
 ]
+# The training steps: Adam's learning rate, the clipping norm (small enough
+# to clip) and the number of updates.
+TRAIN_LR = 0.05
+TRAIN_CLIP = 0.2
+TRAIN_UPDATES = 3
 
 
 def tensor_json(t):
@@ -55,14 +63,7 @@ def make_case(name, inputs, hidden, classes, steps, scale, seed):
     with torch.no_grad():
         out, _ = lstm(x)
         probs = torch.softmax(linear(out), dim=-1)
-    params = {
-        "lstm.weight_ih_l0": tensor_json(lstm.weight_ih_l0),
-        "lstm.weight_hh_l0": tensor_json(lstm.weight_hh_l0),
-        "lstm.bias_ih_l0": tensor_json(lstm.bias_ih_l0),
-        "lstm.bias_hh_l0": tensor_json(lstm.bias_hh_l0),
-        "linear.weight": tensor_json(linear.weight),
-        "linear.bias": tensor_json(linear.bias),
-    }
+    params = params_json(lstm, linear)
     bundle = {
         "format": "wentwrong.model.v1",
         "engine": "lstm",
@@ -72,13 +73,46 @@ def make_case(name, inputs, hidden, classes, steps, scale, seed):
                             "classes": classes},
     }
     rows = lambda m: [[f32(v) for v in row] for row in m]
+    labels = torch.randint(0, classes, (steps,))
+    losses = train(lstm, linear, x, labels)
     return {
         "name": name,
         "bundle": bundle,
         "x": rows(x[0]),
         "hidden_states": rows(out[0]),
         "probs": rows(probs[0]),
+        "labels": [int(v) for v in labels],
+        "train": {"lr": TRAIN_LR, "clip": TRAIN_CLIP,
+                  "updates": TRAIN_UPDATES, "losses": losses,
+                  "parameters": params_json(lstm, linear)},
     }
+
+
+def params_json(lstm, linear):
+    return {
+        "lstm.weight_ih_l0": tensor_json(lstm.weight_ih_l0),
+        "lstm.weight_hh_l0": tensor_json(lstm.weight_hh_l0),
+        "lstm.bias_ih_l0": tensor_json(lstm.bias_ih_l0),
+        "lstm.bias_hh_l0": tensor_json(lstm.bias_hh_l0),
+        "linear.weight": tensor_json(linear.weight),
+        "linear.bias": tensor_json(linear.bias),
+    }
+
+
+def train(lstm, linear, x, labels):
+    """TRAIN_UPDATES Adam steps on the mean cross-entropy of every step."""
+    params = list(lstm.parameters()) + list(linear.parameters())
+    optimiser = torch.optim.Adam(params, lr=TRAIN_LR)
+    losses = []
+    for _ in range(TRAIN_UPDATES):
+        optimiser.zero_grad()
+        out, _ = lstm(x)
+        loss = torch.nn.functional.cross_entropy(linear(out[0]), labels)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(params, TRAIN_CLIP)
+        optimiser.step()
+        losses.append(float(loss))
+    return losses
 
 
 def main():

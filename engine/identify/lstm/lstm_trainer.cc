@@ -121,6 +121,7 @@ class Trainer {
         class_weight_(ClassWeights(data, o.class_weighted)),
         pool_(o.threads) {
     Initialise(rng_, &params_);
+    if (o.initial != nullptr) params_ = *o.initial;
     int longest = 0;
     for (const LabelledSequence& seq : data.sequences) {
       longest = std::max(longest, static_cast<int>(seq.x.rows()));
@@ -367,6 +368,16 @@ absl::StatusOr<TrainedLstm> TrainLstm(const TrainingSet& data,
                                       const LstmTrainOptions& options) {
   WW_RETURN_IF_ERROR(CheckOptions(options));
   WW_RETURN_IF_ERROR(CheckTrainingSet(data));
+  const LstmShape shape{data.num_features, options.hidden,
+                        static_cast<int>(data.classes.size())};
+  if (options.initial != nullptr && !(options.initial->shape() == shape)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "lstm: initial parameters are for input ",
+        options.initial->shape().input, ", hidden ",
+        options.initial->shape().hidden, ", classes ",
+        options.initial->shape().classes, "; the training set needs input ",
+        shape.input, ", hidden ", shape.hidden, ", classes ", shape.classes));
+  }
   Trainer trainer(data, options);
   TrainedLstm out;
   out.curve = trainer.Run();

@@ -43,6 +43,10 @@ struct LstmTrainOptions {
   int threads = 2;
   // Called after every epoch; may be empty.
   ProgressFn progress;
+  // If set, training starts from these parameters (of shape num_features x
+  // hidden x classes) instead of the seeded initialisation, e.g. to refine a
+  // model. Not owned; must outlive the call.
+  const LstmParams<float>* initial = nullptr;
 };
 
 // One line per key of ParseLstmParams: "key (default): meaning".
@@ -61,8 +65,8 @@ struct TrainedLstm {
 
 // Trains on `data`. InvalidArgument naming the episode for an inconsistent
 // training set (no episodes, fewer than two classes, a sequence of the wrong
-// width, an empty sequence, a label out of range, a non-finite feature) or
-// options out of range.
+// width, an empty sequence, a label out of range, a non-finite feature),
+// options out of range, or initial parameters of another shape.
 [[nodiscard]] absl::StatusOr<TrainedLstm> TrainLstm(
     const TrainingSet& data, const LstmTrainOptions& options);
 

@@ -3,6 +3,8 @@
 // header for how to rerun it).
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
@@ -11,6 +13,7 @@
 
 #include "engine/identify/lstm/lstm_engine.h"
 #include "engine/identify/lstm/lstm_network.h"
+#include "engine/identify/lstm/lstm_trainer.h"
 #include "google/protobuf/struct.pb.h"
 #include "google/protobuf/util/json_util.h"
 
@@ -44,6 +47,12 @@ struct Case {
   std::string name;
   v1::ModelBundle bundle;
   FeatureMatrix x, hidden_states, probs;
+  Labels labels;
+  // A few Adam steps from the bundle's weights on `labels`.
+  double lr = 0, clip = 0;
+  int updates = 0;
+  std::vector<double> losses;  // before each update
+  v1::ModelBundle trained;     // the parameters after them
 };
 
 std::vector<Case> LoadCases() {
@@ -65,6 +74,26 @@ std::vector<Case> LoadCases() {
     c.x = ToMatrix(f.at("x"));
     c.hidden_states = ToMatrix(f.at("hidden_states"));
     c.probs = ToMatrix(f.at("probs"));
+    for (const pb::Value& y : f.at("labels").list_value().values()) {
+      c.labels.push_back(static_cast<int>(y.number_value()));
+    }
+    const auto& train = f.at("train").struct_value().fields();
+    c.lr = train.at("lr").number_value();
+    c.clip = train.at("clip").number_value();
+    c.updates = static_cast<int>(train.at("updates").number_value());
+    for (const pb::Value& l : train.at("losses").list_value().values()) {
+      c.losses.push_back(l.number_value());
+    }
+    c.trained = c.bundle;
+    std::string params_json;
+    EXPECT_TRUE(
+        pb::util::MessageToJsonString(train.at("parameters"), &params_json)
+            .ok());
+    v1::ModelBundle params;
+    EXPECT_TRUE(pb::util::JsonStringToMessage(
+                    "{\"parameters\":" + params_json + "}", &params)
+                    .ok());
+    *c.trained.mutable_parameters() = params.parameters();
     cases.push_back(std::move(c));
   }
   return cases;
@@ -122,6 +151,58 @@ TEST(LstmTorchTest, LabelAndStepMatchTorchProbabilities) {
       }
     }
   }
+}
+
+TEST(LstmTorchTest, TrainingStepsMatchTorchAdamWithClipping) {
+  for (const Case& c : LoadCases()) {
+    absl::StatusOr<LstmParams<float>> initial = ReadParams(c.bundle);
+    absl::StatusOr<LstmParams<float>> want = ReadParams(c.trained);
+    ASSERT_TRUE(initial.ok() && want.ok()) << c.name;
+    TrainingSet data;
+    data.classes.assign(c.bundle.classes().begin(), c.bundle.classes().end());
+    data.num_features = static_cast<int>(c.x.cols());
+    data.sequences.push_back({c.name, c.x, c.labels});
+    LstmTrainOptions o;
+    o.hidden = initial->shape().hidden;
+    o.epochs = c.updates;  // one sequence: one update per epoch
+    o.learning_rate = c.lr;
+    o.clip_norm = c.clip;
+    o.batch = 1;
+    o.lanes = 1;
+    o.threads = 1;
+    o.initial = &*initial;
+    absl::StatusOr<TrainedLstm> trained = TrainLstm(data, o);
+    ASSERT_TRUE(trained.ok()) << trained.status();
+    ASSERT_EQ(trained->curve.size(), c.losses.size());
+    for (size_t k = 0; k < c.losses.size(); ++k) {
+      EXPECT_NEAR(trained->curve[k].loss, c.losses[k], 1e-5)
+          << c.name << " update " << k;
+    }
+    const AlignedVector<float>& got = trained->params.data();
+    float worst = 0;
+    for (size_t k = 0; k < got.size(); ++k) {
+      worst = std::max(worst, std::abs(got[k] - want->data()[k]));
+    }
+    EXPECT_LT(worst, 1e-5) << c.name;
+  }
+}
+
+TEST(LstmTorchTest, InitialParametersOfAnotherShapeAreRefused) {
+  const std::vector<Case> cases = LoadCases();
+  ASSERT_FALSE(cases.empty());
+  absl::StatusOr<LstmParams<float>> initial = ReadParams(cases[0].bundle);
+  ASSERT_TRUE(initial.ok());
+  TrainingSet data;
+  data.classes = {"a", "b", "c"};
+  data.num_features = static_cast<int>(cases[0].x.cols());
+  data.sequences.push_back({"one", cases[0].x, cases[0].labels});
+  LstmTrainOptions o;
+  o.hidden = initial->shape().hidden + 1;
+  o.epochs = 1;
+  o.initial = &*initial;
+  absl::StatusOr<TrainedLstm> trained = TrainLstm(data, o);
+  ASSERT_FALSE(trained.ok());
+  EXPECT_NE(trained.status().message().find("initial"), std::string::npos);
 }
 
 }  // namespace
