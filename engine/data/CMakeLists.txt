@@ -4,6 +4,7 @@ add_library(wentwrong_data
   dataset.cc
   validate.cc
   json_lines.cc
+  fast_json.cc
   csv_import.cc)
 target_link_libraries(wentwrong_data
   PUBLIC wentwrong_proto wentwrong_core absl::status absl::statusor Threads::Threads

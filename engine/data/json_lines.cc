@@ -3,6 +3,7 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "engine/data/fast_json.h"
 #include "google/protobuf/descriptor.h"
 #include "google/protobuf/io/coded_stream.h"
 #include "google/protobuf/io/zero_copy_stream_impl_lite.h"
@@ -37,6 +38,9 @@ absl::StatusOr<bool> LineReader::Next(std::string* line) {
 
 absl::Status ParseJson(absl::string_view text,
                        google::protobuf::Message* message) {
+  message->Clear();
+  if (FastParseJson(text, message)) return absl::OkStatus();
+  message->Clear();
   google::protobuf::util::JsonParseOptions options;
   options.ignore_unknown_fields = false;
   const auto status = google::protobuf::util::JsonStringToMessage(

@@ -35,8 +35,10 @@ class LineReader {
   int line_number_ = 0;
 };
 
-// Parses protobuf's JSON mapping of `message` from `text`; unknown fields are
-// an error. InvalidArgument whose message names the offending field.
+// Parses protobuf's JSON mapping of `message` from `text` (clearing it
+// first); unknown fields are an error. InvalidArgument whose message names
+// the offending field. Plain text takes a fast path (fast_json.h); anything
+// else goes through protobuf's own parser.
 [[nodiscard]] absl::Status ParseJson(absl::string_view text,
                                      google::protobuf::Message* message);
 
