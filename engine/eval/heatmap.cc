@@ -95,7 +95,7 @@ absl::Status WriteConfusionHeatmap(const std::filesystem::path& path,
   at.top = 80;
   at.width = at.left + at.cell * m.size() + 20;
   at.width = std::max(at.width, TextWidth(title, scale * 1.2) + 40);
-  at.height = at.top + at.cell * static_cast<int>(rows.size()) + 50;
+  at.height = at.top + at.cell * static_cast<int>(rows.size()) + 20;
   try {
     cv::Mat img(at.height, at.width, CV_8UC3, cv::Scalar(255, 255, 255));
     PutCentred(img, title, {at.width / 2, 20}, scale * 1.2, kInk, 1);
@@ -111,7 +111,7 @@ absl::Status WriteConfusionHeatmap(const std::filesystem::path& path,
                   {at.left - 8 - TextWidth(labels[rows[r]], scale), y + 5},
                   kFont, scale, kInk, 1, cv::LINE_AA);
     }
-    PutCentred(img, "gold (rows)", {at.left / 2, at.height - 20}, scale, kInk);
+    PutCentred(img, "gold", {at.left / 2, 68}, scale, kInk);
     DrawCells(img, at, m, rows, scale);
     if (!cv::imwrite(path.string(), img)) {
       return absl::InternalError(

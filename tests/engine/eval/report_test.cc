@@ -114,7 +114,7 @@ TEST(ReportTest, WritesEveryFileAndReadableHeatmaps) {
       EXPECT_GE(img.cols, 3 * 110);
       // The case matrices leave out the empty SAFE row.
       const int rows = std::string(kind) == "cases" ? 2 : 3;
-      EXPECT_EQ(img.rows, 80 + rows * 110 + 50) << kind;
+      EXPECT_EQ(img.rows, 80 + rows * 110 + 20) << kind;
     }
   }
   fs::remove_all(dir);

@@ -1,0 +1,203 @@
+// wentwrong train: trains engines on a whole data set and writes a new
+// version of a model set, with each engine's training curve beside it.
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <numeric>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "clients/cli/commands.h"
+#include "clients/cli/flags.h"
+#include "engine/data/dataset.h"
+#include "engine/identify/registry.h"
+#include "engine/model/model_set.h"
+#include "engine/train/curve.h"
+#include "engine/train/params.h"
+#include "engine/train/train.h"
+
+namespace wentwrong::cli {
+namespace {
+
+struct TrainFlags {
+  std::string data;
+  std::string engine = "lstm";
+  std::string out;
+  std::string name = "default";
+  int64_t seed = 1;
+  int64_t threads = 2;
+  int64_t epochs = 0;
+  int64_t progress_every = 0;
+  std::map<std::string, std::string> params;
+};
+
+// Progress on stderr: a line rewritten in place on a terminal, else one
+// line every `every` epochs (and the last).
+class ProgressPrinter {
+ public:
+  ProgressPrinter(std::string engine, int64_t every)
+      : engine_(std::move(engine)), every_(every), tty_(isatty(2) != 0) {}
+
+  void operator()(const TrainProgress& p) const {
+    const int64_t every =
+        every_ > 0 ? every_ : std::max<int64_t>(1, p.epochs / 20);
+    const bool last = p.epoch == p.epochs;
+    if (!tty_ && !last && p.epoch % every != 0) return;
+    const std::string line = absl::StrFormat(
+        "%s  epoch %d/%d  loss %.4f  F %.3f  %.0f s elapsed, %.0f s left",
+        engine_, p.epoch, p.epochs, p.loss, p.f1, p.elapsed_seconds,
+        p.remaining_seconds);
+    if (tty_) {
+      std::fprintf(stderr, "\r\033[K%s%s", line.c_str(), last ? "\n" : "");
+    } else {
+      std::fprintf(stderr, "%s\n", line.c_str());
+    }
+  }
+
+ private:
+  std::string engine_;
+  int64_t every_;
+  bool tty_;
+};
+
+int Fail(const absl::Status& status) {
+  std::fprintf(stderr, "wentwrong train: %s\n",
+               std::string(status.message()).c_str());
+  return 1;
+}
+
+// --epochs N goes to every engine that declares "epochs" unless --param
+// sets it already.
+absl::Status ApplyEpochs(int64_t epochs, std::map<std::string, ParamMap>* p) {
+  if (epochs <= 0) return absl::OkStatus();
+  bool used = false;
+  for (auto& [engine, params] : *p) {
+    absl::StatusOr<const EngineKind*> kind = FindEngineKind(engine);
+    if (!kind.ok()) return kind.status();
+    for (const std::string& key : train::ParamKeys(**kind)) {
+      if (key != "epochs") continue;
+      params.try_emplace("epochs", absl::StrCat(epochs));
+      used = true;
+    }
+  }
+  if (!used) {
+    return absl::InvalidArgumentError(
+        "--epochs: none of the engines trained has epochs");
+  }
+  return absl::OkStatus();
+}
+
+absl::Status TrainOne(const Dataset& dataset, const std::string& engine,
+                      const TrainFlags& f, const ParamMap& params,
+                      model::VersionWriter& writer) {
+  std::vector<int> all(dataset.episodes.size());
+  std::iota(all.begin(), all.end(), 0);
+  TrainOptions options;
+  options.seed = static_cast<uint64_t>(f.seed);
+  options.threads = static_cast<int>(f.threads);
+  options.params = params;
+  options.progress = ProgressPrinter(engine, f.progress_every);
+  absl::StatusOr<TrainResult> result =
+      train::TrainEngine(dataset, all, engine, options);
+  if (!result.ok()) {
+    return absl::Status(result.status().code(),
+                        absl::StrCat(engine, ": ", result.status().message()));
+  }
+  absl::Status added = writer.Add(result->bundle);
+  if (!added.ok()) return added;
+  if (!result->curve.empty()) {
+    const auto base = writer.dir() / (engine + ".curve");
+    absl::Status csv =
+        train::WriteCurveCsv(base.string() + ".csv", result->curve);
+    if (!csv.ok()) return csv;
+    absl::Status png =
+        train::WriteCurvePng(base.string() + ".png", result->curve,
+                             absl::StrCat(engine, " on ", dataset.info.name()));
+    if (!png.ok()) return png;
+  }
+  const v1::Provenance& p = result->bundle.provenance();
+  std::printf(
+      "%-10s %6.1f s  %u episodes  %u epochs  train F %.3f  %s\n",
+      engine.c_str(), p.train_seconds(), p.train_episodes(), p.epochs(),
+      p.metrics().contains("train_f1") ? p.metrics().at("train_f1") : 0.0,
+      (writer.dir() / (engine + ".pb")).string().c_str());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int RunTrain(const Args& args) {
+  TrainFlags f;
+  FlagSet flags(
+      "wentwrong train --data DIR --engine lstm|hmm|crf-lbfgs|crf-arow|all "
+      "--out MODELSET_DIR [flags]");
+  flags.AddString("data", &f.data, "data set folder (required)");
+  flags.AddString("engine", &f.engine,
+                  "engine name, comma-separated names, or all");
+  flags.AddString("out", &f.out,
+                  "model set root; writes OUT/NAME/<version>/<engine>.pb "
+                  "(required)");
+  flags.AddString("name", &f.name, "model set name");
+  flags.AddInt("seed", &f.seed, "training seed");
+  flags.AddInt("threads", &f.threads, "worker threads a trainer may use");
+  flags.AddInt("epochs", &f.epochs,
+               "epochs for engines that have them (0: their default)");
+  flags.AddInt("progress-every", &f.progress_every,
+               "without a terminal, a progress line every N epochs (0: about "
+               "20 lines per engine)");
+  flags.AddKeyValues("param", &f.params,
+                     "engine hyper-parameter key=value, or engine.key=value "
+                     "for one engine; repeatable");
+  flags.Require("data");
+  flags.Require("out");
+  const absl::Status parsed = flags.Parse(args);
+  if (flags.help_requested()) {
+    std::printf("%s", flags.Usage().c_str());
+    for (const EngineKind& kind : EngineKinds()) {
+      std::printf("\n%s: %s\n", kind.name.c_str(), kind.description.c_str());
+      for (const std::string& line : kind.params_help) {
+        std::printf("  --param %s\n", line.c_str());
+      }
+    }
+    return 0;
+  }
+  if (!parsed.ok() || f.threads < 1) {
+    std::fprintf(stderr, "wentwrong train: %s\n\n%s",
+                 parsed.ok() ? "--threads: at least 1"
+                             : std::string(parsed.message()).c_str(),
+                 flags.Usage().c_str());
+    return 2;
+  }
+  absl::StatusOr<std::vector<std::string>> engines = ParseEngineList(f.engine);
+  if (!engines.ok()) return Fail(engines.status());
+  absl::StatusOr<std::map<std::string, ParamMap>> params =
+      train::ResolveParams(f.params, *engines);
+  if (!params.ok()) return Fail(params.status());
+  if (absl::Status s = ApplyEpochs(f.epochs, &*params); !s.ok()) return Fail(s);
+  absl::StatusOr<Dataset> dataset = ReadDataset(f.data);
+  if (!dataset.ok()) return Fail(dataset.status());
+  absl::StatusOr<model::VersionWriter> writer =
+      model::VersionWriter::Begin(f.out, f.name);
+  if (!writer.ok()) return Fail(writer.status());
+  absl::Status s = absl::OkStatus();
+  for (const std::string& engine : *engines) {
+    s = TrainOne(*dataset, engine, f, (*params)[engine], *writer);
+    if (!s.ok()) break;
+  }
+  if (s.ok()) s = writer->Commit();
+  if (!s.ok()) {
+    // An incomplete version would be skipped by readers; do not leave it.
+    std::error_code ec;
+    std::filesystem::remove_all(writer->dir(), ec);
+    return Fail(s);
+  }
+  std::printf("model set %s version %s: %s\n", f.name.c_str(),
+              writer->version().c_str(), writer->dir().string().c_str());
+  return 0;
+}
+
+}  // namespace wentwrong::cli
