@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
@@ -92,9 +93,9 @@ absl::Status Finish(const Args& args, const FlagSet& flags, Settings& s) {
     return absl::InvalidArgumentError(
         "--max-rows, --max-columns and --max-field-bytes must be positive");
   }
-  if (!s.categorical.empty()) {
-    o.categorical_columns =
-        absl::StrSplit(s.categorical, ',', absl::SkipWhitespace());
+  for (absl::string_view name :
+       absl::StrSplit(s.categorical, ',', absl::SkipWhitespace())) {
+    o.categorical_columns.emplace_back(absl::StripAsciiWhitespace(name));
   }
   o.max_rows = static_cast<size_t>(s.max_rows);
   o.max_columns = static_cast<size_t>(s.max_columns);
