@@ -31,7 +31,8 @@ std::string Source(const Args& args) {
       continue;
     }
     if (args[i].rfind("--out=", 0) == 0) continue;
-    kept.push_back(args[i]);
+    const bool plain = args[i].find_first_of(" \t'\"\\") == std::string::npos;
+    kept.push_back(plain ? args[i] : absl::StrCat("'", args[i], "'"));
   }
   return absl::StrCat("wentwrong import-csv ", absl::StrJoin(kept, " "));
 }
