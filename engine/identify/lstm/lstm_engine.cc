@@ -128,7 +128,7 @@ class LstmEngine final : public Engine {
     PackedLayout lay;
     BuildLayout({rows}, &lay);
     Workspace<float> ws;
-    ws.Resize(s, rows, 1);
+    ws.Resize(s, rows, 1, /*for_backward=*/false);
     std::copy_n(history.data(), static_cast<long>(rows) * s.input, ws.x.data());
     Forward(params_, w_hh_t_.data(), lay, &ws);
     Labelling out;

@@ -41,10 +41,12 @@ inline void BuildLayout(const std::vector<int>& lengths, PackedLayout* out) {
   }
 }
 
-// Buffers of one slice, reused across slices; Resize only grows them.
+// Buffers of one slice, reused across slices; Resize only grows them. A
+// forward-only workspace (Label) holds no buffers for backpropagation.
 template <typename S>
 struct Workspace {
   LstmShape shape;
+  bool backward = true;          // whether Backward may run on it
   AlignedVector<S> x;            // rows x I, packed input (filled by caller)
   AlignedVector<S> gates;        // rows x 4H activations
   AlignedVector<S> cell;         // rows x H
@@ -60,8 +62,9 @@ struct Workspace {
   AlignedVector<S> dh;           // lanes x H
   AlignedVector<S> colsum;       // 4H
 
-  void Resize(const LstmShape& s, int rows, int lanes) {
+  void Resize(const LstmShape& s, int rows, int lanes, bool for_backward) {
     shape = s;
+    backward = for_backward;
     auto grow = [](AlignedVector<S>& v, long n) {
       if (static_cast<long>(v.size()) < n) v.resize(n);
     };
@@ -71,8 +74,9 @@ struct Workspace {
     grow(cell, rows * h);
     grow(tanh_cell, rows * h);
     grow(hidden, rows * h);
-    grow(hidden_prev, rows * h);
     grow(probs, rows * static_cast<long>(s.classes));
+    if (!backward) return;
+    grow(hidden_prev, rows * h);
     grow(dlogits, rows * static_cast<long>(s.classes));
     grow(dhidden, rows * h);
     grow(dgates, rows * 4 * h);
@@ -85,7 +89,8 @@ struct Workspace {
 
 // Forward pass over the packed slice in ws->x. w_hh_t is weight_hh
 // transposed (H x 4H row-major), so that the recurrent product streams
-// contiguous rows. Fills gates, cell, tanh_cell, hidden, hidden_prev, probs.
+// contiguous rows. Fills gates, cell, tanh_cell, hidden, probs and, if
+// ws->backward, hidden_prev.
 template <typename S>
 void Forward(const LstmParams<S>& p, const S* w_hh_t, const PackedLayout& lay,
              Workspace<S>* ws) {
@@ -95,7 +100,9 @@ void Forward(const LstmParams<S>& p, const S* w_hh_t, const PackedLayout& lay,
   gates.noalias() = ConstMapMatrix<S>(ws->x.data(), rows, s.input) *
                     p.weight_ih().transpose();
   gates.rowwise() += (p.bias_ih() + p.bias_hh()).transpose();
-  std::fill_n(ws->hidden_prev.data(), static_cast<long>(rows) * h, S(0));
+  if (ws->backward) {
+    std::fill_n(ws->hidden_prev.data(), static_cast<long>(rows) * h, S(0));
+  }
   for (int t = 0; t < lay.steps(); ++t) {
     const int n = lay.active[t];
     const long r0 = lay.offset[t];
@@ -108,7 +115,7 @@ void Forward(const LstmParams<S>& p, const S* w_hh_t, const PackedLayout& lay,
     }
     CellForward(n, h, gt, c_prev, ws->cell.data() + r0 * h,
                 ws->tanh_cell.data() + r0 * h, ws->hidden.data() + r0 * h);
-    if (t + 1 < lay.steps()) {
+    if (ws->backward && t + 1 < lay.steps()) {
       std::copy_n(ws->hidden.data() + r0 * h,
                   static_cast<long>(lay.active[t + 1]) * h,
                   ws->hidden_prev.data() + lay.offset[t + 1] * h);
@@ -121,10 +128,10 @@ void Forward(const LstmParams<S>& p, const S* w_hh_t, const PackedLayout& lay,
   SoftmaxRows(rows, s.classes, ws->probs.data());
 }
 
-// Backpropagation through time after Forward. row_weight[r] is the factor of
-// row r's cross-entropy -log probs[r, labels[r]] in the loss (e.g. 1 / steps
-// of the minibatch). Adds the gradient of the loss to *grad (same shape as
-// p) and returns Σ_r row_weight[r] · (-log p).
+// Backpropagation through time after Forward (ws->backward must be set).
+// row_weight[r] is the factor of row r's cross-entropy -log probs[r, labels[r]]
+// in the loss (e.g. 1 / steps of the minibatch). Adds the gradient of the loss
+// to *grad (same shape as p) and returns Σ_r row_weight[r] · (-log p).
 template <typename S>
 double Backward(const LstmParams<S>& p, const PackedLayout& lay,
                 const int* labels, const S* row_weight, Workspace<S>* ws,

@@ -130,7 +130,7 @@ class Trainer {
     slices_.resize((o.batch + o.lanes - 1) / o.lanes);
     for (SliceResult& s : slices_) {
       s.grad = LstmParams<float>(shape_);
-      s.ws.Resize(shape_, longest * o.lanes, o.lanes);
+      s.ws.Resize(shape_, longest * o.lanes, o.lanes, /*for_backward=*/true);
       s.row_weight.resize(static_cast<size_t>(longest) * o.lanes);
       s.labels.resize(static_cast<size_t>(longest) * o.lanes);
     }

@@ -44,7 +44,8 @@ double Loss(const LstmParams<double>& p, const Slice& slice,
   MapMatrix<double>(w_hh_t.data(), s.hidden, 4 * s.hidden) =
       p.weight_hh().transpose();
   Workspace<double> ws;
-  ws.Resize(s, slice.layout.rows(), slice.layout.active[0]);
+  ws.Resize(s, slice.layout.rows(), slice.layout.active[0],
+            /*for_backward=*/true);
   std::copy(slice.x.begin(), slice.x.end(), ws.x.begin());
   Forward(p, w_hh_t.data(), slice.layout, &ws);
   LstmParams<double> scratch(s);

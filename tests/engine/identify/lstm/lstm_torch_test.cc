@@ -122,7 +122,7 @@ TEST(LstmTorchTest, HiddenStatesMatchNnLstm) {
     PackedLayout layout;
     BuildLayout({rows}, &layout);
     Workspace<float> ws;
-    ws.Resize(s, rows, 1);
+    ws.Resize(s, rows, 1, /*for_backward=*/false);
     std::copy_n(c.x.data(), c.x.size(), ws.x.data());
     Forward(*p, w_hh_t.data(), layout, &ws);
     const FeatureMatrix hidden =
