@@ -110,7 +110,21 @@ class Executor {
   v1::ActionState State() const;
 
  private:
+  // Where the gripper goes in the phase that begins, how fast (0: it stays
+  // still) and what the fingers do (+1 open, -1 close, 0 keep).
+  struct Motion {
+    Vec3d to;
+    double speed = 0.0;
+    int finger = 0;
+  };
+  Motion PlanMove(const World& world) const;
+  Motion PlanPick(World& world, ArmEvents& events);
+  Motion PlanPut(World& world, ArmEvents& events);
+  Motion PlanPush(const World& world);
   void BeginPhase(World& world, Rng& rng, ArmEvents& events);
+  bool NextPhase(World& world, Rng& rng, ArmEvents& events);
+  void PushContacts(World& world, ArmEvents& events) const;
+  void UpdateFingers(World& world, ArmEvents& events) const;
   void Grasp(World& world, ArmEvents& events);
   void Release(World& world, ArmEvents& events);
   Vec3d MapPos(const std::string& id) const;

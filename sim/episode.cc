@@ -245,7 +245,7 @@ void EpisodeRunner::Record(int step, const ArmEvents& events,
                            SimulatedEpisode& out) {
   v1::EpisodeStep& s = out.episode.steps.emplace_back();
   v1::Observation* obs = s.mutable_observation();
-  obs->set_t(std::round(step * kStepSeconds * 10.0) / 10.0);
+  obs->set_t(step / 10.0);  // 10 Hz
   v1::ManipulationObservation* m = obs->mutable_manipulation();
   ReadProprioception(options_.sensors.proprio, world_, rng_, m);
   m->set_sound(sound_.Classify(events.moved_m, events.fingers_moving, rng_));

@@ -64,7 +64,7 @@ struct TowerOptions {
   double safe_offset_max_m = 0.020;
   // Steps between the release that makes the stack unstable and the start
   // of the collapse (uniform).
-  int collapse_min_delay_steps = 0;
+  int collapse_min_delay_steps = 1;
   int collapse_max_delay_steps = 6;
   // Steps a falling block takes to land (uniform).
   int fall_min_steps = 3;

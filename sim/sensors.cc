@@ -6,8 +6,12 @@
 namespace wentwrong::sim {
 namespace {
 
+// Rounds to a multiple of `quantum` (a power of ten), dividing by its
+// inverse so that the result prints as a short decimal.
 double Round(double v, double quantum) {
-  return std::round(v / quantum) * quantum;
+  const double inverse = std::round(1.0 / quantum);
+  const double r = std::round(v * inverse) / inverse;
+  return r == 0.0 ? 0.0 : r;  // never -0, which JSON does not keep
 }
 
 void SetVec(Vec3d v, double quantum, v1::Vec3* out) {

@@ -45,8 +45,8 @@ struct VisionOptions {
   // ... or when the gripper is within this distance of the camera's line of
   // sight to the object's top, m.
   double line_of_sight_radius_m = 0.05;
-  // Reported positions are rounded to this, m.
-  double quantum_m = 0.0001;
+  // Reported positions are rounded to this (a power of ten), m.
+  double quantum_m = 0.001;
 };
 
 // The sound classifier's confusions. Every field has the documented

@@ -42,12 +42,22 @@ std::vector<Job> Jobs(const SimulationPlan& plan) {
     jobs.push_back({kScenarios[i % 3], Cause::kLoc, false});
   }
   for (int i = 0; i < plan.safe_per_scenario; ++i) {
-    for (Scenario s : kScenarios) jobs.push_back({s, Cause::kSafe, false});
+    for (Scenario s : plan.safe_scenarios) {
+      jobs.push_back({s, Cause::kSafe, false});
+    }
   }
   return jobs;
 }
 
 }  // namespace
+
+absl::StatusOr<Scenario> ParseScenario(const std::string& name) {
+  for (Scenario s : {Scenario::kPush, Scenario::kPick, Scenario::kTower}) {
+    if (name == ScenarioName(s)) return s;
+  }
+  return absl::InvalidArgumentError(absl::StrFormat(
+      "unknown scenario \"%s\" (want push, pick or tower)", name));
+}
 
 absl::Status ValidateOptions(const SimulatorOptions& o) {
   const EpisodeOptions& e = o.episode;

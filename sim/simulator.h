@@ -47,6 +47,9 @@ struct SimulatorOptions {
   int threads = 1;
 };
 
+// The scenario named "push", "pick" or "tower"; InvalidArgument otherwise.
+[[nodiscard]] absl::StatusOr<Scenario> ParseScenario(const std::string& name);
+
 // InvalidArgument naming the first option out of its range.
 [[nodiscard]] absl::Status ValidateOptions(const SimulatorOptions& options);
 
@@ -59,8 +62,10 @@ struct SimulationPlan {
   // built off centre and hold (SAFE).
   int tower = 39;
   double unb_fraction = 2.0 / 3.0;
-  // Purely safe episodes added per scenario (push, pick, tower).
+  // Purely safe episodes added per scenario of safe_scenarios.
   int safe_per_scenario = 0;
+  std::vector<Scenario> safe_scenarios = {Scenario::kPush, Scenario::kPick,
+                                          Scenario::kTower};
   // DatasetInfo.name and .source.
   std::string name = "simulated";
   std::string source = "wentwrong simulate";

@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
 #include "engine/data/dataset.h"
@@ -53,6 +54,9 @@ int RunSimulate(const Args& args) {
   flags.AddDouble("unb-fraction", &plan.unb_fraction,
                   "share of the tower episodes that collapse (UNB)");
   flags.AddInt("safe", &safe, "purely safe episodes added per scenario");
+  std::string safe_scenarios = "push,pick,tower";
+  flags.AddString("safe-scenarios", &safe_scenarios,
+                  "the scenarios --safe adds episodes of (comma-separated)");
   flags.AddString("name", &plan.name, "data set name (dataset.json)");
   flags.AddInt("max-steps", &max_steps, "longest episode, steps (10 Hz)");
   flags.AddInt("threads", &threads,
@@ -73,6 +77,16 @@ int RunSimulate(const Args& args) {
   plan.tower = static_cast<int>(tower);
   plan.safe_per_scenario = static_cast<int>(safe);
   plan.source = Source(args);
+  plan.safe_scenarios.clear();
+  for (absl::string_view name : absl::StrSplit(safe_scenarios, ',')) {
+    absl::StatusOr<sim::Scenario> s = sim::ParseScenario(std::string(name));
+    if (!s.ok()) {
+      std::fprintf(stderr, "wentwrong simulate: --safe-scenarios: %s\n",
+                   std::string(s.status().message()).c_str());
+      return 2;
+    }
+    plan.safe_scenarios.push_back(*s);
+  }
   options.threads = static_cast<int>(threads);
   options.episode.max_steps = static_cast<int>(max_steps);
 

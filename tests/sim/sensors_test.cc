@@ -1,5 +1,7 @@
 #include "sim/sensors.h"
 
+#include <cmath>
+
 #include "gtest/gtest.h"
 
 namespace wentwrong::sim {
@@ -106,6 +108,21 @@ TEST(VisionModelTest, OnRelationAndOffsetFollowTheBeliefs) {
   EXPECT_NEAR(obs.objects(2).offset().x(), 0.01, 1e-4);
   EXPECT_NEAR(obs.objects(2).offset().z(), 0.05, 1e-4);
   EXPECT_EQ(obs.objects(0).on(), "");
+}
+
+TEST(VisionModelTest, RoundsWithoutNegativeZero) {
+  // -0 does not survive the JSON files; a reading that rounds to zero must
+  // be +0 so that a written data set reads back equal.
+  World w = OneBlock();
+  w.objects[0].pos = {0.65, -0.0003, 0.025};
+  VisionOptions options = Clean();
+  options.position_noise_m = 0.0;
+  VisionModel vision(options, WorldOptions(), w);
+  Rng rng(9);
+  v1::ManipulationObservation obs;
+  vision.Observe(w, rng, &obs);
+  EXPECT_EQ(obs.objects(0).position().y(), 0.0);
+  EXPECT_FALSE(std::signbit(obs.objects(0).position().y()));
 }
 
 TEST(SoundModelTest, DropsAndEgoNoiseFollowTheConfusions) {
