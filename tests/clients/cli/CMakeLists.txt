@@ -1,1 +1,10 @@
 ww_test(flags_test flags_test.cc LIBS wentwrong_cli_flags)
+find_package(nlohmann_json 3 REQUIRED)
+ww_test(train_command_test train_command_test.cc
+  LIBS wentwrong_model_files opencv_imgcodecs absl::strings)
+ww_test(eval_command_test eval_command_test.cc
+  LIBS nlohmann_json::nlohmann_json opencv_imgcodecs absl::strings)
+if(TARGET wentwrong)
+  add_dependencies(train_command_test wentwrong)
+  add_dependencies(eval_command_test wentwrong)
+endif()
