@@ -1,5 +1,7 @@
 #include "engine/identify/crf/crf_kinds.h"
 
+#include <algorithm>
+#include <map>
 #include <string>
 #include <utility>
 #include <vector>
@@ -41,7 +43,7 @@ std::vector<std::string> Help(const std::vector<Param>& params) {
 // parse.
 absl::Status Apply(const std::string& engine, const ParamMap& values,
                    const std::vector<Param>& params,
-                   google::protobuf::Map<std::string, double>* hyper) {
+                   std::map<std::string, double>* hyper) {
   for (const auto& [key, text] : values) {
     const Param* found = nullptr;
     for (const Param& p : params) {
@@ -121,25 +123,36 @@ absl::StatusOr<Prepared> Prepare(const TrainingSet& set,
   return Prepared{std::move(map), std::move(data)};
 }
 
+// The bundle of a trained model with every hyper-parameter's value.
+TrainResult MakeResult(const char* engine, const TrainingSet& set,
+                       const Prepared& prepared,
+                       const std::vector<double>& weights,
+                       const std::map<std::string, double>& hyper,
+                       std::vector<TrainProgress> curve) {
+  TrainResult result;
+  result.bundle = MakeCrfBundle(engine, set.classes, prepared.map, weights);
+  for (const auto& [key, value] : hyper) {
+    (*result.bundle.mutable_hyperparameters())[key] = value;
+  }
+  result.curve = std::move(curve);
+  return result;
+}
+
 absl::StatusOr<TrainResult> TrainLbfgsKind(const TrainingSet& set,
                                            const TrainOptions& options) {
   BinningOptions bins;
   LbfgsOptions lbfgs;
-  TrainResult result;
-  WW_RETURN_IF_ERROR(Apply(kLbfgsEngine, options.params,
-                           LbfgsParams(bins, lbfgs),
-                           result.bundle.mutable_hyperparameters()));
+  std::map<std::string, double> hyper;
+  WW_RETURN_IF_ERROR(
+      Apply(kLbfgsEngine, options.params, LbfgsParams(bins, lbfgs), &hyper));
   lbfgs.threads = std::max(1, options.threads);
   WW_ASSIGN_OR_RETURN(Prepared prepared, Prepare(set, bins));
+  std::vector<TrainProgress> curve;
   WW_ASSIGN_OR_RETURN(
       std::vector<double> weights,
-      TrainLbfgs(prepared.data, lbfgs, options.progress, &result.curve));
-  v1::ModelBundle bundle =
-      MakeCrfBundle(kLbfgsEngine, set.classes, prepared.map, weights);
-  bundle.mutable_hyperparameters()->swap(
-      *result.bundle.mutable_hyperparameters());
-  result.bundle = std::move(bundle);
-  return result;
+      TrainLbfgs(prepared.data, lbfgs, options.progress, &curve));
+  return MakeResult(kLbfgsEngine, set, prepared, weights, hyper,
+                    std::move(curve));
 }
 
 absl::StatusOr<TrainResult> TrainArowKind(const TrainingSet& set,
@@ -148,23 +161,18 @@ absl::StatusOr<TrainResult> TrainArowKind(const TrainingSet& set,
   ArowOptions arow;
   int shuffle = 1;
   int inverse = 0;
-  TrainResult result;
+  std::map<std::string, double> hyper;
   WW_RETURN_IF_ERROR(Apply(kArowEngine, options.params,
-                           ArowParams(bins, arow, shuffle, inverse),
-                           result.bundle.mutable_hyperparameters()));
+                           ArowParams(bins, arow, shuffle, inverse), &hyper));
   arow.shuffle = shuffle != 0;
   arow.inverse_variance_update = inverse != 0;
   arow.seed = options.seed;
   WW_ASSIGN_OR_RETURN(Prepared prepared, Prepare(set, bins));
-  WW_ASSIGN_OR_RETURN(
-      std::vector<double> weights,
-      TrainArow(prepared.data, arow, options.progress, &result.curve));
-  v1::ModelBundle bundle =
-      MakeCrfBundle(kArowEngine, set.classes, prepared.map, weights);
-  bundle.mutable_hyperparameters()->swap(
-      *result.bundle.mutable_hyperparameters());
-  result.bundle = std::move(bundle);
-  return result;
+  std::vector<TrainProgress> curve;
+  WW_ASSIGN_OR_RETURN(std::vector<double> weights,
+                      TrainArow(prepared.data, arow, options.progress, &curve));
+  return MakeResult(kArowEngine, set, prepared, weights, hyper,
+                    std::move(curve));
 }
 
 }  // namespace
