@@ -84,8 +84,8 @@ inline void GemmRows(int depth, int n, const S* a, const S* w, S* out) {
 
 // out[r, 0..n) += Σ_k a[r, k] · w[k, 0..n) for r < rows; a is rows x depth,
 // w is depth x n and out rows x n, all row-major and contiguous. Rows go in
-// blocks of eight and four, so that each loaded piece of w feeds several
-// accumulators held in registers.
+// blocks of eight and four (then the last one to three together), so that
+// each loaded piece of w feeds several accumulators held in registers.
 template <typename S>
 void GemmAcc(int rows, int depth, int n, const S* a, const S* w, S* out) {
   int r = 0;
@@ -97,9 +97,20 @@ void GemmAcc(int rows, int depth, int n, const S* a, const S* w, S* out) {
     internal::GemmRows<S, 4>(depth, n, a + static_cast<long>(r) * depth, w,
                              out + static_cast<long>(r) * n);
   }
-  for (; r < rows; ++r) {
-    internal::GemmRows<S, 1>(depth, n, a + static_cast<long>(r) * depth, w,
-                             out + static_cast<long>(r) * n);
+  const S* ar = a + static_cast<long>(r) * depth;
+  S* orow = out + static_cast<long>(r) * n;
+  switch (rows - r) {
+    case 3:
+      internal::GemmRows<S, 3>(depth, n, ar, w, orow);
+      break;
+    case 2:
+      internal::GemmRows<S, 2>(depth, n, ar, w, orow);
+      break;
+    case 1:
+      internal::GemmRows<S, 1>(depth, n, ar, w, orow);
+      break;
+    default:
+      break;
   }
 }
 

@@ -97,6 +97,7 @@ std::vector<float> ClassWeights(const TrainingSet& data, bool weighted) {
 
 // One slice of a minibatch: its buffers and what it contributes.
 struct SliceResult {
+  std::vector<int> members;  // episodes of the slice, longest first
   Workspace<float> ws;
   std::vector<float> row_weight;
   std::vector<int> labels;
@@ -158,6 +159,7 @@ class Trainer {
   std::vector<float> class_weight_;
   WorkerPool pool_;
   std::vector<SliceResult> slices_;
+  std::vector<int> sorted_;      // the minibatch, longest episode first
   AlignedVector<float> w_hh_t_;  // weight_hh transposed, H x 4H
 };
 
@@ -212,11 +214,24 @@ void Trainer::RunMinibatch(const int* members, int count, double* loss,
     for (int y : data_.sequences[members[k]].y) weight_sum += class_weight_[y];
   }
   const float scale = weight_sum > 0 ? static_cast<float>(1 / weight_sum) : 0;
+  // Deal the episodes, longest first, to the slices in snake order (0, 1,
+  // .., S-1, S-1, .., 0, ...), so that the slices' total lengths, and so the
+  // workers' loads, are close.
   const int slices = (count + o_.lanes - 1) / o_.lanes;
+  std::vector<int>& sorted = sorted_;
+  sorted.assign(members, members + count);
+  std::stable_sort(sorted.begin(), sorted.end(), [&](int a, int b) {
+    return data_.sequences[a].x.rows() > data_.sequences[b].x.rows();
+  });
+  for (SliceResult& s : slices_) s.members.clear();
+  for (int k = 0; k < count; ++k) {
+    const int round = k / slices, pos = k % slices;
+    const int s = round % 2 == 0 ? pos : slices - 1 - pos;
+    slices_[s].members.push_back(sorted[k]);
+  }
   pool_.Run(slices, [&](int s, int /*worker*/) {
-    const int first = s * o_.lanes;
-    RunSlice(members + first, std::min(o_.lanes, count - first), scale,
-             &slices_[s]);
+    RunSlice(slices_[s].members.data(),
+             static_cast<int>(slices_[s].members.size()), scale, &slices_[s]);
   });
   AlignedVector<float>& g = grad_.data();
   std::copy(slices_[0].grad.data().begin(), slices_[0].grad.data().end(),

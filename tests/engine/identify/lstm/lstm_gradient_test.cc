@@ -108,7 +108,7 @@ TEST(LstmGradientTest, BackwardAddsToTheGradientBuffer) {
 TEST(LstmKernelTest, GemmAccMatchesEigenForEveryTileAndTail) {
   std::mt19937_64 rng(7);
   std::uniform_real_distribution<float> u(-1, 1);
-  for (int rows : {1, 3, 4, 5, 8, 13}) {
+  for (int rows : {1, 2, 3, 4, 5, 6, 7, 8, 11, 13}) {
     for (int n : {1, 7, 16, 40, 64, 80, 256}) {
       const int depth = 9;
       MatrixRM<float> a(rows, depth), w(depth, n), out(rows, n);
