@@ -99,6 +99,66 @@ void FillRowMajor(const v1::Tensor& t, Eigen::MatrixXd* out) {
   }
 }
 
+// The emission kind of every feature, from "feature_kind".
+absl::StatusOr<std::vector<EmissionKind>> ReadKinds(
+    const v1::ModelBundle& bundle) {
+  auto it = bundle.parameters().find("feature_kind");
+  if (it == bundle.parameters().end() || it->second.shape_size() != 1 ||
+      it->second.shape(0) < 1) {
+    return absl::InvalidArgumentError(
+        "hmm bundle: parameter \"feature_kind\" is missing or not a "
+        "non-empty vector");
+  }
+  const int f = static_cast<int>(it->second.shape(0));
+  WW_ASSIGN_OR_RETURN(const v1::Tensor* t, Get(bundle, "feature_kind", {f}));
+  std::vector<EmissionKind> kinds;
+  for (float v : t->values()) {
+    if (v != 0 && v != 1) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "hmm bundle: parameter \"feature_kind\" holds ", v, ", want 0 or 1"));
+    }
+    kinds.push_back(v == 0 ? EmissionKind::kGaussian
+                           : EmissionKind::kBernoulli);
+  }
+  return kinds;
+}
+
+// One entry per class; entry k >= 1 holds class k's model if it was trained.
+absl::StatusOr<std::vector<std::optional<HmmModel>>> ReadClassModels(
+    const v1::ModelBundle& bundle, const std::vector<EmissionKind>& kinds) {
+  const int c = bundle.classes_size();
+  const int f = static_cast<int>(kinds.size());
+  WW_ASSIGN_OR_RETURN(const v1::Tensor* trained,
+                      Get(bundle, "class_trained", {c - 1}));
+  WW_ASSIGN_OR_RETURN(const v1::Tensor* initial,
+                      Get(bundle, "initial", {c - 1, 2}));
+  WW_ASSIGN_OR_RETURN(const v1::Tensor* transition,
+                      Get(bundle, "transition", {c - 1, 2, 2}));
+  WW_ASSIGN_OR_RETURN(const v1::Tensor* mean,
+                      Get(bundle, "mean", {c - 1, 2, f}));
+  WW_ASSIGN_OR_RETURN(const v1::Tensor* variance,
+                      Get(bundle, "variance", {c - 1, 2, f}));
+  std::vector<std::optional<HmmModel>> models(c);
+  for (int m = 0; m + 1 < c; ++m) {
+    const float flag = trained->values(m);
+    if (flag != 0 && flag != 1) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("hmm bundle: parameter \"class_trained\" holds ", flag,
+                       ", want 0 or 1"));
+    }
+    if (flag == 0) continue;
+    absl::StatusOr<HmmModel> model = HmmModel::Create(
+        kinds, ClassParameters(*initial, *transition, *mean, *variance, m, f));
+    if (!model.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("hmm bundle: class model ", bundle.classes(m + 1), ": ",
+                       model.status().message()));
+    }
+    models[m + 1] = *std::move(model);
+  }
+  return models;
+}
+
 // The safe model from the safe_* tensors (one or two states).
 absl::StatusOr<HmmModel> ReadSafeModel(const v1::ModelBundle& bundle,
                                        const std::vector<EmissionKind>& kinds) {
@@ -177,48 +237,17 @@ absl::StatusOr<HmmSet> ReadHmmSet(const v1::ModelBundle& bundle) {
     return absl::InvalidArgumentError(
         absl::StrCat("hmm bundle: needs at least two classes, has ", c));
   }
-  auto kind_it = bundle.parameters().find("feature_kind");
-  if (kind_it == bundle.parameters().end() ||
-      kind_it->second.shape_size() != 1 || kind_it->second.shape(0) < 1) {
-    return absl::InvalidArgumentError(
-        "hmm bundle: parameter \"feature_kind\" is missing or not a "
-        "non-empty vector");
-  }
-  const int f = static_cast<int>(kind_it->second.shape(0));
-  WW_ASSIGN_OR_RETURN(const v1::Tensor* kind_t,
-                      Get(bundle, "feature_kind", {f}));
-  std::vector<EmissionKind> kinds;
-  for (float v : kind_t->values()) {
-    if (v != 0 && v != 1) {
+  WW_ASSIGN_OR_RETURN(const std::vector<EmissionKind> kinds, ReadKinds(bundle));
+  WW_ASSIGN_OR_RETURN(std::vector<std::optional<HmmModel>> models,
+                      ReadClassModels(bundle, kinds));
+  const auto& params = bundle.parameters();
+  for (const char* name : {"safe_transition", "safe_mean", "safe_variance"}) {
+    if (params.contains(name) && !params.contains("safe_initial")) {
       return absl::InvalidArgumentError(absl::StrCat(
-          "hmm bundle: parameter \"feature_kind\" holds ", v, ", want 0 or 1"));
+          "hmm bundle: parameter \"", name, "\" without \"safe_initial\""));
     }
-    kinds.push_back(v == 0 ? EmissionKind::kGaussian
-                           : EmissionKind::kBernoulli);
   }
-  WW_ASSIGN_OR_RETURN(const v1::Tensor* trained,
-                      Get(bundle, "class_trained", {c - 1}));
-  WW_ASSIGN_OR_RETURN(const v1::Tensor* initial,
-                      Get(bundle, "initial", {c - 1, 2}));
-  WW_ASSIGN_OR_RETURN(const v1::Tensor* transition,
-                      Get(bundle, "transition", {c - 1, 2, 2}));
-  WW_ASSIGN_OR_RETURN(const v1::Tensor* mean,
-                      Get(bundle, "mean", {c - 1, 2, f}));
-  WW_ASSIGN_OR_RETURN(const v1::Tensor* variance,
-                      Get(bundle, "variance", {c - 1, 2, f}));
-  std::vector<std::optional<HmmModel>> models(c);
-  for (int m = 0; m + 1 < c; ++m) {
-    if (trained->values(m) == 0) continue;
-    absl::StatusOr<HmmModel> model = HmmModel::Create(
-        kinds, ClassParameters(*initial, *transition, *mean, *variance, m, f));
-    if (!model.ok()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("hmm bundle: class model ", bundle.classes(m + 1), ": ",
-                       model.status().message()));
-    }
-    models[m + 1] = *std::move(model);
-  }
-  if (bundle.parameters().contains("safe_initial")) {
+  if (params.contains("safe_initial")) {
     WW_ASSIGN_OR_RETURN(models[0], ReadSafeModel(bundle, kinds));
   }
   absl::StatusOr<HmmSet> set = HmmSet::Create(kinds, std::move(models));

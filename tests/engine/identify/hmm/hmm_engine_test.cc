@@ -239,6 +239,22 @@ TEST_F(HmmEngineTest, RefusesInconsistentBundles) {
   EXPECT_NE(LoadError(nan).find("\"variance\" value 3 is not finite"),
             std::string::npos);
 
+  v1::ModelBundle half_safe = *bundle_;
+  half_safe.mutable_parameters()->erase("safe_initial");
+  EXPECT_NE(LoadError(half_safe).find("without \"safe_initial\""),
+            std::string::npos);
+
+  v1::ModelBundle safe_shape = *bundle_;
+  (*safe_shape.mutable_parameters())["safe_mean"].set_shape(1, 5);
+  EXPECT_NE(LoadError(safe_shape).find("\"safe_mean\" has shape [2,5]"),
+            std::string::npos)
+      << LoadError(safe_shape);
+
+  v1::ModelBundle bad_flag = *bundle_;
+  (*bad_flag.mutable_parameters())["class_trained"].set_values(1, 0.5f);
+  EXPECT_NE(LoadError(bad_flag).find("\"class_trained\" holds 0.5"),
+            std::string::npos);
+
   v1::ModelBundle other = *bundle_;
   other.set_engine("crf-arow");
   EXPECT_NE(LoadError(other).find("engine is \"crf-arow\""), std::string::npos);
