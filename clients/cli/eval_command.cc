@@ -42,12 +42,11 @@ int RunEval(const Args& args) {
   FlagSet flags(
       "wentwrong eval --data DIR --engines lstm[,...]|all --out REPORT_DIR "
       "[flags]");
-  flags.AddString("data", &data, "data set folder (required)");
+  flags.AddString("data", &data, "data set folder");
   flags.AddString("engines", &engines_flag,
                   "engine names, comma-separated, or all");
   flags.AddString("out", &out,
-                  "report folder: report.md, results.json, heatmaps "
-                  "(required)");
+                  "report folder: report.md, results.json, heatmaps");
   flags.AddInt("splits", &splits, "random train/test splits");
   flags.AddDouble("train-fraction", &fraction,
                   "fraction of the episodes used for training");

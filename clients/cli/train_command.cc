@@ -135,12 +135,11 @@ int RunTrain(const Args& args) {
   FlagSet flags(
       "wentwrong train --data DIR --engine lstm|hmm|crf-lbfgs|crf-arow|all "
       "--out MODELSET_DIR [flags]");
-  flags.AddString("data", &f.data, "data set folder (required)");
+  flags.AddString("data", &f.data, "data set folder");
   flags.AddString("engine", &f.engine,
                   "engine name, comma-separated names, or all");
   flags.AddString("out", &f.out,
-                  "model set root; writes OUT/NAME/<version>/<engine>.pb "
-                  "(required)");
+                  "model set root; writes OUT/NAME/<version>/<engine>.pb");
   flags.AddString("name", &f.name, "model set name");
   flags.AddInt("seed", &f.seed, "training seed");
   flags.AddInt("threads", &f.threads, "worker threads a trainer may use");

@@ -66,6 +66,88 @@ absl::Status CheckOptions(const EvalOptions& options) {
   return absl::OkStatus();
 }
 
+// Estimates the time left from the mean wall time of each engine's
+// finished jobs (or of all finished jobs, for an engine with none yet).
+class ProgressTracker {
+ public:
+  ProgressTracker(const std::vector<Job>& jobs, int engines, int workers)
+      : seconds_(engines, 0.0),
+        done_(engines, 0),
+        left_(engines, 0),
+        workers_(workers),
+        total_(static_cast<int>(jobs.size())) {
+    for (const Job& j : jobs) ++left_[j.engine];
+  }
+
+  // Records a finished job of `engine` that took `seconds`; returns the
+  // progress report.
+  EvalProgress Finish(const Job& job, const std::string& engine, double seconds,
+                      double train_seconds, double elapsed) {
+    seconds_[job.engine] += seconds;
+    ++done_[job.engine];
+    --left_[job.engine];
+    ++finished_;
+    double all = 0;
+    for (double s : seconds_) all += s;
+    const double mean_all = all / finished_;
+    double remaining = 0;
+    for (size_t e = 0; e < seconds_.size(); ++e) {
+      const double mean = done_[e] > 0 ? seconds_[e] / done_[e] : mean_all;
+      remaining += mean * left_[e];
+    }
+    return {finished_,     total_,  job.split,           engine,
+            train_seconds, elapsed, remaining / workers_};
+  }
+
+ private:
+  std::vector<double> seconds_;
+  std::vector<int> done_;
+  std::vector<int> left_;
+  int workers_;
+  int total_;
+  int finished_ = 0;
+};
+
+using JobResults = std::vector<std::optional<absl::StatusOr<SplitOutcome>>>;
+
+// Runs the jobs on min(threads, jobs) threads, taking them in order; after a
+// failure no new job starts (those not run stay empty).
+JobResults RunJobs(const Dataset& dataset, const std::vector<Split>& splits,
+                   const std::vector<Job>& jobs, const EvalOptions& options) {
+  const int workers =
+      std::min<int>(options.threads, static_cast<int>(jobs.size()));
+  JobResults results(jobs.size());
+  ProgressTracker tracker(jobs, static_cast<int>(options.engines.size()),
+                          workers);
+  std::atomic<size_t> next{0};
+  std::atomic<bool> failed{false};
+  std::mutex mu;
+  const auto start = Clock::now();
+  auto worker = [&] {
+    for (size_t j = next++; j < jobs.size() && !failed; j = next++) {
+      const Job& job = jobs[j];
+      const std::string& engine = options.engines[job.engine];
+      const auto job_start = Clock::now();
+      absl::StatusOr<SplitOutcome> r =
+          RunJob(dataset, splits[job.split], job.split, engine, options);
+      if (!r.ok()) failed = true;
+      const auto now = Clock::now();
+      std::lock_guard<std::mutex> lock(mu);
+      const EvalProgress p = tracker.Finish(
+          job, engine, std::chrono::duration<double>(now - job_start).count(),
+          r.ok() ? r->train_seconds : 0,
+          std::chrono::duration<double>(now - start).count());
+      if (r.ok() && options.progress) options.progress(p);
+      results[j] = std::move(r);
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int t = 1; t < workers; ++t) threads.emplace_back(worker);
+  worker();
+  for (std::thread& t : threads) t.join();
+  return results;
+}
+
 }  // namespace
 
 absl::StatusOr<SplitOutcome> ScoreOnTest(
@@ -101,44 +183,14 @@ absl::StatusOr<EvalReport> RunEvaluation(const Dataset& dataset,
   for (const Episode& e : dataset.episodes) causes.push_back(e.info.cause());
   WW_ASSIGN_OR_RETURN(std::vector<Split> splits,
                       MakeSplits(causes, options.split));
+  const auto start = Clock::now();
   std::vector<Job> jobs;
   for (int s = 0; s < static_cast<int>(splits.size()); ++s) {
     for (int e = 0; e < static_cast<int>(options.engines.size()); ++e) {
       jobs.push_back({s, e});
     }
   }
-  std::vector<std::optional<absl::StatusOr<SplitOutcome>>> results(jobs.size());
-  std::atomic<size_t> next{0};
-  std::atomic<bool> failed{false};
-  std::mutex mu;
-  int done = 0;
-  const auto start = Clock::now();
-  auto worker = [&] {
-    for (size_t j = next++; j < jobs.size() && !failed; j = next++) {
-      const Job& job = jobs[j];
-      const std::string& engine = options.engines[job.engine];
-      absl::StatusOr<SplitOutcome> r =
-          RunJob(dataset, splits[job.split], job.split, engine, options);
-      if (!r.ok()) failed = true;
-      std::lock_guard<std::mutex> lock(mu);
-      ++done;
-      if (r.ok() && options.progress) {
-        const double elapsed =
-            std::chrono::duration<double>(Clock::now() - start).count();
-        options.progress({done, static_cast<int>(jobs.size()), job.split,
-                          engine, r->train_seconds, elapsed,
-                          elapsed / done * (jobs.size() - done)});
-      }
-      results[j] = std::move(r);
-    }
-  };
-  const int workers =
-      std::min<int>(options.threads, static_cast<int>(jobs.size()));
-  std::vector<std::thread> threads;
-  for (int t = 1; t < workers; ++t) threads.emplace_back(worker);
-  worker();
-  for (std::thread& t : threads) t.join();
-
+  JobResults results = RunJobs(dataset, splits, jobs, options);
   for (size_t j = 0; j < jobs.size(); ++j) {
     if (results[j].has_value() && !results[j]->ok()) {
       const absl::Status& s = results[j]->status();
