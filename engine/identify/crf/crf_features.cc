@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -187,6 +188,11 @@ absl::StatusOr<AttributeSequences> ExtractSequences(
         return absl::InvalidArgumentError(
             absl::StrCat("sequence \"", s.id, "\" step ", t, " has label ", y,
                          "; labels must be in [0, ", num_labels, ")"));
+      }
+      if (data.attrs.size() + active.size() >
+          static_cast<size_t>(std::numeric_limits<int32_t>::max())) {
+        return absl::InvalidArgumentError(
+            "training set too large: more than 2^31 active attributes");
       }
       const int n = map.Extract(s.x.row(t).data(), active.data());
       data.attrs.insert(data.attrs.end(), active.begin(), active.begin() + n);

@@ -92,7 +92,8 @@ struct AttributeSequences {
 
 // Extracts the attributes of every sequence with `map`. InvalidArgument if a
 // sequence has the wrong width, no steps, a label count other than its row
-// count, or a label outside [0, num_labels).
+// count, or a label outside [0, num_labels), or when the set has more than
+// 2^31 - 1 active attributes in all.
 [[nodiscard]] absl::StatusOr<AttributeSequences> ExtractSequences(
     const AttributeMap& map, const std::vector<LabelledSequence>& sequences,
     int num_labels);
