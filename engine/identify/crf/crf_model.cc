@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 namespace wentwrong::crf {
@@ -125,6 +126,53 @@ double ForwardBackwardT(const double* m, double trans_max, int l_runtime, int T,
   return shift + (T - 1) * trans_max - log_scale;
 }
 
+// GCC vector types of 2, 4 and 8 doubles (declared outside templates: a
+// vector_size that depends on a template parameter is not applied).
+typedef double Row2 __attribute__((vector_size(2 * sizeof(double))));
+typedef double Row4 __attribute__((vector_size(4 * sizeof(double))));
+typedef double Row8 __attribute__((vector_size(8 * sizeof(double))));
+template <int kL>
+struct RowVector;
+template <>
+struct RowVector<2> {
+  using type = Row2;
+};
+template <>
+struct RowVector<4> {
+  using type = Row4;
+};
+template <>
+struct RowVector<8> {
+  using type = Row8;
+};
+
+// grad[a * L + y] += p[y] for every attribute a in [begin, end). For 2, 4
+// or 8 labels a row is one vector: the compiler does not vectorise the
+// read-modify-write of a short row by itself.
+template <int kL>
+void AddToRows(const double* p, int l_runtime, const int32_t* begin,
+               const int32_t* end, double* grad) {
+  if constexpr (kL == 2 || kL == 4 || kL == 8) {
+    using Row = typename RowVector<kL>::type;
+    static_assert(sizeof(Row) == kL * sizeof(double));
+    Row pv;
+    std::memcpy(&pv, p, sizeof(Row));
+    for (const int32_t* k = begin; k != end; ++k) {
+      double* g = grad + static_cast<size_t>(*k) * kL;
+      Row gv;
+      std::memcpy(&gv, g, sizeof(Row));
+      gv += pv;
+      std::memcpy(g, &gv, sizeof(Row));
+    }
+  } else {
+    const int L = Labels<kL>(l_runtime);
+    for (const int32_t* k = begin; k != end; ++k) {
+      double* __restrict g = grad + static_cast<size_t>(*k) * L;
+      for (int y = 0; y < L; ++y) g[y] += p[y];
+    }
+  }
+}
+
 template <int kL>
 void AccumulateT(const double* __restrict m, int l_runtime, int T,
                  const int32_t* __restrict step_begin,
@@ -143,10 +191,8 @@ void AccumulateT(const double* __restrict m, int l_runtime, int T,
     const double* b = beta + static_cast<size_t>(t) * L;
     const double inv = 1.0 / ws.scale[t];
     for (int y = 0; y < L; ++y) p[y] = a[y] * b[y] * inv;
-    for (int32_t k = step_begin[t]; k < step_begin[t + 1]; ++k) {
-      double* __restrict g = grad_state + static_cast<size_t>(attrs[k]) * L;
-      for (int y = 0; y < L; ++y) g[y] += p[y];
-    }
+    AddToRows<kL>(p, L, attrs + step_begin[t], attrs + step_begin[t + 1],
+                  grad_state);
     if (decoded != nullptr) {
       decoded[t] = static_cast<int32_t>(std::max_element(p, p + L) - p);
     }

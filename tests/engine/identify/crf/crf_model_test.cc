@@ -236,9 +236,11 @@ AttributeSequences RandomData(std::mt19937& rng, int L, int A, int sequences) {
   return d;
 }
 
-TEST(CrfObjectiveTest, GradientMatchesFiniteDifferences) {
+class CrfGradientTest : public ::testing::TestWithParam<int> {};
+
+TEST_P(CrfGradientTest, GradientMatchesFiniteDifferences) {
   std::mt19937 rng(3);
-  const AttributeSequences data = RandomData(rng, 3, 5, 6);
+  const AttributeSequences data = RandomData(rng, GetParam(), 5, 6);
   CrfObjective objective(data, {.c2 = 0.3, .threads = 1});
   std::vector<double> w = RandomWeights(rng, objective.shape(), 1.0);
   std::vector<double> grad(w.size()), scratch(w.size());
@@ -254,6 +256,10 @@ TEST(CrfObjectiveTest, GradientMatchesFiniteDifferences) {
     EXPECT_NEAR(grad[k], (up - down) / (2 * h), 1e-6) << "weight " << k;
   }
 }
+
+// 2, 4 and 8 labels take the vector kernels, 3 and 7 the scalar ones.
+INSTANTIATE_TEST_SUITE_P(Labels, CrfGradientTest,
+                         ::testing::Values(2, 3, 4, 7, 8));
 
 TEST(CrfObjectiveTest, ObjectiveIsRegularisedNegativeLogLikelihood) {
   std::mt19937 rng(5);
