@@ -123,7 +123,8 @@ TEST_P(CrfModelTest, FilteringEqualsBruteForcePrefixMarginals) {
 }
 
 // Exercises both the specialised (2..6, 8) and the runtime label kernels.
-INSTANTIATE_TEST_SUITE_P(Labels, CrfModelTest, ::testing::Values(2, 3, 4, 7));
+INSTANTIATE_TEST_SUITE_P(Labels, CrfModelTest,
+                         ::testing::Values(2, 3, 4, 7, 8));
 
 TEST(CrfModelTest, LargeScoresDoNotOverflow) {
   const int L = 3, T = 4;
