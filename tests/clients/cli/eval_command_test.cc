@@ -1,5 +1,6 @@
 // End-to-end tests of `wentwrong eval`.
 #include <filesystem>
+#include <fstream>
 #include <opencv2/imgcodecs.hpp>
 
 #include "absl/strings/str_cat.h"
@@ -112,6 +113,47 @@ TEST_F(EvalCommandTest, BadInputsFailClearly) {
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_THAT(r.err, HasSubstr("--data"));
   EXPECT_FALSE(fs::exists(scratch_ / "r"));
+}
+
+TEST_F(EvalCommandTest, TrainAndEvalRunOnAnImportedCsvDataSet) {
+  // Twelve episodes of 20 steps: "drift" rises from step 8 in FAULT ones, a
+  // categorical "mode" column rides along.
+  std::string csv = "episode,t,drift,mode,label\n";
+  for (int e = 0; e < 12; ++e) {
+    const bool fault = e % 2 == 1;
+    for (int t = 0; t < 20; ++t) {
+      const bool on = fault && t >= 8;
+      absl::StrAppend(&csv, "e", e, ",", t * 0.1, ",",
+                      (on ? 2.0 : 0.0) + 0.01 * ((e * 7 + t * 3) % 5), ",",
+                      t % 2 == 0 ? "a" : "b", ",", on ? "FAULT" : "SAFE", "\n");
+    }
+  }
+  std::ofstream(scratch_ / "data.csv") << csv;
+  testing::CommandResult r = RunWentwrong(
+      absl::StrCat("import-csv --csv '", (scratch_ / "data.csv").string(),
+                   "' --episode-column episode --time-column t "
+                   "--label-column label --categorical mode --out '",
+                   (scratch_ / "csvdata").string(), "'"),
+      scratch_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = RunWentwrong(
+      absl::StrCat("train --data '", (scratch_ / "csvdata").string(),
+                   "' --out '", (scratch_ / "models").string(),
+                   "' --engine crf-lbfgs,hmm"),
+      scratch_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = RunWentwrong(
+      absl::StrCat("eval --data '", (scratch_ / "csvdata").string(),
+                   "' --out '", (scratch_ / "csvreport").string(),
+                   "' --engines crf-lbfgs,hmm --splits 2 --quiet"),
+      scratch_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(
+      testing::Slurp(scratch_ / "csvreport/results.json"));
+  EXPECT_EQ(j["classes"], nlohmann::json::array({"SAFE", "FAULT"}));
+  EXPECT_GT(j["engines"]["crf-lbfgs"]["steps"]["FAULT"]["f1"]["mean"], 0.8);
+  // Six FAULT episodes: round(0.8 * 6) = 5 train, one is tested per split.
+  EXPECT_EQ(j["engines"]["crf-lbfgs"]["cases"]["episodes"], 2);
 }
 
 }  // namespace
