@@ -56,6 +56,10 @@ class Parser {
   bool ParseMap(Message* message, const FieldDescriptor* field, int depth);
   // Parses one value of `field` into message (added when repeated).
   bool ParseSingular(Message* message, const FieldDescriptor* field, int depth);
+  bool ParseBool(Message* message, const FieldDescriptor* field);
+  // Numbers: doubles, floats and integers in range; anything else (quoted,
+  // "NaN", fractions for integers) is protobuf's to judge.
+  bool ParseNumeric(Message* message, const FieldDescriptor* field);
   bool ParseString(std::string* out);
   bool ParseEscape(std::string* out);
   bool ParseHex4(uint32_t* code);
@@ -172,78 +176,80 @@ bool Parser::ParseSingular(Message* message, const FieldDescriptor* field,
           : r->SetEnumValue(message, field, value->number());
       return true;
     }
-    case FieldDescriptor::CPPTYPE_BOOL: {
-      bool value;
-      if (end_ - p_ >= 4 && absl::string_view(p_, 4) == "true") {
-        value = true;
-        p_ += 4;
-      } else if (end_ - p_ >= 5 && absl::string_view(p_, 5) == "false") {
-        value = false;
-        p_ += 5;
-      } else {
-        return false;
-      }
-      add ? r->AddBool(message, field, value)
-          : r->SetBool(message, field, value);
-      return true;
-    }
+    case FieldDescriptor::CPPTYPE_BOOL:
+      return ParseBool(message, field);
     default:
-      break;
+      return ParseNumeric(message, field);
   }
+}
+
+bool Parser::ParseBool(Message* message, const FieldDescriptor* field) {
+  bool value;
+  if (end_ - p_ >= 4 && absl::string_view(p_, 4) == "true") {
+    value = true;
+    p_ += 4;
+  } else if (end_ - p_ >= 5 && absl::string_view(p_, 5) == "false") {
+    value = false;
+    p_ += 5;
+  } else {
+    return false;
+  }
+  const Reflection* r = message->GetReflection();
+  field->is_repeated() ? r->AddBool(message, field, value)
+                       : r->SetBool(message, field, value);
+  return true;
+}
+
+bool Parser::ParseNumeric(Message* message, const FieldDescriptor* field) {
   absl::string_view token;
   bool integral = false;
   if (!ParseNumber(&token, &integral)) return false;
+  const Reflection* r = message->GetReflection();
+  const bool add = field->is_repeated();
+  double d;
+  int64_t i;
+  uint64_t u;
   switch (field->cpp_type()) {
     case FieldDescriptor::CPPTYPE_DOUBLE:
-    case FieldDescriptor::CPPTYPE_FLOAT: {
-      double value;
-      if (!absl::SimpleAtod(token, &value) || !std::isfinite(value)) {
+      if (!absl::SimpleAtod(token, &d) || !std::isfinite(d)) return false;
+      d += 0.0;  // -0 reads as 0, as in protobuf's parser
+      add ? r->AddDouble(message, field, d) : r->SetDouble(message, field, d);
+      return true;
+    case FieldDescriptor::CPPTYPE_FLOAT:
+      if (!absl::SimpleAtod(token, &d) || !(std::fabs(d) <= FLT_MAX)) {
         return false;
       }
-      value += 0.0;  // -0 reads as 0, as in protobuf's parser
-      if (field->cpp_type() == FieldDescriptor::CPPTYPE_DOUBLE) {
-        add ? r->AddDouble(message, field, value)
-            : r->SetDouble(message, field, value);
-        return true;
-      }
-      if (std::fabs(value) > FLT_MAX) return false;
-      add ? r->AddFloat(message, field, static_cast<float>(value))
-          : r->SetFloat(message, field, static_cast<float>(value));
+      d += 0.0;
+      add ? r->AddFloat(message, field, static_cast<float>(d))
+          : r->SetFloat(message, field, static_cast<float>(d));
       return true;
-    }
+    case FieldDescriptor::CPPTYPE_INT64:
+      if (!integral || !absl::SimpleAtoi(token, &i)) return false;
+      add ? r->AddInt64(message, field, i) : r->SetInt64(message, field, i);
+      return true;
     case FieldDescriptor::CPPTYPE_INT32:
-    case FieldDescriptor::CPPTYPE_INT64: {
-      int64_t value;
-      if (!integral || !absl::SimpleAtoi(token, &value)) return false;
-      if (field->cpp_type() == FieldDescriptor::CPPTYPE_INT64) {
-        add ? r->AddInt64(message, field, value)
-            : r->SetInt64(message, field, value);
-        return true;
-      }
-      if (value < std::numeric_limits<int32_t>::min() ||
-          value > std::numeric_limits<int32_t>::max()) {
+      if (!integral || !absl::SimpleAtoi(token, &i) ||
+          i < std::numeric_limits<int32_t>::min() ||
+          i > std::numeric_limits<int32_t>::max()) {
         return false;
       }
-      add ? r->AddInt32(message, field, static_cast<int32_t>(value))
-          : r->SetInt32(message, field, static_cast<int32_t>(value));
+      add ? r->AddInt32(message, field, static_cast<int32_t>(i))
+          : r->SetInt32(message, field, static_cast<int32_t>(i));
       return true;
-    }
+    case FieldDescriptor::CPPTYPE_UINT64:
+      if (!integral || token[0] == '-' || !absl::SimpleAtoi(token, &u)) {
+        return false;
+      }
+      add ? r->AddUInt64(message, field, u) : r->SetUInt64(message, field, u);
+      return true;
     case FieldDescriptor::CPPTYPE_UINT32:
-    case FieldDescriptor::CPPTYPE_UINT64: {
-      uint64_t value;
-      if (!integral || token[0] == '-' || !absl::SimpleAtoi(token, &value)) {
+      if (!integral || token[0] == '-' || !absl::SimpleAtoi(token, &u) ||
+          u > std::numeric_limits<uint32_t>::max()) {
         return false;
       }
-      if (field->cpp_type() == FieldDescriptor::CPPTYPE_UINT64) {
-        add ? r->AddUInt64(message, field, value)
-            : r->SetUInt64(message, field, value);
-        return true;
-      }
-      if (value > std::numeric_limits<uint32_t>::max()) return false;
-      add ? r->AddUInt32(message, field, static_cast<uint32_t>(value))
-          : r->SetUInt32(message, field, static_cast<uint32_t>(value));
+      add ? r->AddUInt32(message, field, static_cast<uint32_t>(u))
+          : r->SetUInt32(message, field, static_cast<uint32_t>(u));
       return true;
-    }
     default:
       return false;
   }
@@ -321,36 +327,15 @@ bool Parser::ParseHex4(uint32_t* code) {
 bool Parser::ParseEscape(std::string* out) {
   if (p_ >= end_) return false;
   const char c = *p_++;
-  switch (c) {
-    case '"':
-      out->push_back('"');
-      return true;
-    case '\\':
-      out->push_back('\\');
-      return true;
-    case '/':
-      out->push_back('/');
-      return true;
-    case 'b':
-      out->push_back('\b');
-      return true;
-    case 'f':
-      out->push_back('\f');
-      return true;
-    case 'n':
-      out->push_back('\n');
-      return true;
-    case 'r':
-      out->push_back('\r');
-      return true;
-    case 't':
-      out->push_back('\t');
-      return true;
-    case 'u':
-      break;
-    default:
-      return false;
+  // The escapes \" \\ \/ \b \f \n \r \t, then \uXXXX.
+  constexpr absl::string_view kFrom = "\"\\/bfnrt";
+  constexpr absl::string_view kTo = "\"\\/\b\f\n\r\t";
+  const size_t simple = kFrom.find(c);
+  if (simple != absl::string_view::npos) {
+    out->push_back(kTo[simple]);
+    return true;
   }
+  if (c != 'u') return false;
   uint32_t code;
   if (!ParseHex4(&code)) return false;
   // Surrogates and NUL: leave them to protobuf's parser.
