@@ -7,6 +7,7 @@
 #include "absl/strings/str_format.h"
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
+#include "engine/core/status_macros.h"
 #include "engine/data/dataset.h"
 #include "engine/eval/protocol.h"
 #include "engine/eval/report.h"
@@ -30,40 +31,80 @@ void PrintProgress(const eval::EvalProgress& p) {
                p.elapsed_seconds, p.remaining_seconds);
 }
 
+struct EvalFlags {
+  std::string data;
+  std::string engines = "lstm";
+  std::string out;
+  int64_t splits = 10;
+  int64_t seed = 1;
+  int64_t threads = 2;
+  int64_t min_steps = VoteOptions{}.min_anomaly_steps;
+  double fraction = 0.8;
+  bool stratify = true;
+  bool quiet = false;
+  std::map<std::string, std::string> params;
+};
+
+void AddFlags(FlagSet& flags, EvalFlags* f) {
+  flags.AddString("data", &f->data, "data set folder");
+  flags.AddString("engines", &f->engines,
+                  "engine names, comma-separated, or all");
+  flags.AddString("out", &f->out,
+                  "report folder: report.md, results.json, heatmaps");
+  flags.AddInt("splits", &f->splits, "random train/test splits");
+  flags.AddDouble("train-fraction", &f->fraction,
+                  "fraction of the episodes used for training");
+  flags.AddInt("seed", &f->seed, "seed of the splits (training: seed + split)");
+  flags.AddBool("stratify", &f->stratify,
+                "split every cause on its own, so each is in every split");
+  flags.AddInt("threads", &f->threads,
+               "jobs (an engine on a split) run at once; results do not "
+               "depend on it");
+  flags.AddInt("vote-min-steps", &f->min_steps,
+               "anomaly steps a cause needs to win an episode's vote");
+  flags.AddKeyValues("param", &f->params,
+                     "engine hyper-parameter key=value, or engine.key=value "
+                     "for one engine; repeatable");
+  flags.AddBool("quiet", &f->quiet, "no progress lines on stderr");
+  flags.Require("data");
+  flags.Require("out");
+}
+
+absl::StatusOr<eval::EvalOptions> MakeOptions(const EvalFlags& f) {
+  eval::EvalOptions options;
+  WW_ASSIGN_OR_RETURN(options.engines, ParseEngineList(f.engines));
+  WW_ASSIGN_OR_RETURN(options.params,
+                      train::ResolveParams(f.params, options.engines));
+  options.split.splits = static_cast<int>(f.splits);
+  options.split.train_fraction = f.fraction;
+  options.split.seed = static_cast<uint64_t>(f.seed);
+  options.split.stratify = f.stratify;
+  options.threads = static_cast<int>(f.threads);
+  options.vote.min_anomaly_steps = static_cast<int>(f.min_steps);
+  if (!f.quiet) options.progress = PrintProgress;
+  return options;
+}
+
+absl::Status Evaluate(const EvalFlags& f) {
+  WW_ASSIGN_OR_RETURN(eval::EvalOptions options, MakeOptions(f));
+  WW_ASSIGN_OR_RETURN(Dataset dataset, ReadDataset(f.data));
+  WW_ASSIGN_OR_RETURN(eval::EvalReport report,
+                      eval::RunEvaluation(dataset, options));
+  std::printf("%s", eval::FormatTable(report).c_str());
+  WW_RETURN_IF_ERROR(eval::WriteReport(report, f.out));
+  std::printf("\n%d splits in %.1f s; report in %s/report.md\n", report.splits,
+              report.wall_seconds, f.out.c_str());
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 int RunEval(const Args& args) {
-  std::string data, engines_flag = "lstm", out;
-  int64_t splits = 10, seed = 1, threads = 2,
-          min_steps = VoteOptions{}.min_anomaly_steps;
-  double fraction = 0.8;
-  bool stratify = true, quiet = false;
-  std::map<std::string, std::string> params;
+  EvalFlags f;
   FlagSet flags(
       "wentwrong eval --data DIR --engines lstm[,...]|all --out REPORT_DIR "
       "[flags]");
-  flags.AddString("data", &data, "data set folder");
-  flags.AddString("engines", &engines_flag,
-                  "engine names, comma-separated, or all");
-  flags.AddString("out", &out,
-                  "report folder: report.md, results.json, heatmaps");
-  flags.AddInt("splits", &splits, "random train/test splits");
-  flags.AddDouble("train-fraction", &fraction,
-                  "fraction of the episodes used for training");
-  flags.AddInt("seed", &seed, "seed of the splits (training: seed + split)");
-  flags.AddBool("stratify", &stratify,
-                "split every cause on its own, so each is in every split");
-  flags.AddInt("threads", &threads,
-               "jobs (an engine on a split) run at once; results do not "
-               "depend on it");
-  flags.AddInt("vote-min-steps", &min_steps,
-               "anomaly steps a cause needs to win an episode's vote");
-  flags.AddKeyValues("param", &params,
-                     "engine hyper-parameter key=value, or engine.key=value "
-                     "for one engine; repeatable");
-  flags.AddBool("quiet", &quiet, "no progress lines on stderr");
-  flags.Require("data");
-  flags.Require("out");
+  AddFlags(flags, &f);
   const absl::Status parsed = flags.Parse(args);
   if (flags.help_requested()) {
     std::printf("%s", flags.Usage().c_str());
@@ -74,41 +115,14 @@ int RunEval(const Args& args) {
                  std::string(parsed.message()).c_str(), flags.Usage().c_str());
     return 2;
   }
-  if (splits < 1 || threads < 1 || min_steps < 1) {
+  if (f.splits < 1 || f.threads < 1 || f.min_steps < 1) {
     std::fprintf(stderr,
                  "wentwrong eval: --splits, --threads and --vote-min-steps "
                  "must be at least 1\n");
     return 2;
   }
-  eval::EvalOptions options;
-  absl::StatusOr<std::vector<std::string>> engines =
-      ParseEngineList(engines_flag);
-  if (!engines.ok()) return Fail(engines.status());
-  options.engines = *engines;
-  absl::StatusOr<std::map<std::string, ParamMap>> resolved =
-      train::ResolveParams(params, options.engines);
-  if (!resolved.ok()) return Fail(resolved.status());
-  options.params = *resolved;
-  options.split.splits = static_cast<int>(splits);
-  options.split.train_fraction = fraction;
-  options.split.seed = static_cast<uint64_t>(seed);
-  options.split.stratify = stratify;
-  options.threads = static_cast<int>(threads);
-  options.vote.min_anomaly_steps = static_cast<int>(min_steps);
-  if (!quiet) options.progress = PrintProgress;
-
-  absl::StatusOr<Dataset> dataset = ReadDataset(data);
-  if (!dataset.ok()) return Fail(dataset.status());
-  absl::StatusOr<eval::EvalReport> report =
-      eval::RunEvaluation(*dataset, options);
-  if (!report.ok()) return Fail(report.status());
-  std::printf("%s", eval::FormatTable(*report).c_str());
-  if (absl::Status s = eval::WriteReport(*report, out); !s.ok()) {
-    return Fail(s);
-  }
-  std::printf("\n%d splits in %.1f s; report in %s/report.md\n", report->splits,
-              report->wall_seconds, out.c_str());
-  return 0;
+  const absl::Status s = Evaluate(f);
+  return s.ok() ? 0 : Fail(s);
 }
 
 }  // namespace wentwrong::cli

@@ -13,6 +13,7 @@
 #include "absl/strings/str_format.h"
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
+#include "engine/core/status_macros.h"
 #include "engine/data/dataset.h"
 #include "engine/identify/registry.h"
 #include "engine/model/model_set.h"
@@ -128,6 +129,63 @@ absl::Status TrainOne(const Dataset& dataset, const std::string& engine,
   return absl::OkStatus();
 }
 
+void AddFlags(FlagSet& flags, TrainFlags* f) {
+  flags.AddString("data", &f->data, "data set folder");
+  flags.AddString("engine", &f->engine,
+                  "engine name, comma-separated names, or all");
+  flags.AddString("out", &f->out,
+                  "model set root; writes OUT/NAME/<version>/<engine>.pb");
+  flags.AddString("name", &f->name, "model set name");
+  flags.AddInt("seed", &f->seed, "training seed");
+  flags.AddInt("threads", &f->threads, "worker threads a trainer may use");
+  flags.AddInt("epochs", &f->epochs,
+               "epochs for engines that have them (0: their default)");
+  flags.AddInt("progress-every", &f->progress_every,
+               "without a terminal, a progress line every N epochs (0: about "
+               "20 lines per engine)");
+  flags.AddKeyValues("param", &f->params,
+                     "engine hyper-parameter key=value, or engine.key=value "
+                     "for one engine; repeatable");
+  flags.Require("data");
+  flags.Require("out");
+}
+
+void PrintHelp(const FlagSet& flags) {
+  std::printf("%s", flags.Usage().c_str());
+  for (const EngineKind& kind : EngineKinds()) {
+    std::printf("\n%s: %s\n", kind.name.c_str(), kind.description.c_str());
+    for (const std::string& line : kind.params_help) {
+      std::printf("  --param %s\n", line.c_str());
+    }
+  }
+}
+
+// Trains every engine into a new version; removes the version on failure.
+absl::Status TrainAll(const TrainFlags& f) {
+  WW_ASSIGN_OR_RETURN(std::vector<std::string> engines,
+                      ParseEngineList(f.engine));
+  WW_ASSIGN_OR_RETURN(auto params, train::ResolveParams(f.params, engines));
+  WW_RETURN_IF_ERROR(ApplyEpochs(f.epochs, &params));
+  WW_ASSIGN_OR_RETURN(Dataset dataset, ReadDataset(f.data));
+  WW_ASSIGN_OR_RETURN(model::VersionWriter writer,
+                      model::VersionWriter::Begin(f.out, f.name));
+  absl::Status s = absl::OkStatus();
+  for (const std::string& engine : engines) {
+    s = TrainOne(dataset, engine, f, params[engine], writer);
+    if (!s.ok()) break;
+  }
+  if (s.ok()) s = writer.Commit();
+  if (!s.ok()) {
+    // An incomplete version would be skipped by readers; do not leave it.
+    std::error_code ec;
+    std::filesystem::remove_all(writer.dir(), ec);
+    return s;
+  }
+  std::printf("model set %s version %s: %s\n", f.name.c_str(),
+              writer.version().c_str(), writer.dir().string().c_str());
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 int RunTrain(const Args& args) {
@@ -135,33 +193,10 @@ int RunTrain(const Args& args) {
   FlagSet flags(
       "wentwrong train --data DIR --engine lstm|hmm|crf-lbfgs|crf-arow|all "
       "--out MODELSET_DIR [flags]");
-  flags.AddString("data", &f.data, "data set folder");
-  flags.AddString("engine", &f.engine,
-                  "engine name, comma-separated names, or all");
-  flags.AddString("out", &f.out,
-                  "model set root; writes OUT/NAME/<version>/<engine>.pb");
-  flags.AddString("name", &f.name, "model set name");
-  flags.AddInt("seed", &f.seed, "training seed");
-  flags.AddInt("threads", &f.threads, "worker threads a trainer may use");
-  flags.AddInt("epochs", &f.epochs,
-               "epochs for engines that have them (0: their default)");
-  flags.AddInt("progress-every", &f.progress_every,
-               "without a terminal, a progress line every N epochs (0: about "
-               "20 lines per engine)");
-  flags.AddKeyValues("param", &f.params,
-                     "engine hyper-parameter key=value, or engine.key=value "
-                     "for one engine; repeatable");
-  flags.Require("data");
-  flags.Require("out");
+  AddFlags(flags, &f);
   const absl::Status parsed = flags.Parse(args);
   if (flags.help_requested()) {
-    std::printf("%s", flags.Usage().c_str());
-    for (const EngineKind& kind : EngineKinds()) {
-      std::printf("\n%s: %s\n", kind.name.c_str(), kind.description.c_str());
-      for (const std::string& line : kind.params_help) {
-        std::printf("  --param %s\n", line.c_str());
-      }
-    }
+    PrintHelp(flags);
     return 0;
   }
   if (!parsed.ok() || f.threads < 1) {
@@ -171,32 +206,8 @@ int RunTrain(const Args& args) {
                  flags.Usage().c_str());
     return 2;
   }
-  absl::StatusOr<std::vector<std::string>> engines = ParseEngineList(f.engine);
-  if (!engines.ok()) return Fail(engines.status());
-  absl::StatusOr<std::map<std::string, ParamMap>> params =
-      train::ResolveParams(f.params, *engines);
-  if (!params.ok()) return Fail(params.status());
-  if (absl::Status s = ApplyEpochs(f.epochs, &*params); !s.ok()) return Fail(s);
-  absl::StatusOr<Dataset> dataset = ReadDataset(f.data);
-  if (!dataset.ok()) return Fail(dataset.status());
-  absl::StatusOr<model::VersionWriter> writer =
-      model::VersionWriter::Begin(f.out, f.name);
-  if (!writer.ok()) return Fail(writer.status());
-  absl::Status s = absl::OkStatus();
-  for (const std::string& engine : *engines) {
-    s = TrainOne(*dataset, engine, f, (*params)[engine], *writer);
-    if (!s.ok()) break;
-  }
-  if (s.ok()) s = writer->Commit();
-  if (!s.ok()) {
-    // An incomplete version would be skipped by readers; do not leave it.
-    std::error_code ec;
-    std::filesystem::remove_all(writer->dir(), ec);
-    return Fail(s);
-  }
-  std::printf("model set %s version %s: %s\n", f.name.c_str(),
-              writer->version().c_str(), writer->dir().string().c_str());
-  return 0;
+  const absl::Status s = TrainAll(f);
+  return s.ok() ? 0 : Fail(s);
 }
 
 }  // namespace wentwrong::cli
