@@ -1,11 +1,12 @@
 // The HMM set in a model bundle. With C classes (C-1 class models) and F
 // features, bundle.parameters holds:
-//   feature_kind   [F]          0 Gaussian, 1 Bernoulli
+//   feature_kind   [F]          0 Gaussian, 1 Bernoulli, 2 first member of
+//                               a categorical group, 3 a further member
 //   class_trained  [C-1]        1 if class k+1 has a model, else 0
 //   initial        [C-1, 2]     P(y_0 = safe, anomaly) per class model
 //   transition     [C-1, 2, 2]  row-stochastic per class model
-//   mean           [C-1, 2, F]  Gaussian mean or Bernoulli p
-//   variance       [C-1, 2, F]  Gaussian variance (0 for Bernoulli)
+//   mean           [C-1, 2, F]  Gaussian mean, Bernoulli or categorical p
+//   variance       [C-1, 2, F]  Gaussian variance (0 for the others)
 // and, if there is a safe model with S (1 or 2) states:
 //   safe_initial   [S]
 //   safe_transition [S, S]
@@ -113,12 +114,12 @@ absl::StatusOr<std::vector<EmissionKind>> ReadKinds(
   WW_ASSIGN_OR_RETURN(const v1::Tensor* t, Get(bundle, "feature_kind", {f}));
   std::vector<EmissionKind> kinds;
   for (float v : t->values()) {
-    if (v != 0 && v != 1) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "hmm bundle: parameter \"feature_kind\" holds ", v, ", want 0 or 1"));
+    if (v != 0 && v != 1 && v != 2 && v != 3) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("hmm bundle: parameter \"feature_kind\" holds ", v,
+                       ", want 0, 1, 2 or 3"));
     }
-    kinds.push_back(v == 0 ? EmissionKind::kGaussian
-                           : EmissionKind::kBernoulli);
+    kinds.push_back(static_cast<EmissionKind>(static_cast<int>(v)));
   }
   return kinds;
 }

@@ -45,11 +45,20 @@ HmmParameters Estimate(const std::vector<EmissionKind>& kinds,
       if (kinds[j] == EmissionKind::kBernoulli) {
         p.mean(s, j) = std::clamp(mean, bf, 1 - bf);
         p.variance(s, j) = 0;
+      } else if (kinds[j] != EmissionKind::kGaussian) {
+        p.mean(s, j) = std::max(mean, bf);  // renormalised below
+        p.variance(s, j) = 0;
       } else {
         p.mean(s, j) = mean;
         p.variance(s, j) = std::max(stats.sum_xx(s, j) / n - mean * mean,
                                     options.variance_floor);
       }
+    }
+  }
+  for (const auto& [begin, end] : CategoricalGroups(kinds)) {
+    for (int s = 0; s < s_count; ++s) {
+      auto group = p.mean.row(s).segment(begin, end - begin);
+      group /= group.sum();
     }
   }
   return p;

@@ -13,6 +13,39 @@ namespace {
 
 constexpr double kSumTolerance = 1e-3;
 
+bool IsCategorical(EmissionKind k) {
+  return k == EmissionKind::kCategoricalFirst ||
+         k == EmissionKind::kCategoricalNext;
+}
+
+// A kCategoricalNext must continue a group.
+absl::Status CheckKinds(const std::vector<EmissionKind>& kinds) {
+  for (size_t j = 0; j < kinds.size(); ++j) {
+    if (kinds[j] == EmissionKind::kCategoricalNext &&
+        (j == 0 || !IsCategorical(kinds[j - 1]))) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "feature ", j, " continues a categorical group that never began"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+// The categorical p of every group sum to 1 in every state.
+absl::Status CheckGroups(const std::vector<EmissionKind>& kinds,
+                         const HmmParameters& p) {
+  for (const auto& [begin, end] : CategoricalGroups(kinds)) {
+    for (int s = 0; s < p.mean.rows(); ++s) {
+      const double sum = p.mean.row(s).segment(begin, end - begin).sum();
+      if (std::abs(sum - 1) > kSumTolerance) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("mean[", s, "][", begin, "..", end - 1, "] sums to ",
+                         sum, ", not 1 (a categorical group)"));
+      }
+    }
+  }
+  return absl::OkStatus();
+}
+
 absl::Status CheckShape(const char* name, long rows, long cols, long want_rows,
                         long want_cols) {
   if (rows == want_rows && cols == want_cols) return absl::OkStatus();
@@ -61,6 +94,11 @@ absl::Status CheckEmissions(const std::vector<EmissionKind>& kinds,
             absl::StrCat("mean", where, " = ", mean,
                          " is not a Bernoulli probability in (0, 1)"));
       }
+      if (IsCategorical(kinds[j]) && (mean <= 0 || mean > 1)) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("mean", where, " = ", mean,
+                         " is not a categorical probability in (0, 1]"));
+      }
     }
   }
   return absl::OkStatus();
@@ -89,8 +127,23 @@ Eigen::VectorXd PropagateBack(const Eigen::MatrixXd& a,
 
 }  // namespace
 
+std::vector<std::pair<int, int>> CategoricalGroups(
+    const std::vector<EmissionKind>& kinds) {
+  std::vector<std::pair<int, int>> groups;
+  const int f = static_cast<int>(kinds.size());
+  for (int j = 0; j < f; ++j) {
+    if (kinds[j] != EmissionKind::kCategoricalFirst) continue;
+    int end = j + 1;
+    while (end < f && kinds[end] == EmissionKind::kCategoricalNext) ++end;
+    groups.emplace_back(j, end);
+  }
+  return groups;
+}
+
 HmmModel::HmmModel(std::vector<EmissionKind> kinds, HmmParameters params)
-    : kinds_(std::move(kinds)), params_(std::move(params)) {
+    : kinds_(std::move(kinds)),
+      params_(std::move(params)),
+      groups_(CategoricalGroups(kinds_)) {
   Precompute();
 }
 
@@ -108,7 +161,9 @@ absl::StatusOr<HmmModel> HmmModel::Create(std::vector<EmissionKind> kinds,
                                 params.variance.cols(), s, f));
   WW_RETURN_IF_ERROR(CheckStochastic("initial", params.initial.transpose()));
   WW_RETURN_IF_ERROR(CheckStochastic("transition", params.transition));
+  WW_RETURN_IF_ERROR(CheckKinds(kinds));
   WW_RETURN_IF_ERROR(CheckEmissions(kinds, params));
+  WW_RETURN_IF_ERROR(CheckGroups(kinds, params));
   return HmmModel(std::move(kinds), std::move(params));
 }
 
@@ -130,10 +185,14 @@ void HmmModel::Precompute() {
         constant_(s, j) =
             -0.5 * (std::log(2 * std::numbers::pi * params_.variance(s, j)) +
                     mean * mean * inv);
-      } else {
+      } else if (kinds_[j] == EmissionKind::kBernoulli) {
         quad_(s, j) = 0;
         lin_(s, j) = std::log(mean) - std::log1p(-mean);
         constant_(s, j) = std::log1p(-mean);
+      } else {  // categorical: x_j log p_j
+        quad_(s, j) = 0;
+        lin_(s, j) = std::log(mean);
+        constant_(s, j) = 0;
       }
     }
   }

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <utility>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -17,15 +18,25 @@ namespace wentwrong::hmm {
 enum class EmissionKind {
   kGaussian = 0,   // N(x; mean, variance)
   kBernoulli = 1,  // p^x (1-p)^(1-x) with p = mean; x is 0 or 1
+  // A one-hot group, emitted as one categorical variable: its first member,
+  // then the members that follow it. Member j contributes x_j log p_j with
+  // p_j = mean; the p of a group sum to 1.
+  kCategoricalFirst = 2,
+  kCategoricalNext = 3,
 };
+
+// The [begin, end) column ranges of the categorical groups of `kinds`.
+std::vector<std::pair<int, int>> CategoricalGroups(
+    const std::vector<EmissionKind>& kinds);
 
 // The parameters of a model with S states and F features.
 struct HmmParameters {
   Eigen::VectorXd initial;     // S: P(y_0 = s)
   Eigen::MatrixXd transition;  // S x S: row r is P(y_t = . | y_{t-1} = r)
-  Eigen::MatrixXd mean;        // S x F: Gaussian mean or Bernoulli p
+  Eigen::MatrixXd mean;        // S x F: Gaussian mean, Bernoulli or
+                               // categorical p
   Eigen::MatrixXd variance;    // S x F: Gaussian variance; unused (0) for
-                               // Bernoulli features
+                               // the other kinds
 };
 
 // Floors that keep estimates away from degenerate values.
@@ -34,7 +45,9 @@ struct FitOptions {
   double variance_floor = 1e-2;
   // Smallest initial or transition probability.
   double probability_floor = 1e-6;
-  // Bernoulli p is kept within [bernoulli_floor, 1 - bernoulli_floor].
+  // Bernoulli p is kept within [bernoulli_floor, 1 - bernoulli_floor]; a
+  // categorical p is at least bernoulli_floor before its group is
+  // renormalised.
   double bernoulli_floor = 1e-3;
 };
 
@@ -62,10 +75,12 @@ struct SufficientStats {
 // An immutable model; cheap to copy. Safe for concurrent use.
 class HmmModel {
  public:
-  // Validates `params` against `kinds` (one kind per feature): matching
-  // shapes, finite values, probability rows that sum to 1 (within 1e-3) and
-  // lie in [0, 1], positive Gaussian variances, Bernoulli p in [0, 1].
-  // InvalidArgument naming the parameter otherwise.
+  // Validates `params` against `kinds` (one kind per feature; a
+  // kCategoricalNext only after a categorical member): matching shapes,
+  // finite values, probability rows that are positive and sum to 1 (within
+  // 1e-3), positive Gaussian variances, Bernoulli p in (0, 1), categorical
+  // p in (0, 1] summing to 1 over each group. InvalidArgument naming the
+  // parameter otherwise.
   [[nodiscard]] static absl::StatusOr<HmmModel> Create(
       std::vector<EmissionKind> kinds, HmmParameters params);
 
@@ -117,6 +132,7 @@ class HmmModel {
 
   std::vector<EmissionKind> kinds_;
   HmmParameters params_;
+  std::vector<std::pair<int, int>> groups_;
   using RowMatrix =
       Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   // log b_s(x) = log_norm_(s) + sum_j (quad_(s,j) x_j + lin_(s,j)) x_j, and

@@ -53,6 +53,12 @@ const std::vector<Key>& Keys() {
        "1: 0/1-valued columns get Bernoulli emissions; 0: all Gaussian", 0, 1,
        true, [](HmmParams& p, double v) { p.detect_indicators = v != 0; },
        [](const HmmParams& p) { return p.detect_indicators ? 1.0 : 0.0; }},
+      {"categorical_groups",
+       "1: one-hot runs of indicators are one categorical each; 0: one "
+       "Bernoulli per indicator",
+       0, 1, true,
+       [](HmmParams& p, double v) { p.categorical_groups = v != 0; },
+       [](const HmmParams& p) { return p.categorical_groups ? 1.0 : 0.0; }},
   };
   return *keys;
 }

@@ -16,7 +16,7 @@ struct HmmParams {
   // Baum-Welch iterations after the fit from the labelled steps (0: keep the
   // labelled fit). A few: Baum-Welch moves the anomaly state towards where
   // the data change, away from the annotated onsets (docs/engines.md).
-  int iterations = 5;
+  int iterations = 3;
   // Baum-Welch stops for a class model once an iteration raises its
   // log-likelihood by less than this many nats per training step.
   double tolerance = 1e-4;
@@ -34,6 +34,10 @@ struct HmmParams {
   // 1: columns whose training values are all exactly 0 or 1 get Bernoulli
   // emissions; 0: every column is Gaussian.
   bool detect_indicators = true;
+  // 1: runs of indicator columns of which exactly one is 1 at every training
+  // step (one-hot groups) get one categorical emission each; 0: one
+  // Bernoulli per indicator.
+  bool categorical_groups = true;
 };
 
 // HmmParams from `params`; InvalidArgument naming an unknown key or a bad

@@ -155,10 +155,36 @@ SufficientStats EStep(const HmmModel& model, const ModelData& data) {
   return stats;
 }
 
+// The end of the smallest run of two or more Bernoulli columns starting at
+// `begin` in which exactly one column is 1 at every training step; -1 if
+// there is none.
+int OneHotEnd(const TrainingSet& data, const std::vector<EmissionKind>& kinds,
+              int begin) {
+  std::vector<std::vector<int>> sums;  // per sequence, per step
+  for (const LabelledSequence& seq : data.sequences) {
+    sums.emplace_back(seq.x.rows(), 0);
+  }
+  for (int end = begin; end < data.num_features; ++end) {
+    if (kinds[end] != EmissionKind::kBernoulli) return -1;
+    bool all_one = true;
+    for (size_t i = 0; i < data.sequences.size(); ++i) {
+      const FeatureMatrix& x = data.sequences[i].x;
+      for (int t = 0; t < x.rows(); ++t) {
+        sums[i][t] += x(t, end) == 1.0f ? 1 : 0;
+        if (sums[i][t] > 1) return -1;
+        all_one = all_one && sums[i][t] == 1;
+      }
+    }
+    if (all_one) return end > begin ? end + 1 : -1;
+  }
+  return -1;
+}
+
 }  // namespace
 
 std::vector<EmissionKind> DetectKinds(const TrainingSet& data,
-                                      bool detect_indicators) {
+                                      bool detect_indicators,
+                                      bool detect_groups) {
   std::vector<EmissionKind> kinds(data.num_features, EmissionKind::kGaussian);
   if (!detect_indicators) return kinds;
   for (int j = 0; j < data.num_features; ++j) {
@@ -170,6 +196,14 @@ std::vector<EmissionKind> DetectKinds(const TrainingSet& data,
       if (!binary) break;
     }
     if (binary) kinds[j] = EmissionKind::kBernoulli;
+  }
+  if (!detect_groups) return kinds;
+  for (int j = 0; j < data.num_features; ++j) {
+    const int end = OneHotEnd(data, kinds, j);
+    if (end < 0) continue;
+    kinds[j] = EmissionKind::kCategoricalFirst;
+    for (int k = j + 1; k < end; ++k) kinds[k] = EmissionKind::kCategoricalNext;
+    j = end - 1;
   }
   return kinds;
 }
@@ -190,7 +224,8 @@ struct TrainState {
 absl::StatusOr<TrainState> InitialFit(const TrainingSet& data,
                                       const HmmParams& params) {
   TrainState st;
-  st.kinds = DetectKinds(data, params.detect_indicators);
+  st.kinds =
+      DetectKinds(data, params.detect_indicators, params.categorical_groups);
   st.data = SplitByModel(data, params.safe_model);
   const int c = static_cast<int>(data.classes.size());
   st.models.resize(c);

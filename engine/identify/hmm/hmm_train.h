@@ -22,8 +22,12 @@ namespace wentwrong::hmm {
                                                    const TrainOptions& options);
 
 // One kind per column: Bernoulli if `detect_indicators` and every training
-// value of the column is exactly 0 or 1, else Gaussian.
+// value of the column is exactly 0 or 1, else Gaussian. With
+// `detect_groups`, a run of two or more consecutive Bernoulli columns of
+// which exactly one is 1 at every training step (a one-hot group) becomes a
+// categorical group (the smallest such run, scanning from the left).
 std::vector<EmissionKind> DetectKinds(const TrainingSet& data,
-                                      bool detect_indicators);
+                                      bool detect_indicators,
+                                      bool detect_groups);
 
 }  // namespace wentwrong::hmm

@@ -16,10 +16,12 @@ namespace {
 
 constexpr int kContinuous = 3;
 constexpr int kIndicators = 3;
-constexpr int kFeatures = kContinuous + kIndicators;
+constexpr int kOneHot = 3;  // one group
+constexpr int kFeatures = kContinuous + kIndicators + kOneHot;
 
 // An episode of `cause` (0: safe): noise until the onset, then class k
-// raises continuous feature k-1 and indicator k-1.
+// raises continuous feature k-1 and indicator k-1 and favours member k-1 of
+// the one-hot group (before the onset: member 0 mostly).
 LabelledSequence MakeEpisode(int cause, std::mt19937* rng, int id) {
   std::uniform_int_distribution<int> length(60, 100);
   std::normal_distribution<double> noise(0, 1);
@@ -40,6 +42,13 @@ LabelledSequence MakeEpisode(int cause, std::mt19937* rng, int id) {
     for (int j = 0; j < kIndicators; ++j) {
       const double p = anomalous && j == cause - 1 ? 0.8 : 0.1;
       seq.x(t, kContinuous + j) = u(*rng) < p ? 1.0f : 0.0f;
+    }
+    const int favoured = anomalous ? cause - 1 : 0;
+    const double draw = u(*rng);
+    const int member =
+        draw < 0.7 ? favoured : (favoured + (draw < 0.85 ? 1 : 2)) % kOneHot;
+    for (int j = 0; j < kOneHot; ++j) {
+      seq.x(t, kContinuous + kIndicators + j) = j == member ? 1.0f : 0.0f;
     }
   }
   return seq;
@@ -108,10 +117,10 @@ TEST_F(HmmEngineTest, BundleDescribesTheEngine) {
   EXPECT_EQ(engine_->name(), "hmm");
   EXPECT_EQ(engine_->num_features(), kFeatures);
   EXPECT_EQ(engine_->num_classes(), 4);
-  // Indicators are detected from the data.
+  // Indicators and the one-hot group are detected from the data.
   const v1::Tensor& kind = bundle_->parameters().at("feature_kind");
   EXPECT_EQ(std::vector<float>(kind.values().begin(), kind.values().end()),
-            (std::vector<float>{0, 0, 0, 1, 1, 1}));
+            (std::vector<float>{0, 0, 0, 1, 1, 1, 2, 3, 3}));
   EXPECT_EQ(bundle_->hyperparameters().at("iterations"),
             HmmParams{}.iterations);
   // The default safe model has two states, fitted on the safe episodes.
@@ -255,6 +264,12 @@ TEST_F(HmmEngineTest, RefusesInconsistentBundles) {
   EXPECT_NE(LoadError(bad_flag).find("\"class_trained\" holds 0.5"),
             std::string::npos);
 
+  v1::ModelBundle bad_group = *bundle_;
+  (*bad_group.mutable_parameters())["feature_kind"].set_values(0, 3.0f);
+  EXPECT_NE(LoadError(bad_group).find("categorical group that never began"),
+            std::string::npos)
+      << LoadError(bad_group);
+
   v1::ModelBundle other = *bundle_;
   other.set_engine("crf-arow");
   EXPECT_NE(LoadError(other).find("engine is \"crf-arow\""), std::string::npos);
@@ -294,6 +309,23 @@ TEST(HmmTrainTest, ParamsAreCheckedAndDocumented) {
                    0) == 0;
   }
   EXPECT_TRUE(documented);
+}
+
+TEST(HmmTrainTest, KindDetectionCanBeTurnedOff) {
+  const TrainingSet set = MakeSet(2, 1, 13);
+  for (const auto& [params, want] :
+       std::vector<std::pair<ParamMap, std::vector<float>>>{
+           {{{"categorical_groups", "0"}}, {0, 0, 0, 1, 1, 1, 1, 1, 1}},
+           {{{"detect_indicators", "0"}}, std::vector<float>(kFeatures, 0)}}) {
+    TrainOptions options;
+    options.params = params;
+    absl::StatusOr<TrainResult> trained = Kind().train(set, options);
+    ASSERT_TRUE(trained.ok()) << trained.status();
+    const v1::Tensor& kind = trained->bundle.parameters().at("feature_kind");
+    EXPECT_EQ(std::vector<float>(kind.values().begin(), kind.values().end()),
+              want);
+    EXPECT_TRUE(Kind().load(trained->bundle).ok());
+  }
 }
 
 TEST(HmmTrainTest, ZeroIterationsKeepsTheLabelledFit) {

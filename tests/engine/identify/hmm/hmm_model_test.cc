@@ -190,6 +190,60 @@ TEST_F(TinyModelTest, MissingValuesAreLeftOut) {
   EXPECT_NE(model_->LogEmission(full, 1), model_->LogEmission(missing, 1));
 }
 
+// One Gaussian feature and a categorical group of three members.
+HmmParameters GroupParameters() {
+  HmmParameters p;
+  p.initial = Eigen::Vector2d(0.5, 0.5);
+  p.transition.resize(2, 2);
+  p.transition << 0.9, 0.1, 0.2, 0.8;
+  p.mean.resize(2, 4);
+  p.mean << 0.0, 0.7, 0.2, 0.1, 1.0, 0.1, 0.3, 0.6;
+  p.variance.resize(2, 4);
+  p.variance << 1.0, 0, 0, 0, 2.0, 0, 0, 0;
+  return p;
+}
+
+const Kinds kGroupKinds = {kG, EmissionKind::kCategoricalFirst,
+                           EmissionKind::kCategoricalNext,
+                           EmissionKind::kCategoricalNext};
+
+TEST(CategoricalTest, EmitsTheActiveMembersProbability) {
+  const HmmParameters p = GroupParameters();
+  const HmmModel model = *HmmModel::Create(kGroupKinds, p);
+  const float x[4] = {0.5f, 0.0f, 0.0f, 1.0f};
+  for (int s = 0; s < 2; ++s) {
+    const double gauss =
+        -0.5 * (0.5 - p.mean(s, 0)) * (0.5 - p.mean(s, 0)) / p.variance(s, 0) -
+        0.5 * std::log(2 * std::numbers::pi * p.variance(s, 0));
+    EXPECT_NEAR(model.LogEmission(x, s), gauss + std::log(p.mean(s, 3)), 1e-9);
+  }
+  EXPECT_EQ(CategoricalGroups(kGroupKinds),
+            (std::vector<std::pair<int, int>>{{1, 4}}));
+}
+
+TEST(CategoricalTest, GroupsAreValidatedAndStayNormalised) {
+  HmmParameters bad = GroupParameters();
+  bad.mean(1, 2) = 0.5;
+  absl::Status s = HmmModel::Create(kGroupKinds, bad).status();
+  EXPECT_NE(s.message().find("mean[1][1..3] sums to"), std::string::npos) << s;
+  const Kinds orphan = {kG, EmissionKind::kCategoricalNext, kB, kB};
+  s = HmmModel::Create(orphan, GroupParameters()).status();
+  EXPECT_NE(s.message().find("feature 1 continues"), std::string::npos) << s;
+
+  // The labelled fit gives the member frequencies, floored and renormalised.
+  FeatureMatrix x(4, 4);
+  x << 0, 1, 0, 0, 1, 1, 0, 0, 2, 0, 1, 0, 3, 1, 0, 0;
+  const Labels y = {0, 0, 0, 0};
+  const FitOptions options;
+  const HmmModel model =
+      *HmmModel::FitFromLabels(1, kGroupKinds, {&x}, {&y}, options);
+  const Eigen::MatrixXd& mean = model.parameters().mean;
+  const double total = 0.75 + 0.25 + options.bernoulli_floor;
+  EXPECT_NEAR(mean(0, 1), 0.75 / total, 1e-12);
+  EXPECT_NEAR(mean(0, 2), 0.25 / total, 1e-12);
+  EXPECT_NEAR(mean(0, 3), options.bernoulli_floor / total, 1e-12);
+}
+
 TEST(HmmModelCreateTest, RefusesInconsistentParameters) {
   const Kinds kinds = {kG, kG, kB};
   HmmParameters bad_row = TinyParameters();
