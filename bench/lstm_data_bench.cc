@@ -3,11 +3,12 @@
 // the held-out episodes. Without --data it simulates the default data set
 // (the paper's 120 episodes) in memory.
 //
-//   lstm_data_bench [--data DIR | --sim-seed N] [--split-seed N]
+//   lstm_data_bench [--data DIR | --sim-seed N] [--save DIR] [--split-seed N]
 //                   [--threads N] [--param key=value]...
 //
 // --data DIR      a data set folder (DESIGN.md's format)
 // --sim-seed N    seed of the simulated default data set (default 1)
+// --save DIR      also write the data set to DIR (to rerun on the same data)
 // --split-seed N  seed of the split and of training (default 1)
 // --threads N     training threads (default 2)
 // --param k=v     an lstm hyper-parameter (hidden, epochs, lr, clip, batch,
@@ -16,6 +17,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <map>
 #include <memory>
 #include <numeric>
@@ -35,11 +37,19 @@ namespace {
 
 struct Flags {
   std::string data;
+  std::string save;
   uint64_t sim_seed = 1;
   uint64_t split_seed = 1;
   int threads = 2;
   ParamMap params;
 };
+
+// CPU seconds of the whole process (every thread) so far.
+double CpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
 
 [[noreturn]] void Fail(const std::string& message) {
   std::fprintf(stderr, "lstm_data_bench: %s\n", message.c_str());
@@ -54,6 +64,8 @@ Flags ParseFlags(int argc, char** argv) {
     const std::string v = argv[++i];
     if (a == "--data") {
       f.data = v;
+    } else if (a == "--save") {
+      f.save = v;
     } else if (a == "--sim-seed") {
       f.sim_seed = std::strtoull(v.c_str(), nullptr, 10);
     } else if (a == "--split-seed") {
@@ -76,6 +88,10 @@ Dataset LoadData(const Flags& flags) {
                                  flags.sim_seed)
           : ReadDataset(flags.data);
   if (!data.ok()) Fail(data.status().ToString());
+  if (!flags.save.empty()) {
+    const absl::Status saved = WriteDataset(*data, flags.save);
+    if (!saved.ok()) Fail(saved.ToString());
+  }
   return *std::move(data);
 }
 
@@ -174,15 +190,19 @@ int main(int argc, char** argv) {
   options.threads = flags.threads;
   options.params = flags.params;
   const auto start = std::chrono::steady_clock::now();
+  const double cpu_start = CpuSeconds();
   absl::StatusOr<TrainResult> result = Kind().train(set, options);
+  const double cpu = CpuSeconds() - cpu_start;
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
           .count();
   if (!result.ok()) Fail(result.status().ToString());
   const TrainProgress& last = result->curve.back();
-  std::printf("train  %d epochs in %.1f s (%.2f us/step)  loss %.4f  F1 %.3f\n",
-              last.epoch, seconds, seconds / last.epoch / steps * 1e6,
-              last.loss, last.f1);
+  std::printf(
+      "train  %d epochs in %.1f s wall (%.2f us/step), %.1f s cpu  loss %.4f  "
+      "F1 %.3f\n",
+      last.epoch, seconds, seconds / last.epoch / steps * 1e6, cpu, last.loss,
+      last.f1);
   absl::StatusOr<std::unique_ptr<Engine>> engine = Kind().load(result->bundle);
   if (!engine.ok()) Fail(engine.status().ToString());
   Report(**engine, test);
