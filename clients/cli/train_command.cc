@@ -2,6 +2,7 @@
 // version of a model set, with each engine's training curve beside it.
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -164,6 +165,13 @@ void PrintHelp(const FlagSet& flags) {
 absl::Status TrainAll(const TrainFlags& f) {
   WW_ASSIGN_OR_RETURN(std::vector<std::string> engines,
                       ParseEngineList(f.engine));
+  for (size_t i = 0; i < engines.size(); ++i) {
+    if (std::find(engines.begin(), engines.begin() + i, engines[i]) !=
+        engines.begin() + i) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--engine: ", engines[i], " is named twice"));
+    }
+  }
   WW_ASSIGN_OR_RETURN(auto params, train::ResolveParams(f.params, engines));
   WW_RETURN_IF_ERROR(ApplyEpochs(f.epochs, &params));
   WW_ASSIGN_OR_RETURN(Dataset dataset, ReadDataset(f.data));

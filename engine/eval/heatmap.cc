@@ -102,8 +102,11 @@ absl::Status WriteConfusionHeatmap(const std::filesystem::path& path,
     const int grid_x = at.left + at.cell * m.size() / 2;
     PutCentred(img, "predicted", {grid_x, 45}, scale, kInk);
     for (int c = 0; c < m.size(); ++c) {
+      // A long name is drawn smaller so that it stays within its column.
+      const int width = std::max(1, TextWidth(labels[c], scale));
+      const double fit = std::min(1.0, (at.cell - 8.0) / width);
       PutCentred(img, labels[c], {at.left + c * at.cell + at.cell / 2, 68},
-                 scale, kInk);
+                 scale * fit, kInk);
     }
     for (size_t r = 0; r < rows.size(); ++r) {
       const int y = at.top + static_cast<int>(r) * at.cell + at.cell / 2;

@@ -60,8 +60,14 @@ absl::Status CheckOptions(const EvalOptions& options) {
     return absl::InvalidArgumentError(
         absl::StrCat("threads is ", options.threads, ", at least 1 needed"));
   }
-  for (const std::string& e : options.engines) {
-    WW_RETURN_IF_ERROR(FindEngineKind(e).status());
+  for (size_t i = 0; i < options.engines.size(); ++i) {
+    WW_RETURN_IF_ERROR(FindEngineKind(options.engines[i]).status());
+    for (size_t j = 0; j < i; ++j) {
+      if (options.engines[j] == options.engines[i]) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("engine ", options.engines[i], " is named twice"));
+      }
+    }
   }
   return absl::OkStatus();
 }

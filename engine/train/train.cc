@@ -179,7 +179,10 @@ absl::StatusOr<TrainResult> TrainEngine(const Dataset& dataset,
     (*p->mutable_metrics())["train_loss"] = result.curve.back().loss;
     (*p->mutable_metrics())["train_f1"] = result.curve.back().f1;
   }
-  WW_RETURN_IF_ERROR(model::ValidateBundle(b));
+  if (absl::Status valid = model::ValidateBundle(b); !valid.ok()) {
+    return absl::InternalError(absl::StrCat(
+        "engine ", kind->name, " made an invalid bundle: ", valid.message()));
+  }
   return result;
 }
 

@@ -79,6 +79,8 @@ TEST(RunEvaluationTest, ErrorsNameTheSplitAndEngine) {
   o.engines.clear();
   EXPECT_EQ(RunEvaluation(d, o).status().code(),
             absl::StatusCode::kInvalidArgument);
+  o.engines = {"hmm", "hmm"};
+  EXPECT_THAT(RunEvaluation(d, o).status().message(), HasSubstr("named twice"));
   o.engines = {"nope"};
   EXPECT_EQ(RunEvaluation(d, o).status().code(), absl::StatusCode::kNotFound);
 }
