@@ -281,6 +281,14 @@ TEST_F(HmmEngineTest, RefusesInconsistentBundles) {
   }
 }
 
+TEST_F(HmmEngineTest, LabelsAOneStepHistory) {
+  const FeatureMatrix x = test_->sequences[0].x.topRows(1);
+  const absl::StatusOr<Labelling> out = engine_->Label(x);
+  ASSERT_TRUE(out.ok()) << out.status();
+  ASSERT_EQ(out->labels.size(), 1u);
+  EXPECT_NEAR(out->posteriors.row(0).sum(), 1.0f, 1e-5);
+}
+
 TEST_F(HmmEngineTest, LabelRefusesAHistoryOfTheWrongShape) {
   EXPECT_EQ(engine_->Label(FeatureMatrix(0, kFeatures)).status().code(),
             absl::StatusCode::kInvalidArgument);
