@@ -284,11 +284,22 @@ void Sample(const HmmParameters& p, const Kinds& kinds, int count, int length,
       if (t > 0) s = u(rng) < p.transition(s, 0) ? 0 : 1;
       y[t] = s;
       for (size_t j = 0; j < kinds.size(); ++j) {
-        x(t, j) =
-            kinds[j] == kB
-                ? (u(rng) < p.mean(s, j) ? 1.0f : 0.0f)
-                : static_cast<float>(p.mean(s, j) +
-                                     std::sqrt(p.variance(s, j)) * n(rng));
+        if (kinds[j] == kB) {
+          x(t, j) = u(rng) < p.mean(s, j) ? 1.0f : 0.0f;
+        } else if (kinds[j] == kG) {
+          x(t, j) = static_cast<float>(p.mean(s, j) +
+                                       std::sqrt(p.variance(s, j)) * n(rng));
+        }
+      }
+      for (const auto& [begin, end] : CategoricalGroups(kinds)) {
+        double draw = u(rng);
+        int member = end - 1;
+        for (int j = begin; j < end; ++j) {
+          x(t, j) = 0;
+          draw -= p.mean(s, j);
+          if (draw < 0 && member == end - 1) member = j;
+        }
+        x(t, member) = 1;
       }
     }
     xs->push_back(std::move(x));
@@ -380,6 +391,27 @@ TEST(BaumWelchTest, RecoversAPlantedModel) {
       }
     }
   }
+}
+
+TEST(BaumWelchTest, RecoversAPlantedCategoricalGroup) {
+  const Kinds kinds = kGroupKinds;
+  const HmmParameters truth = GroupParameters();
+  std::vector<FeatureMatrix> xs;
+  std::vector<Labels> ys;
+  Sample(truth, kinds, 30, 200, 21, &xs, &ys);
+  HmmModel model = FitFromCorruptedLabels(kinds, xs, ys, 0.3, 22);
+  double previous = -INFINITY;
+  for (int it = 0; it < 100; ++it) {
+    SufficientStats stats = model.EmptyStats();
+    for (const FeatureMatrix& x : xs) model.Accumulate(x, &stats);
+    EXPECT_GE(stats.log_likelihood, previous - 1e-9 * std::abs(previous));
+    previous = stats.log_likelihood;
+    model = *model.Maximize(stats, FitOptions{});
+  }
+  const HmmParameters& got = model.parameters();
+  EXPECT_LT((got.transition - truth.transition).cwiseAbs().maxCoeff(), 0.03)
+      << got.transition;
+  EXPECT_LT((got.mean - truth.mean).cwiseAbs().maxCoeff(), 0.06) << got.mean;
 }
 
 TEST(FitFromLabelsTest, IsTheLabelledMaximumLikelihood) {
