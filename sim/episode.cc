@@ -43,6 +43,8 @@ class EpisodeRunner {
   void MaybeStartIntervention(int step);
   void MoveHand(int step);
   void HandleRelease(const ArmEvents& events, int step);
+  void MaybeSettle(const std::vector<int>& stack, int step);
+  void Settle();
   void StartCollapse(int step);
   void AdvanceFalls(int step);
   void Record(int step, const ArmEvents& events, SimulatedEpisode& out);
@@ -71,6 +73,9 @@ class EpisodeRunner {
   std::vector<int> collapse_stack_;
   std::vector<Fall> falls_;
   int cause_step_ = -1;
+  int settle_at_ = -1;
+  int settle_object_ = -1;
+  Vec3d settle_shift_;
 
   int onset_step_ = -1;
   Cause happened_ = Cause::kSafe;
@@ -158,7 +163,10 @@ void EpisodeRunner::HandleRelease(const ArmEvents& events, int step) {
   if (events.released_on < 0 || collapse_at_ >= 0 || onset_step_ >= 0) return;
   const std::vector<int> stack = StackBelow(world_, events.released);
   const int level = LowestFailingLevel(StackLevels(world_, stack));
-  if (level < 0) return;
+  if (level < 0) {
+    MaybeSettle(stack, step);
+    return;
+  }
   collapse_stack_ = stack;
   collapse_level_ = level;
   collapse_at_ = step + rng_.UniformInt(t.collapse_min_delay_steps,
@@ -166,6 +174,36 @@ void EpisodeRunner::HandleRelease(const ArmEvents& events, int step) {
   // The placement of the block standing on the failing support put the
   // load off centre.
   cause_step_ = release_step_[stack[level + 1]];
+}
+
+// The top block of a finished off-centre tower may slide a little further
+// out and click as the tower settles, without falling.
+void EpisodeRunner::MaybeSettle(const std::vector<int>& stack, int step) {
+  const TowerOptions& t = options_.tower;
+  if (stack.size() < 3) return;
+  const ObjectState& top = world_.objects[stack.back()];
+  const ObjectState& below = world_.objects[stack[stack.size() - 2]];
+  Vec3d out = top.pos - below.pos;
+  out.z = 0.0;
+  const double offset = NormXy(out);
+  if (offset < t.settle_min_offset_m || !rng_.Bernoulli(t.settle_prob)) return;
+  settle_object_ = stack.back();
+  settle_shift_ = (rng_.Uniform(t.settle_min_m, t.settle_max_m) / offset) * out;
+  settle_at_ = step + rng_.UniformInt(t.settle_min_delay_steps,
+                                      t.settle_max_delay_steps);
+}
+
+void EpisodeRunner::Settle() {
+  ObjectState& o = world_.objects[settle_object_];
+  if (o.held || o.handled || o.on.empty()) return;
+  const Vec3d before = o.pos;
+  o.pos = o.pos + settle_shift_;
+  const std::vector<int> stack = StackBelow(world_, settle_object_);
+  if (LowestFailingLevel(StackLevels(world_, stack)) >= 0) {
+    o.pos = before;  // that far it would fall: it stays
+    return;
+  }
+  if (rng_.Bernoulli(options_.tower.settle_sound_prob)) sound_.AddDrop(1);
 }
 
 void EpisodeRunner::StartCollapse(int step) {
@@ -197,6 +235,7 @@ void EpisodeRunner::StartCollapse(int step) {
     f.to.z = o.spec.size.z / 2.0;
     f.steps = rng_.UniformInt(t.fall_min_steps, t.fall_max_steps);
     o.on.clear();
+    o.falling = true;
     falls_.push_back(f);
   }
   if (rng_.Bernoulli(t.base_slide_prob)) {
@@ -204,8 +243,7 @@ void EpisodeRunner::StartCollapse(int step) {
     base.pos.x += rng_.Normal(0.0, t.base_slide_m);
     base.pos.y += rng_.Normal(0.0, t.base_slide_m);
   }
-  world_.clutter = true;
-  world_.clutter_center = support.pos;
+  world_.clutter_center = support.pos;  // cluttered once blocks land
   sound_.AddDrop(
       rng_.UniformInt(t.collapse_sound_min_steps, t.collapse_sound_max_steps));
   onset_step_ = step;
@@ -226,6 +264,8 @@ void EpisodeRunner::AdvanceFalls(int step) {
       falling = true;
       continue;
     }
+    o.falling = false;
+    world_.clutter = true;
     double surface = 0.0;
     SurfaceBelow(world_, o.pos.x, o.pos.y, 1.0, f.object, &surface);
     o.pos.z = surface + o.spec.size.z / 2.0;
@@ -307,6 +347,7 @@ absl::StatusOr<SimulatedEpisode> EpisodeRunner::Run(const std::string& id) {
     MoveHand(step);
     HandleRelease(events, step);
     if (step == collapse_at_) StartCollapse(step);
+    if (step == settle_at_) Settle();
     AdvanceFalls(step);
     if (complete_step_ >= 0 && notice_step_ < 0) {
       notice_step_ = complete_step_ +

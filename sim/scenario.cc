@@ -183,6 +183,7 @@ struct Target {
   std::vector<Window> windows;
   int deadline_action = -1;
   int deadline_phase = 0;
+  bool stacked = false;  // stands on the tower when the hand comes
 };
 
 // Appends move-towards(X) and pick-up(X); returns X's windows.
@@ -245,6 +246,12 @@ absl::StatusOr<std::vector<Target>> BuildPick(const WorldOptions& o, Rng& rng,
   }
   spec.plan.push_back(MoveTo(Home(o)));
   return std::vector<Target>{t};
+}
+
+// Metres as millimetres rounded to 0.1, without "-0.0".
+double Mm(double m) {
+  const double r = std::round(m * 1e4) / 10.0;
+  return r == 0.0 ? 0.0 : r;
 }
 
 Vec3d Polar(double magnitude, double angle) {
@@ -313,7 +320,8 @@ absl::Status TowerOffsets(Cause cause, bool offset_tower, const TowerOptions& t,
 
 // Plan: pick the second block, put it down on the base, pick the third, put
 // it down on the second, go home. Targets: the second block, the third
-// block, and the base while the arm brings the second block.
+// block, the base while the arm brings the second block, and the second
+// block standing on the base.
 absl::StatusOr<std::vector<Target>> BuildTower(Cause cause, bool offset_tower,
                                                const WorldOptions& o,
                                                const TowerOptions& t, Rng& rng,
@@ -352,12 +360,20 @@ absl::StatusOr<std::vector<Target>> BuildTower(Cause cause, bool offset_tower,
   support.deadline_action = put1_index;
   support.deadline_phase = 3;
   targets.push_back(support);
+  // The second block once it stands on the base, while the arm fetches the
+  // third: a hand takes it off the tower.
+  Target placed;
+  placed.object = order[1];
+  placed.windows = {{put1_index + 1, 1, 5}, {put1_index + 2, 1, 2}};
+  placed.deadline_action = put1_index + 3;
+  placed.deadline_phase = 3;
+  placed.stacked = true;
+  targets.push_back(placed);
   if (fall_after > 0) spec.cause_action = put1_index;
   spec.note = absl::StrFormat(
       "tower %s on %s (offset %.1f, %.1f mm), %s on %s (offset %.1f, %.1f "
       "mm)",
-      b1, base, 1e3 * first.x, 1e3 * first.y, b2, b1, 1e3 * second.x,
-      1e3 * second.y);
+      b1, base, Mm(first.x), Mm(first.y), b2, b1, Mm(second.x), Mm(second.y));
   if (fall_after == 1) spec.note += "; falls at the first placement";
   if (fall_after == 2) spec.note += "; falls at the second placement";
   return targets;
@@ -386,11 +402,14 @@ absl::Status AddIntervention(Cause cause, const std::vector<Target>& targets,
   iv.speed_m_per_s =
       rng.Uniform(h.hand_speed_min_m_per_s, h.hand_speed_max_m_per_s);
   iv.delay_steps = rng.UniformInt(0, h.max_delay_steps);
-  // Towers list [second block, third block, base]; the base is only moved.
-  const int movable = spec.scenario == Scenario::kTower ? 2 : 1;
-  Target target = targets[rng.UniformInt(0, movable - 1)];
-  if (cause == Cause::kLoc && spec.scenario == Scenario::kTower &&
-      rng.Bernoulli(h.tower_loc_support_prob)) {
+  // Towers list [second block, third block, base, second block on the
+  // base]; the base is only moved.
+  const bool tower = spec.scenario == Scenario::kTower;
+  Target target = targets[rng.UniformInt(0, tower ? 1 : 0)];
+  if (tower && rng.Bernoulli(h.tower_stacked_prob)) {
+    target = targets[3];
+  } else if (tower && cause == Cause::kLoc &&
+             rng.Bernoulli(h.tower_loc_support_prob)) {
     target = targets[2];
   }
   bool other = false;
@@ -417,7 +436,11 @@ absl::Status AddIntervention(Cause cause, const std::vector<Target>& targets,
   iv.trigger_phase = rng.UniformInt(w.first_phase, w.last_phase);
   iv.deadline_action = target.deadline_action;
   iv.deadline_phase = target.deadline_phase;
-  const Vec3d from = spec.world.objects[target.object].pos;
+  Vec3d from = spec.world.objects[target.object].pos;
+  if (target.stacked) {
+    // Off the tower, which stands on the base; set down on the table.
+    from = spec.world.objects[targets[2].object].pos;
+  }
   const char* during = "";
   if (cause == Cause::kLoc) {
     iv.drop_sound = rng.Bernoulli(h.loc_drop_sound_prob);
@@ -435,6 +458,10 @@ absl::Status AddIntervention(Cause cause, const std::vector<Target>& targets,
   } else {
     iv.destination = OutOfView(o, from, rng);
     during = other ? "takes (not the target)" : "takes";
+  }
+  if (target.stacked) {
+    during = cause == Cause::kLoc ? "moves (off the tower)"
+                                  : "takes (off the tower)";
   }
   spec.note += absl::StrFormat(
       "; %s: a hand %s %s at %.2f m/s from %s phase %d +%d steps",

@@ -33,8 +33,11 @@ struct InterventionOptions {
   double loc_max_displacement_m = 0.25;
   // LOC: chance that the person sets the object down audibly (a drop).
   double loc_drop_sound_prob = 0.30;
-  // LOC in a tower: chance that the moved object is the block being built
-  // on (while the arm brings the next block) instead of the next block.
+  // LOC and DIS in a tower: chance that the hand takes the block the robot
+  // has just stacked off the tower (while the arm fetches the third).
+  double tower_stacked_prob = 0.25;
+  // LOC in a tower otherwise: chance that the moved object is the base
+  // (while the arm brings the second block) instead of the next block.
   double tower_loc_support_prob = 0.25;
   // DIS: chance that the object taken is not the action's target.
   double dis_other_object_prob = 0.30;
@@ -65,7 +68,7 @@ struct TowerOptions {
   // Steps between the release that makes the stack unstable and the start
   // of the collapse (uniform).
   int collapse_min_delay_steps = 1;
-  int collapse_max_delay_steps = 6;
+  int collapse_max_delay_steps = 12;
   // Steps a falling block takes to land (uniform).
   int fall_min_steps = 3;
   int fall_max_steps = 6;
@@ -83,6 +86,17 @@ struct TowerOptions {
   int collapse_sound_min_steps = 3;
   int collapse_sound_max_steps = 6;
   double hard_set_down_prob = 0.12;
+  // The top block of a finished tower placed at least settle_min_offset_m
+  // off centre slides a little further out as the tower settles, with this
+  // chance, 2-6 mm, 3-15 steps after its release, clicking (a sound heard
+  // as a drop) with chance settle_sound_prob; never so far that it falls.
+  double settle_prob = 0.5;
+  double settle_min_offset_m = 0.008;
+  double settle_min_m = 0.002;
+  double settle_max_m = 0.006;
+  int settle_min_delay_steps = 3;
+  int settle_max_delay_steps = 15;
+  double settle_sound_prob = 0.5;
   // The support may slide when the blocks on it fall: chance and distance
   // (standard deviation per axis), m.
   double base_slide_prob = 0.3;

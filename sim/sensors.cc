@@ -42,6 +42,7 @@ VisionModel::VisionModel(const VisionOptions& options,
     Track t;
     t.pos = o.pos;
     t.existence = o.present ? v1::EXISTENCE_YES : v1::EXISTENCE_NO;
+    t.on = o.on.empty() ? -1 : initial.Find(o.on);
     tracks_.push_back(t);
   }
 }
@@ -64,8 +65,9 @@ bool VisionModel::Occluded(const World& world, int i) const {
 void VisionModel::Update(const World& world, int i, Rng& rng) {
   const ObjectState& o = world.objects[i];
   Track& t = tracks_[i];
+  t.detected = false;
   if (Occluded(world, i)) {
-    t.existence = v1::EXISTENCE_UNKNOWN;
+    t.existence = v1::EXISTENCE_UNKNOWN;  // updates suspended
     return;
   }
   const bool clutter = world.clutter && NormXy(t.pos - world.clutter_center) <
@@ -73,22 +75,19 @@ void VisionModel::Update(const World& world, int i, Rng& rng) {
   const bool visible =
       o.present && o.hidden_steps == 0 && InView(world_options_, o.pos);
   bool detected = false;
-  Vec3d seen = o.pos;
   if (visible) {
     const double start =
         clutter ? options_.clutter_miss_start_prob : options_.miss_start_prob;
     const double cont = clutter ? options_.clutter_miss_continue_prob
                                 : options_.miss_continue_prob;
     t.missing = rng.Bernoulli(t.missing ? cont : start);
-    detected =
-        !t.missing && !(o.handled && rng.Bernoulli(options_.handled_miss_prob));
+    detected = !t.missing &&
+               !(o.handled && rng.Bernoulli(options_.handled_miss_prob)) &&
+               !(o.falling && rng.Bernoulli(options_.falling_miss_prob));
   } else {
-    const double p = clutter ? options_.clutter_false_detection_prob
-                             : options_.false_detection_prob;
-    if (rng.Bernoulli(p)) {
-      detected = true;
-      seen = t.pos;  // a ghost where the object was last believed
-    }
+    // A false detection: a ghost where the object was last believed.
+    detected = rng.Bernoulli(clutter ? options_.clutter_false_detection_prob
+                                     : options_.false_detection_prob);
   }
   if (!detected) {
     ++t.misses;
@@ -97,17 +96,36 @@ void VisionModel::Update(const World& world, int i, Rng& rng) {
   }
   double sigma = options_.position_noise_m;
   if (clutter) sigma = std::max(sigma, options_.clutter_position_noise_m);
-  if (o.handled) sigma = std::max(sigma, options_.handled_position_noise_m);
-  t.pos = seen + Vec3d{rng.Normal(0, sigma), rng.Normal(0, sigma),
-                       rng.Normal(0, sigma / 2.0)};
+  if (o.handled || o.falling) {
+    sigma = std::max(sigma, options_.handled_position_noise_m);
+  }
+  t.pos = (visible ? o.pos : t.pos) + Vec3d{rng.Normal(0, sigma),
+                                            rng.Normal(0, sigma),
+                                            rng.Normal(0, sigma / 2.0)};
   t.existence = v1::EXISTENCE_YES;
   t.misses = 0;
+  t.detected = visible;
+}
+
+// The world model extracts `on` when it sees the object: the support it
+// rests on if that is believed present. Unseen objects keep their last
+// relation; objects believed gone have none.
+void VisionModel::UpdateRelation(const World& world, int i) {
+  Track& t = tracks_[i];
+  if (t.existence == v1::EXISTENCE_NO) {
+    t.on = -1;
+  } else if (t.detected) {
+    const ObjectState& o = world.objects[i];
+    const int s = o.on.empty() ? -1 : world.Find(o.on);
+    t.on = s >= 0 && tracks_[s].existence != v1::EXISTENCE_NO ? s : -1;
+  }
 }
 
 void VisionModel::Observe(const World& world, Rng& rng,
                           v1::ManipulationObservation* out) {
   const int n = static_cast<int>(world.objects.size());
   for (int i = 0; i < n; ++i) Update(world, i, rng);
+  for (int i = 0; i < n; ++i) UpdateRelation(world, i);
   out->clear_objects();
   for (int i = 0; i < n; ++i) {
     const ObjectState& o = world.objects[i];
@@ -117,11 +135,10 @@ void VisionModel::Observe(const World& world, Rng& rng,
     b->set_type(o.spec.type);
     b->set_existence(t.existence);
     SetVec(t.pos, options_.quantum_m, b->mutable_position());
-    const int s = o.on.empty() ? -1 : world.Find(o.on);
-    if (s >= 0 && t.existence != v1::EXISTENCE_NO &&
-        tracks_[s].existence != v1::EXISTENCE_NO) {
-      b->set_on(o.on);
-      SetVec(t.pos - tracks_[s].pos, options_.quantum_m, b->mutable_offset());
+    if (t.on >= 0) {
+      b->set_on(world.objects[t.on].spec.id);
+      SetVec(t.pos - tracks_[t.on].pos, options_.quantum_m,
+             b->mutable_offset());
     }
   }
 }

@@ -26,8 +26,10 @@ struct VisionOptions {
   double miss_continue_prob = 0.55;
   double clutter_miss_start_prob = 0.06;
   double clutter_miss_continue_prob = 0.70;
-  // Extra chance per step of missing an object a hand is holding.
+  // Extra chance per step of missing an object a hand is holding or that
+  // is falling (motion blur, the hand in the way).
   double handled_miss_prob = 0.35;
+  double falling_miss_prob = 0.50;
   // Chance per step of a false detection of an object that is not there
   // (reported where it was last believed). Higher in clutter.
   double false_detection_prob = 0.01;
@@ -112,9 +114,12 @@ class VisionModel {
     v1::Existence existence = v1::EXISTENCE_YES;
     Vec3d pos;
     int misses = 0;
-    bool missing = false;  // inside a streak of missed detections
+    bool missing = false;   // inside a streak of missed detections
+    bool detected = false;  // detected this step
+    int on = -1;            // believed support, -1: none
   };
   void Update(const World& world, int i, Rng& rng);
+  void UpdateRelation(const World& world, int i);
 
   const VisionOptions options_;
   const WorldOptions world_options_;

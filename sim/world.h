@@ -80,6 +80,7 @@ struct ObjectState {
   std::string on;        // id of the object it rests on; empty: table/hand
   bool held = false;     // in the robot's gripper
   bool handled = false;  // in a person's hand
+  bool falling = false;  // toppling off a tower
   int hidden_steps = 0;  // > 0: lies hidden behind clutter this many steps
   double TopZ() const { return pos.z + spec.size.z / 2.0; }
   double BottomZ() const { return pos.z - spec.size.z / 2.0; }
