@@ -110,6 +110,35 @@ TEST(VisionModelTest, OnRelationAndOffsetFollowTheBeliefs) {
   EXPECT_EQ(obs.objects(0).on(), "");
 }
 
+TEST(VisionModelTest, UnseenObjectKeepsItsLastRelation) {
+  World w = OneBlock();
+  ObjectState b = w.objects[0];
+  b.spec.id = "block_b";
+  b.pos = {0.66, 0.10, 0.075};
+  b.on = "block_a";
+  w.objects.push_back(b);
+  VisionModel vision(Clean(), WorldOptions(), w);
+  Rng rng(10);
+  v1::ManipulationObservation obs;
+  vision.Observe(w, rng, &obs);
+  EXPECT_EQ(obs.objects(2).on(), "block_a");
+  // block_b falls off while the gripper hovers over the tower: the belief
+  // is suspended and still reads stacked.
+  w.objects[2].on.clear();
+  w.objects[2].pos = {0.75, 0.12, 0.025};
+  w.gripper = {0.70, 0.11, 0.15};
+  ASSERT_TRUE(vision.Occluded(w, 2));
+  vision.Observe(w, rng, &obs);
+  EXPECT_EQ(obs.objects(2).existence(), v1::EXISTENCE_UNKNOWN);
+  EXPECT_EQ(obs.objects(2).on(), "block_a");
+  // Seen again, it is where it fell and on nothing.
+  w.gripper = {0.30, -0.42, 0.30};
+  vision.Observe(w, rng, &obs);
+  EXPECT_EQ(obs.objects(2).existence(), v1::EXISTENCE_YES);
+  EXPECT_EQ(obs.objects(2).on(), "");
+  EXPECT_NEAR(obs.objects(2).position().x(), 0.75, 0.02);
+}
+
 TEST(VisionModelTest, RoundsWithoutNegativeZero) {
   // -0 does not survive the JSON files; a reading that rounds to zero must
   // be +0 so that a written data set reads back equal.
