@@ -71,6 +71,12 @@ absl::StatusOr<std::unique_ptr<Engine>> LoadHmmEngine(
         "hmm bundle: engine is \"", bundle.engine(), "\", want \"hmm\""));
   }
   WW_ASSIGN_OR_RETURN(HmmSet set, ReadHmmSet(bundle));
+  const int schema_size = bundle.schema().features_size();
+  if (schema_size > 0 && schema_size != set.num_features()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "hmm bundle: the schema has ", schema_size,
+        " features, parameter \"feature_kind\" ", set.num_features()));
+  }
   std::vector<std::string> classes(bundle.classes().begin(),
                                    bundle.classes().end());
   return std::make_unique<HmmEngine>(std::move(classes), std::move(set));

@@ -17,7 +17,8 @@ namespace wentwrong::hmm {
 EngineKind Kind();
 
 // Builds the engine from a bundle with engine "hmm". InvalidArgument naming
-// the parameter for a missing or inconsistent tensor.
+// the parameter for a missing or inconsistent tensor, or when a schema is
+// present with another feature count.
 [[nodiscard]] absl::StatusOr<std::unique_ptr<Engine>> LoadHmmEngine(
     const v1::ModelBundle& bundle);
 

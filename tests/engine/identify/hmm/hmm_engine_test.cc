@@ -270,6 +270,11 @@ TEST_F(HmmEngineTest, RefusesInconsistentBundles) {
             std::string::npos)
       << LoadError(bad_group);
 
+  v1::ModelBundle schema = *bundle_;
+  schema.mutable_schema()->add_features()->set_name("only");
+  EXPECT_NE(LoadError(schema).find("the schema has 1 features"),
+            std::string::npos);
+
   v1::ModelBundle other = *bundle_;
   other.set_engine("crf-arow");
   EXPECT_NE(LoadError(other).find("engine is \"crf-arow\""), std::string::npos);
