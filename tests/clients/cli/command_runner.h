@@ -25,9 +25,14 @@ inline std::string Slurp(const std::filesystem::path& p) {
   return {std::istreambuf_iterator<char>(in), {}};
 }
 
+// $WENTWRONG_BIN_DIR, else the build tree's bin/ beside this test's tests/.
 inline std::filesystem::path BinDir() {
   const char* dir = std::getenv("WENTWRONG_BIN_DIR");
-  return dir != nullptr ? dir : "build/bin";
+  if (dir != nullptr) return dir;
+  return std::filesystem::read_symlink("/proc/self/exe")
+             .parent_path()
+             .parent_path() /
+         "bin";
 }
 
 inline std::filesystem::path SourceDir() {
