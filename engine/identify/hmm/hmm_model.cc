@@ -151,7 +151,10 @@ absl::StatusOr<HmmModel> HmmModel::Create(std::vector<EmissionKind> kinds,
                                           HmmParameters params) {
   const long s = params.initial.size();
   const long f = static_cast<long>(kinds.size());
-  if (s < 1) return absl::InvalidArgumentError("initial has no states");
+  if (s < 1 || s > kMaxStates) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "initial has ", s, " states; a model has 1 to ", kMaxStates));
+  }
   if (f < 1) return absl::InvalidArgumentError("the model has no features");
   WW_RETURN_IF_ERROR(CheckShape("transition", params.transition.rows(),
                                 params.transition.cols(), s, s));
@@ -293,12 +296,20 @@ Labels HmmModel::Viterbi(const Eigen::MatrixXd& log_b, double* log_prob) const {
 
 void HmmModel::FilterStep(const float* x, Filter* filter) const {
   const int s_count = num_states();
-  Eigen::VectorXd log_b(s_count);
+  StateVector log_b(s_count);
   for (int s = 0; s < s_count; ++s) log_b(s) = LogEmission(x, s);
   const double top = log_b.maxCoeff();
-  Eigen::VectorXd pred = filter->alpha.size() == 0
-                             ? params_.initial
-                             : Propagate(params_.transition, filter->alpha);
+  StateVector pred(s_count);
+  if (filter->alpha.size() == 0) {
+    pred = params_.initial;
+  } else {
+    pred.setZero();
+    for (int r = 0; r < s_count; ++r) {
+      for (int s = 0; s < s_count; ++s) {
+        pred(s) += filter->alpha(r) * params_.transition(r, s);
+      }
+    }
+  }
   filter->alpha = pred.array() * (log_b.array() - top).exp();
   const double c = filter->alpha.sum();
   filter->alpha /= c;

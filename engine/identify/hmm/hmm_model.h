@@ -29,6 +29,11 @@ enum class EmissionKind {
 std::vector<std::pair<int, int>> CategoricalGroups(
     const std::vector<EmissionKind>& kinds);
 
+// Models have at most this many states, so that online filtering keeps its
+// vectors on the stack.
+inline constexpr int kMaxStates = 4;
+using StateVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxStates, 1>;
+
 // The parameters of a model with S states and F features.
 struct HmmParameters {
   Eigen::VectorXd initial;     // S: P(y_0 = s)
@@ -75,7 +80,7 @@ struct SufficientStats {
 // An immutable model; cheap to copy. Safe for concurrent use.
 class HmmModel {
  public:
-  // Validates `params` against `kinds` (one kind per feature; a
+  // Validates `params` against `kinds` (1 to kMaxStates states; a
   // kCategoricalNext only after a categorical member): matching shapes,
   // finite values, probability rows that are positive and sum to 1 (within
   // 1e-3), positive Gaussian variances, Bernoulli p in (0, 1), categorical
@@ -110,11 +115,11 @@ class HmmModel {
 
   // Online filtering: the normalised forward vector and log P(x_0..t).
   struct Filter {
-    Eigen::VectorXd alpha;  // empty before the first step
+    StateVector alpha;  // empty before the first step
     double log_likelihood = 0;
   };
   Filter NewFilter() const { return Filter{}; }
-  // Consumes x_t; O(S^2 + S F).
+  // Consumes x_t; O(S^2 + S F), no allocation.
   void FilterStep(const float* x, Filter* filter) const;
 
   // E-step: adds the expected statistics of `x` to `stats` (zeroed by

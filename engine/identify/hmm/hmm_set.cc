@@ -13,18 +13,18 @@ namespace {
 constexpr double kNegInf = -std::numeric_limits<double>::infinity();
 
 // P(model m | x) from log-likelihoods under a uniform prior over the present
-// models (absent ones have -infinity and get 0).
-std::vector<double> ModelPosterior(const std::vector<double>& log_lik) {
+// models (absent ones have -infinity and get 0), written to `p`.
+void ModelPosterior(const std::vector<double>& log_lik,
+                    std::vector<double>* p) {
   const double top = *std::max_element(log_lik.begin(), log_lik.end());
-  std::vector<double> p(log_lik.size(), 0.0);
+  p->assign(log_lik.size(), 0.0);
   double total = 0;
   for (size_t m = 0; m < log_lik.size(); ++m) {
     if (log_lik[m] == kNegInf) continue;
-    p[m] = std::exp(log_lik[m] - top);
-    total += p[m];
+    (*p)[m] = std::exp(log_lik[m] - top);
+    total += (*p)[m];
   }
-  for (double& v : p) v /= total;
-  return p;
+  for (double& v : *p) v /= total;
 }
 
 }  // namespace
@@ -72,7 +72,8 @@ Labelling HmmSet::Label(const FeatureMatrix& x,
     gamma[m] = Posteriors(fb);
     if (best < 0 || log_lik[m] > log_lik[best]) best = m;
   }
-  const std::vector<double> p_model = ModelPosterior(log_lik);
+  std::vector<double> p_model;
+  ModelPosterior(log_lik, &p_model);
   Labelling out;
   out.posteriors = FeatureMatrix::Zero(t_count, k_count);
   for (int m = 0; m < k_count; ++m) {
@@ -99,19 +100,24 @@ Labelling HmmSet::Label(const FeatureMatrix& x,
 }
 
 HmmSet::Filters HmmSet::NewFilters() const {
-  Filters filters(models_.size());
+  Filters filters;
+  filters.models.resize(models_.size());
+  filters.log_likelihood.resize(models_.size());
+  filters.weight.resize(models_.size());
   return filters;
 }
 
 void HmmSet::Step(const float* x, Filters* filters, float* probs) const {
   const int k_count = num_classes();
-  std::vector<double> log_lik(k_count, kNegInf);
+  std::vector<double>& log_lik = filters->log_likelihood;
   for (int m = 0; m < k_count; ++m) {
+    log_lik[m] = kNegInf;
     if (!models_[m].has_value()) continue;
-    models_[m]->FilterStep(x, &(*filters)[m]);
-    log_lik[m] = (*filters)[m].log_likelihood;
+    models_[m]->FilterStep(x, &filters->models[m]);
+    log_lik[m] = filters->models[m].log_likelihood;
   }
-  const std::vector<double> p_model = ModelPosterior(log_lik);
+  const std::vector<double>& p_model = filters->weight;
+  ModelPosterior(log_lik, &filters->weight);
   double safe = 0;
   for (int m = 0; m < k_count; ++m) {
     if (m == 0 || !models_[m].has_value()) {
@@ -119,7 +125,7 @@ void HmmSet::Step(const float* x, Filters* filters, float* probs) const {
       safe += p_model[m];
       continue;
     }
-    const Eigen::VectorXd& alpha = (*filters)[m].alpha;
+    const StateVector& alpha = filters->models[m].alpha;
     safe += p_model[m] * alpha(0);
     probs[m] = static_cast<float>(p_model[m] * alpha(1));
   }

@@ -43,8 +43,13 @@ class HmmSet {
   Labelling Label(const FeatureMatrix& x,
                   std::vector<double>* log_likelihoods = nullptr) const;
 
-  // Online forward filtering, one filter per model.
-  using Filters = std::vector<HmmModel::Filter>;
+  // Online forward filtering: one filter per model, and scratch space so
+  // that a step allocates nothing.
+  struct Filters {
+    std::vector<HmmModel::Filter> models;
+    std::vector<double> log_likelihood;  // scratch
+    std::vector<double> weight;          // scratch
+  };
   Filters NewFilters() const;
   // Consumes x_t and writes P(y_t | x_0..t) to probs[0..num_classes()): the
   // same mixture as Label() with filtered instead of smoothed posteriors.

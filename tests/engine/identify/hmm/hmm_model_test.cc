@@ -169,7 +169,8 @@ TEST_F(TinyModelTest, FilteringMatchesTheForwardPass) {
   HmmModel::Filter filter = model_->NewFilter();
   for (int t = 0; t < 4; ++t) {
     model_->FilterStep(x_.row(t).data(), &filter);
-    EXPECT_TRUE(filter.alpha.isApprox(fb.alpha_hat.row(t).transpose(), 1e-12));
+    const Eigen::VectorXd alpha = filter.alpha;
+    EXPECT_TRUE(alpha.isApprox(fb.alpha_hat.row(t).transpose(), 1e-12));
   }
   EXPECT_NEAR(filter.log_likelihood, fb.log_likelihood, 1e-9);
 }
