@@ -341,8 +341,8 @@ std::vector<std::string> LstmParamsHelp() {
       "epochs (500): passes over the training episodes",
       "lr (0.001): Adam learning rate",
       "clip (5): clip the gradient's global L2 norm to this; 0 turns it off",
-      "batch (8): episodes per Adam update (mean cross-entropy of their steps)",
-      "lanes (4): episodes a worker steps in lockstep; a minibatch splits into "
+      "batch (4): episodes per Adam update (mean cross-entropy of their steps)",
+      "lanes (2): episodes a worker steps in lockstep; a minibatch splits into "
       "ceil(batch/lanes) slices summed in a fixed order, so results do not "
       "depend on the thread count",
       "weighted (0): 1 weighs each class's steps by N/(C*N_c) in the loss",

@@ -27,12 +27,15 @@ struct LstmTrainOptions {
   // The gradient's global L2 norm is clipped to this; 0 turns clipping off.
   double clip_norm = 5;
   // Episodes per Adam update; the loss is the mean cross-entropy over all
-  // their steps.
-  int batch = 8;
+  // their steps. 4 (24 updates per epoch on 96 episodes) matched training one
+  // episode at a time in held-out F-score on the simulated data set, at the
+  // cost of larger batches (docs/performance.md).
+  int batch = 4;
   // Episodes one worker steps in lockstep. A minibatch is split into
   // ceil(batch / lanes) slices whose gradients are summed in slice order, so
-  // the result does not depend on `threads`.
-  int lanes = 4;
+  // the result does not depend on `threads`. 2: two slices of the default
+  // minibatch, one per core.
+  int lanes = 2;
   // Weigh each class's steps by N / (C * N_c) (N steps, N_c of class c) in
   // the cross-entropy; off by default, as in the paper.
   bool class_weighted = false;
