@@ -258,15 +258,57 @@ Vec3d Polar(double magnitude, double angle) {
   return {magnitude * std::cos(angle), magnitude * std::sin(angle), 0.0};
 }
 
-// Offsets of the two put-down-on placements: first on the base, second on
-// the first. Drawn until the stability rule gives the wanted outcome:
-// `fall_level` -1 (holds), or the base (0) failing after `fall_after`
-// placements.
+enum class TowerKind { kCentred, kOffsetHolds, kFallsSecond, kFallsFirst };
+
+// One draw of the offsets of the two put-down-on placements (first on the
+// base, second on the first) for a tower of `kind`.
+void DrawOffsets(TowerKind kind, const TowerOptions& t, Rng& rng, Vec3d* first,
+                 Vec3d* second) {
+  const double pi = std::numbers::pi;
+  switch (kind) {
+    case TowerKind::kFallsFirst: {
+      // Overhang along a side: one component beyond the half width.
+      const double main =
+          rng.Uniform(t.unb_overhang_min_m, t.unb_overhang_max_m);
+      const Vec3d v{main, main * rng.Uniform(-0.3, 0.3), 0.0};
+      const bool swap = rng.Bernoulli(0.5);
+      *first = {rng.Sign() * (swap ? v.y : v.x),
+                rng.Sign() * (swap ? v.x : v.y), 0.0};
+      *second = {};
+      return;
+    }
+    case TowerKind::kFallsSecond: {
+      const double a = rng.Uniform(0.0, 2.0 * pi);
+      *first = Polar(rng.Uniform(t.unb_first_min_m, t.unb_first_max_m), a);
+      *second = Polar(rng.Uniform(t.unb_second_min_m, t.unb_second_max_m),
+                      a + rng.Normal(0.0, 0.4));
+      return;
+    }
+    case TowerKind::kOffsetHolds:
+      *first = Polar(rng.Uniform(t.safe_offset_min_m, t.safe_offset_max_m),
+                     rng.Uniform(0.0, 2.0 * pi));
+      *second = Polar(rng.Uniform(t.safe_offset_min_m, t.safe_offset_max_m),
+                      rng.Uniform(0.0, 2.0 * pi));
+      return;
+    case TowerKind::kCentred: {
+      auto noise = [&] {
+        const double s = t.centred_noise_m;
+        return std::clamp(rng.Normal(0.0, s), -3 * s, 3 * s);
+      };
+      *first = {noise(), noise(), 0.0};
+      *second = {noise(), noise(), 0.0};
+      return;
+    }
+  }
+}
+
+// Offsets drawn until the stability rule gives the wanted outcome: the
+// tower holds (`fall_after` -1), or the base fails after `fall_after`
+// placements with the stack below holding.
 absl::Status TowerOffsets(Cause cause, bool offset_tower, const TowerOptions& t,
                           double block, Rng& rng, Vec3d* first, Vec3d* second,
                           int* fall_after) {
   const double half = block / 2.0;
-  const double pi = std::numbers::pi;
   auto outcome = [&](int placed) {
     std::vector<StackLevel> levels = {{0, 0, half, half, 1.0},
                                       {first->x, first->y, half, half, 1.0}};
@@ -276,44 +318,20 @@ absl::Status TowerOffsets(Cause cause, bool offset_tower, const TowerOptions& t,
     }
     return LowestFailingLevel(levels);
   };
-  const bool first_falls =
-      cause == Cause::kUnb && rng.Bernoulli(t.unb_first_falls_prob);
+  TowerKind kind = offset_tower ? TowerKind::kOffsetHolds : TowerKind::kCentred;
+  if (cause == Cause::kUnb) {
+    kind = rng.Bernoulli(t.unb_first_falls_prob) ? TowerKind::kFallsFirst
+                                                 : TowerKind::kFallsSecond;
+  }
+  *fall_after = kind == TowerKind::kFallsFirst    ? 1
+                : kind == TowerKind::kFallsSecond ? 2
+                                                  : -1;
   for (int k = 0; k < kMaxTries; ++k) {
-    if (cause == Cause::kUnb && first_falls) {
-      // Overhang along a side: one component beyond the half width.
-      const double main =
-          rng.Uniform(t.unb_overhang_min_m, t.unb_overhang_max_m);
-      const Vec3d v{main, main * rng.Uniform(-0.3, 0.3), 0.0};
-      const bool swap = rng.Bernoulli(0.5);
-      *first = {rng.Sign() * (swap ? v.y : v.x),
-                rng.Sign() * (swap ? v.x : v.y), 0.0};
-      *second = {};
-      *fall_after = 1;
-      if (outcome(1) == 0) return absl::OkStatus();
-    } else if (cause == Cause::kUnb) {
-      const double a = rng.Uniform(0.0, 2.0 * pi);
-      *first = Polar(rng.Uniform(t.unb_first_min_m, t.unb_first_max_m), a);
-      *second = Polar(rng.Uniform(t.unb_second_min_m, t.unb_second_max_m),
-                      a + rng.Normal(0.0, 0.4));
-      *fall_after = 2;
-      if (outcome(1) == -1 && outcome(2) == 0) return absl::OkStatus();
-    } else if (offset_tower) {
-      *first = Polar(rng.Uniform(t.safe_offset_min_m, t.safe_offset_max_m),
-                     rng.Uniform(0.0, 2.0 * pi));
-      *second = Polar(rng.Uniform(t.safe_offset_min_m, t.safe_offset_max_m),
-                      rng.Uniform(0.0, 2.0 * pi));
-      *fall_after = -1;
-      if (outcome(1) == -1 && outcome(2) == -1) return absl::OkStatus();
-    } else {
-      auto noise = [&] {
-        const double s = t.centred_noise_m;
-        return std::clamp(rng.Normal(0.0, s), -3 * s, 3 * s);
-      };
-      *first = {noise(), noise(), 0.0};
-      *second = {noise(), noise(), 0.0};
-      *fall_after = -1;
-      if (outcome(1) == -1 && outcome(2) == -1) return absl::OkStatus();
-    }
+    DrawOffsets(kind, t, rng, first, second);
+    const bool ok = *fall_after == 1   ? outcome(1) == 0
+                    : *fall_after == 2 ? outcome(1) == -1 && outcome(2) == 0
+                                       : outcome(1) == -1 && outcome(2) == -1;
+    if (ok) return absl::OkStatus();
   }
   return absl::InternalError("simulator: no tower offsets fit the cause");
 }
@@ -392,16 +410,13 @@ Vec3d OutOfView(const WorldOptions& o, Vec3d from, Rng& rng) {
   }
 }
 
-absl::Status AddIntervention(Cause cause, const std::vector<Target>& targets,
-                             const WorldOptions& o,
-                             const InterventionOptions& h, Rng& rng,
-                             EpisodeSpec& spec) {
-  InterventionSpec& iv = spec.intervention;
-  iv.kind = cause;
-  iv.lift_m = rng.Uniform(h.lift_min_m, h.lift_max_m);
-  iv.speed_m_per_s =
-      rng.Uniform(h.hand_speed_min_m_per_s, h.hand_speed_max_m_per_s);
-  iv.delay_steps = rng.UniformInt(0, h.max_delay_steps);
+// Which object the hand takes: the action's target (in a tower: the next
+// block, the stacked block, or for LOC the base) or, for DIS, sometimes an
+// object the plan does not touch, with its trigger windows. `other` tells
+// which.
+Target ChooseTarget(Cause cause, const std::vector<Target>& targets,
+                    const InterventionOptions& h, const EpisodeSpec& spec,
+                    Rng& rng, bool* other) {
   // Towers list [second block, third block, base, second block on the
   // base]; the base is only moved.
   const bool tower = spec.scenario == Scenario::kTower;
@@ -412,23 +427,54 @@ absl::Status AddIntervention(Cause cause, const std::vector<Target>& targets,
              rng.Bernoulli(h.tower_loc_support_prob)) {
     target = targets[2];
   }
-  bool other = false;
-  if (cause == Cause::kDis && rng.Bernoulli(h.dis_other_object_prob)) {
-    // Anything the plan does not touch (in a tower: a household object).
-    std::vector<int> others;
-    for (int i = 0; i < static_cast<int>(spec.world.objects.size()); ++i) {
-      bool used = false;
-      for (const Target& t : targets) used = used || t.object == i;
-      if (!used) others.push_back(i);
-    }
-    if (!others.empty()) {
-      other = true;
-      target = Target();
-      target.object = others[rng.UniformInt(0, others.size() - 1)];
-      const int a = rng.UniformInt(0, spec.plan.size() - 2);
-      target.windows = {{a, 1, PhaseCount(spec.plan[a].type)}};
+  *other = false;
+  if (cause != Cause::kDis || !rng.Bernoulli(h.dis_other_object_prob)) {
+    return target;
+  }
+  // Anything the plan does not touch (in a tower: a household object).
+  std::vector<int> others;
+  for (int i = 0; i < static_cast<int>(spec.world.objects.size()); ++i) {
+    bool used = false;
+    for (const Target& t : targets) used = used || t.object == i;
+    if (!used) others.push_back(i);
+  }
+  if (others.empty()) return target;
+  *other = true;
+  Target any;
+  any.object = others[rng.UniformInt(0, others.size() - 1)];
+  const int a = rng.UniformInt(0, spec.plan.size() - 2);
+  any.windows = {{a, 1, PhaseCount(spec.plan[a].type)}};
+  return any;
+}
+
+// LOC: a free resting place 8-25 cm from `from` on the layout area.
+absl::StatusOr<Vec3d> LocDestination(const EpisodeSpec& spec, int object,
+                                     Vec3d from, const WorldOptions& o,
+                                     const InterventionOptions& h, Rng& rng) {
+  const double r = Radius(spec.world.objects[object].spec);
+  for (int k = 0; k < kMaxTries; ++k) {
+    const Vec3d to = from + Polar(rng.Uniform(h.loc_min_displacement_m,
+                                              h.loc_max_displacement_m),
+                                  rng.Uniform(0.0, 2.0 * std::numbers::pi));
+    if (InLayout(o, to) && Clear(spec.world, o, to, r, object)) {
+      return Vec3d{to.x, to.y, from.z};
     }
   }
+  return absl::InternalError("simulator: no room to move to");
+}
+
+absl::Status AddIntervention(Cause cause, const std::vector<Target>& targets,
+                             const WorldOptions& o,
+                             const InterventionOptions& h, Rng& rng,
+                             EpisodeSpec& spec) {
+  InterventionSpec& iv = spec.intervention;
+  iv.kind = cause;
+  iv.lift_m = rng.Uniform(h.lift_min_m, h.lift_max_m);
+  iv.speed_m_per_s =
+      rng.Uniform(h.hand_speed_min_m_per_s, h.hand_speed_max_m_per_s);
+  iv.delay_steps = rng.UniformInt(0, h.max_delay_steps);
+  bool other = false;
+  const Target target = ChooseTarget(cause, targets, h, spec, rng, &other);
   const Window& w =
       target.windows[rng.UniformInt(0, target.windows.size() - 1)];
   iv.object = spec.world.objects[target.object].spec.id;
@@ -436,28 +482,19 @@ absl::Status AddIntervention(Cause cause, const std::vector<Target>& targets,
   iv.trigger_phase = rng.UniformInt(w.first_phase, w.last_phase);
   iv.deadline_action = target.deadline_action;
   iv.deadline_phase = target.deadline_phase;
-  Vec3d from = spec.world.objects[target.object].pos;
-  if (target.stacked) {
-    // Off the tower, which stands on the base; set down on the table.
-    from = spec.world.objects[targets[2].object].pos;
-  }
-  const char* during = "";
+  // A stacked block leaves the tower, which stands on the base; it is set
+  // down on the table.
+  const Vec3d from =
+      spec.world.objects[target.stacked ? targets[2].object : target.object]
+          .pos;
+  const char* during = other ? "takes (not the target)" : "takes";
   if (cause == Cause::kLoc) {
     iv.drop_sound = rng.Bernoulli(h.loc_drop_sound_prob);
-    bool found = false;
-    const double r = Radius(spec.world.objects[target.object].spec);
-    for (int k = 0; k < kMaxTries && !found; ++k) {
-      const Vec3d to = from + Polar(rng.Uniform(h.loc_min_displacement_m,
-                                                h.loc_max_displacement_m),
-                                    rng.Uniform(0.0, 2.0 * std::numbers::pi));
-      found = InLayout(o, to) && Clear(spec.world, o, to, r, target.object);
-      if (found) iv.destination = {to.x, to.y, from.z};
-    }
-    if (!found) return absl::InternalError("simulator: no room to move to");
+    WW_ASSIGN_OR_RETURN(iv.destination,
+                        LocDestination(spec, target.object, from, o, h, rng));
     during = "moves";
   } else {
     iv.destination = OutOfView(o, from, rng);
-    during = other ? "takes (not the target)" : "takes";
   }
   if (target.stacked) {
     during = cause == Cause::kLoc ? "moves (off the tower)"

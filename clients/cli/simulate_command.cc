@@ -29,6 +29,34 @@ std::string Source(const Args& args) {
                       absl::StrJoin(kept, " "));
 }
 
+// "push,pick" -> the scenarios; InvalidArgument naming an unknown one.
+absl::StatusOr<std::vector<sim::Scenario>> ParseScenarios(
+    const std::string& list) {
+  std::vector<sim::Scenario> scenarios;
+  for (absl::string_view name : absl::StrSplit(list, ',')) {
+    absl::StatusOr<sim::Scenario> s = sim::ParseScenario(std::string(name));
+    if (!s.ok()) return s.status();
+    scenarios.push_back(*s);
+  }
+  return scenarios;
+}
+
+// "120 episodes (SAFE 13, LOC 32, DIS 49, UNB 26; 28706 steps)".
+std::string Summary(const Dataset& dataset) {
+  std::map<std::string, int> causes;
+  size_t steps = 0;
+  for (const Episode& e : dataset.episodes) {
+    ++causes[e.info.cause()];
+    steps += e.steps.size();
+  }
+  std::vector<std::string> parts;
+  for (const std::string& c : dataset.info.classes()) {
+    parts.push_back(absl::StrCat(c, " ", causes[c]));
+  }
+  return absl::StrCat(dataset.episodes.size(), " episodes (",
+                      absl::StrJoin(parts, ", "), "; ", steps, " steps)");
+}
+
 }  // namespace
 
 int RunSimulate(const Args& args) {
@@ -43,7 +71,7 @@ int RunSimulate(const Args& args) {
   int64_t threads = options.threads;
   int64_t max_steps = options.episode.max_steps;
   FlagSet flags("wentwrong simulate --out DIR [--seed N] [flags]");
-  flags.AddString("out", &out, "folder to write the data set to (required)");
+  flags.AddString("out", &out, "folder to write the data set to");
   flags.AddInt("seed", &seed, "random seed; the same seed makes the same set");
   flags.AddInt("episodes-dis", &dis,
                "DIS episodes (object taken away), over push, pick and tower");
@@ -77,16 +105,14 @@ int RunSimulate(const Args& args) {
   plan.tower = static_cast<int>(tower);
   plan.safe_per_scenario = static_cast<int>(safe);
   plan.source = Source(args);
-  plan.safe_scenarios.clear();
-  for (absl::string_view name : absl::StrSplit(safe_scenarios, ',')) {
-    absl::StatusOr<sim::Scenario> s = sim::ParseScenario(std::string(name));
-    if (!s.ok()) {
-      std::fprintf(stderr, "wentwrong simulate: --safe-scenarios: %s\n",
-                   std::string(s.status().message()).c_str());
-      return 2;
-    }
-    plan.safe_scenarios.push_back(*s);
+  absl::StatusOr<std::vector<sim::Scenario>> scenarios =
+      ParseScenarios(safe_scenarios);
+  if (!scenarios.ok()) {
+    std::fprintf(stderr, "wentwrong simulate: --safe-scenarios: %s\n",
+                 std::string(scenarios.status().message()).c_str());
+    return 2;
   }
+  plan.safe_scenarios = *std::move(scenarios);
   options.threads = static_cast<int>(threads);
   options.episode.max_steps = static_cast<int>(max_steps);
 
@@ -103,19 +129,7 @@ int RunSimulate(const Args& args) {
                  std::string(written.message()).c_str());
     return 1;
   }
-  std::map<std::string, int> causes;
-  size_t steps = 0;
-  for (const Episode& e : dataset->episodes) {
-    ++causes[e.info.cause()];
-    steps += e.steps.size();
-  }
-  std::vector<std::string> parts;
-  for (const std::string& c : dataset->info.classes()) {
-    parts.push_back(absl::StrCat(c, " ", causes[c]));
-  }
-  std::printf("wrote %zu episodes (%s; %zu steps) to %s\n",
-              dataset->episodes.size(), absl::StrJoin(parts, ", ").c_str(),
-              steps, out.c_str());
+  std::printf("wrote %s to %s\n", Summary(*dataset).c_str(), out.c_str());
   return 0;
 }
 
