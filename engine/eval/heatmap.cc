@@ -67,6 +67,30 @@ void DrawCells(cv::Mat& img, const Layout& at, const ConfusionMatrix& m,
   }
 }
 
+// The axis names, the column labels above the grid and the row labels to
+// its left.
+void DrawLabels(cv::Mat& img, const Layout& at,
+                const std::vector<std::string>& labels,
+                const std::vector<int>& rows, double scale) {
+  const int columns = static_cast<int>(labels.size());
+  PutCentred(img, "predicted", {at.left + at.cell * columns / 2, 45}, scale,
+             kInk);
+  PutCentred(img, "gold", {at.left / 2, 68}, scale, kInk);
+  for (int c = 0; c < columns; ++c) {
+    // A long name is drawn smaller so that it stays within its column.
+    const int width = std::max(1, TextWidth(labels[c], scale));
+    const double fit = std::min(1.0, (at.cell - 8.0) / width);
+    PutCentred(img, labels[c], {at.left + c * at.cell + at.cell / 2, 68},
+               scale * fit, kInk);
+  }
+  for (size_t r = 0; r < rows.size(); ++r) {
+    const int y = at.top + static_cast<int>(r) * at.cell + at.cell / 2;
+    cv::putText(img, labels[rows[r]],
+                {at.left - 8 - TextWidth(labels[rows[r]], scale), y + 5}, kFont,
+                scale, kInk, 1, cv::LINE_AA);
+  }
+}
+
 }  // namespace
 
 absl::Status WriteConfusionHeatmap(const std::filesystem::path& path,
@@ -99,22 +123,7 @@ absl::Status WriteConfusionHeatmap(const std::filesystem::path& path,
   try {
     cv::Mat img(at.height, at.width, CV_8UC3, cv::Scalar(255, 255, 255));
     PutCentred(img, title, {at.width / 2, 20}, scale * 1.2, kInk, 1);
-    const int grid_x = at.left + at.cell * m.size() / 2;
-    PutCentred(img, "predicted", {grid_x, 45}, scale, kInk);
-    for (int c = 0; c < m.size(); ++c) {
-      // A long name is drawn smaller so that it stays within its column.
-      const int width = std::max(1, TextWidth(labels[c], scale));
-      const double fit = std::min(1.0, (at.cell - 8.0) / width);
-      PutCentred(img, labels[c], {at.left + c * at.cell + at.cell / 2, 68},
-                 scale * fit, kInk);
-    }
-    for (size_t r = 0; r < rows.size(); ++r) {
-      const int y = at.top + static_cast<int>(r) * at.cell + at.cell / 2;
-      cv::putText(img, labels[rows[r]],
-                  {at.left - 8 - TextWidth(labels[rows[r]], scale), y + 5},
-                  kFont, scale, kInk, 1, cv::LINE_AA);
-    }
-    PutCentred(img, "gold", {at.left / 2, 68}, scale, kInk);
+    DrawLabels(img, at, labels, rows, scale);
     DrawCells(img, at, m, rows, scale);
     if (!cv::imwrite(path.string(), img)) {
       return absl::InternalError(

@@ -105,6 +105,53 @@ std::string MarkdownMatrix(const ConfusionMatrix& m,
   return out;
 }
 
+void AppendStepTable(const EvalReport& report, std::string* out) {
+  absl::StrAppend(
+      out, "## Steps: precision, recall and F-score, mean (std) over splits",
+      "\n\n| metric | engine | ", absl::StrJoin(report.classes, " | "),
+      " | Overall |\n|---|---|");
+  for (size_t i = 0; i <= report.classes.size(); ++i) out->append("---|");
+  out->append("\n");
+  for (const MetricPick& p : kMetrics) {
+    for (const EngineSummary& e : report.engines) {
+      absl::StrAppend(out, "| ", p.title, " | ", e.engine, " |");
+      for (const MetricSummary& c : e.classes) {
+        absl::StrAppend(out, " ", Cell(c.*p.field), " |");
+      }
+      absl::StrAppend(out, " ", Cell(e.overall.*p.field), " |\n");
+    }
+  }
+}
+
+void AppendCaseTable(const EvalReport& report, std::string* out) {
+  out->append(
+      "\n## Cases: accuracy of the majority vote, mean (std) over splits\n\n"
+      "| engine | anomalous episodes | every episode | train s/split |\n"
+      "|---|---|---|---|\n");
+  for (const EngineSummary& e : report.engines) {
+    absl::StrAppend(
+        out, absl::StrFormat("| %s | %s | %s | %.2f |\n", e.engine,
+                             Cell(e.case_accuracy), Cell(e.case_all_accuracy),
+                             e.train_seconds.mean));
+  }
+}
+
+void AppendEngineMatrices(const EvalReport& report, const EngineSummary& e,
+                          std::string* out) {
+  absl::StrAppend(out, "\n## ", e.engine,
+                  "\n\nSteps, summed over splits (row fraction and count):"
+                  "\n\n",
+                  MarkdownMatrix(e.steps, report.classes, false), "\n![",
+                  e.engine, " steps](", HeatmapFileName(e.engine, "steps"),
+                  ")\n");
+  for (const CaseKind& k : kCaseKinds) {
+    absl::StrAppend(out, "\n", k.title, ":\n\n",
+                    MarkdownMatrix(e.*k.matrix, report.classes, true), "\n![",
+                    e.engine, " ", k.key, "](",
+                    HeatmapFileName(e.engine, k.key), ")\n");
+  }
+}
+
 }  // namespace
 
 std::string HeatmapFileName(const std::string& engine,
@@ -173,42 +220,10 @@ std::string ReportMarkdown(const EvalReport& report) {
       report.data, report.episodes, report.splits, report.seed,
       report.stratified ? "stratified by cause" : "not stratified",
       100 * report.train_fraction, report.test_episodes, report.wall_seconds);
-  out += "## Steps: precision, recall and F-score, mean (std) over splits\n\n";
-  out += "| metric | engine | " + absl::StrJoin(report.classes, " | ") +
-         " | Overall |\n|---|---|";
-  for (size_t i = 0; i <= report.classes.size(); ++i) out += "---|";
-  out += "\n";
-  for (const MetricPick& p : kMetrics) {
-    for (const EngineSummary& e : report.engines) {
-      out += absl::StrCat("| ", p.title, " | ", e.engine, " |");
-      for (const MetricSummary& c : e.classes) {
-        absl::StrAppend(&out, " ", Cell(c.*p.field), " |");
-      }
-      absl::StrAppend(&out, " ", Cell(e.overall.*p.field), " |\n");
-    }
-  }
-  out +=
-      "\n## Cases: accuracy of the majority vote, mean (std) over splits\n\n"
-      "| engine | anomalous episodes | every episode | train s/split |\n"
-      "|---|---|---|---|\n";
+  AppendStepTable(report, &out);
+  AppendCaseTable(report, &out);
   for (const EngineSummary& e : report.engines) {
-    out += absl::StrFormat("| %s | %s | %s | %.2f |\n", e.engine,
-                           Cell(e.case_accuracy), Cell(e.case_all_accuracy),
-                           e.train_seconds.mean);
-  }
-  for (const EngineSummary& e : report.engines) {
-    out += absl::StrCat("\n## ", e.engine,
-                        "\n\nSteps, summed over splits "
-                        "(row fraction and count):\n\n",
-                        MarkdownMatrix(e.steps, report.classes, false), "\n![",
-                        e.engine, " steps](",
-                        HeatmapFileName(e.engine, "steps"), ")\n");
-    for (const CaseKind& k : kCaseKinds) {
-      out += absl::StrCat("\n", k.title, ":\n\n",
-                          MarkdownMatrix(e.*k.matrix, report.classes, true),
-                          "\n![", e.engine, " ", k.key, "](",
-                          HeatmapFileName(e.engine, k.key), ")\n");
-    }
+    AppendEngineMatrices(report, e, &out);
   }
   return out;
 }

@@ -37,6 +37,19 @@ std::vector<double> SplitAccuracies(const std::vector<SplitOutcome>& splits,
   return out;
 }
 
+// One metric triple per split.
+struct Series {
+  std::vector<double> precision, recall, f1;
+  void Add(double p, double r, double f) {
+    precision.push_back(p);
+    recall.push_back(r);
+    f1.push_back(f);
+  }
+  MetricSummary Summary() const {
+    return {Summarise(precision), Summarise(recall), Summarise(f1)};
+  }
+};
+
 }  // namespace
 
 absl::StatusOr<EngineSummary> SummariseEngine(
@@ -51,44 +64,40 @@ absl::StatusOr<EngineSummary> SummariseEngine(
   out.steps = ConfusionMatrix(num_classes);
   out.cases = ConfusionMatrix(num_classes);
   out.cases_all = ConfusionMatrix(num_classes);
-  std::vector<std::vector<double>> p(num_classes), r(num_classes),
-      f(num_classes);
-  std::vector<double> macro_p, macro_r, macro_f, seconds;
+  std::vector<Series> per_class(num_classes);
+  Series macro;
+  std::vector<double> seconds;
   for (const SplitOutcome& s : splits) {
     WW_RETURN_IF_ERROR(out.steps.Merge(s.steps));
     WW_RETURN_IF_ERROR(out.cases.Merge(s.cases));
     WW_RETURN_IF_ERROR(out.cases_all.Merge(s.cases_all));
     seconds.push_back(s.train_seconds);
-    double sp = 0, sr = 0, sf = 0;
+    ClassScores sum;
     int present = 0;
     const std::vector<ClassScores> scores = ScoreClasses(s.steps);
     for (int c = 0; c < num_classes; ++c) {
       if (!scores[c].present) continue;
-      p[c].push_back(scores[c].precision);
-      r[c].push_back(scores[c].recall);
-      f[c].push_back(scores[c].f1);
-      sp += scores[c].precision;
-      sr += scores[c].recall;
-      sf += scores[c].f1;
+      per_class[c].Add(scores[c].precision, scores[c].recall, scores[c].f1);
+      sum.precision += scores[c].precision;
+      sum.recall += scores[c].recall;
+      sum.f1 += scores[c].f1;
       ++present;
     }
     if (present > 0) {
-      macro_p.push_back(sp / present);
-      macro_r.push_back(sr / present);
-      macro_f.push_back(sf / present);
+      macro.Add(sum.precision / present, sum.recall / present,
+                sum.f1 / present);
     }
   }
   std::vector<MeanStd> cp, cr, cf;
-  for (int c = 0; c < num_classes; ++c) {
-    out.classes.push_back({Summarise(p[c]), Summarise(r[c]), Summarise(f[c])});
+  for (const Series& series : per_class) {
+    out.classes.push_back(series.Summary());
     cp.push_back(out.classes.back().precision);
     cr.push_back(out.classes.back().recall);
     cf.push_back(out.classes.back().f1);
   }
   out.overall = {AverageOverClasses(cp), AverageOverClasses(cr),
                  AverageOverClasses(cf)};
-  out.overall_per_split = {Summarise(macro_p), Summarise(macro_r),
-                           Summarise(macro_f)};
+  out.overall_per_split = macro.Summary();
   out.case_accuracy = Summarise(SplitAccuracies(splits, /*all=*/false));
   out.case_all_accuracy = Summarise(SplitAccuracies(splits, /*all=*/true));
   out.train_seconds = Summarise(seconds);

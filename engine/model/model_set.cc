@@ -53,13 +53,33 @@ struct ManifestEntry {
   uint32_t crc32c = 0;
 };
 
+absl::StatusOr<ManifestEntry> ParseEntry(const Json& b, size_t i,
+                                         const std::string& where) {
+  if (!b.is_object() || !b.contains("engine") || !b["engine"].is_string() ||
+      !b.contains("file") || !b["file"].is_string() || !b.contains("bytes") ||
+      !b["bytes"].is_number_unsigned() || !b.contains("crc32c") ||
+      !b["crc32c"].is_number_unsigned()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        where, ": bundles[", i, "]: needs engine, file, bytes and crc32c"));
+  }
+  ManifestEntry e{b["engine"].get<std::string>(), b["file"].get<std::string>(),
+                  b["bytes"].get<uint64_t>(), b["crc32c"].get<uint32_t>()};
+  if (e.file.empty() || e.file.find('/') != std::string::npos ||
+      e.file[0] == '.') {
+    return absl::InvalidArgumentError(absl::StrCat(
+        where, ": bundles[", i, "].file: \"", e.file, "\" is not a file name"));
+  }
+  return e;
+}
+
 absl::StatusOr<std::vector<ManifestEntry>> ParseManifest(
     const std::string& text, const std::string& where) {
   Json json = Json::parse(text, nullptr, /*allow_exceptions=*/false);
   if (json.is_discarded() || !json.is_object()) {
     return absl::InvalidArgumentError(absl::StrCat(where, ": not JSON"));
   }
-  if (json.value("format", "") != kModelSetFormat) {
+  if (!json.contains("format") || !json["format"].is_string() ||
+      json["format"].get<std::string>() != kModelSetFormat) {
     return absl::InvalidArgumentError(
         absl::StrCat(where, ": format is not \"", kModelSetFormat, "\""));
   }
@@ -70,23 +90,8 @@ absl::StatusOr<std::vector<ManifestEntry>> ParseManifest(
   }
   std::vector<ManifestEntry> entries;
   for (size_t i = 0; i < json["bundles"].size(); ++i) {
-    const Json& b = json["bundles"][i];
-    if (!b.is_object() || !b.contains("engine") || !b["engine"].is_string() ||
-        !b.contains("file") || !b["file"].is_string() || !b.contains("bytes") ||
-        !b["bytes"].is_number_unsigned() || !b.contains("crc32c") ||
-        !b["crc32c"].is_number_unsigned()) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          where, ": bundles[", i, "]: needs engine, file, bytes and crc32c"));
-    }
-    ManifestEntry e{b["engine"].get<std::string>(),
-                    b["file"].get<std::string>(), b["bytes"].get<uint64_t>(),
-                    b["crc32c"].get<uint32_t>()};
-    if (e.file.empty() || e.file.find('/') != std::string::npos ||
-        e.file[0] == '.') {
-      return absl::InvalidArgumentError(absl::StrCat(where, ": bundles[", i,
-                                                     "].file: \"", e.file,
-                                                     "\" is not a file name"));
-    }
+    WW_ASSIGN_OR_RETURN(ManifestEntry e,
+                        ParseEntry(json["bundles"][i], i, where));
     entries.push_back(std::move(e));
   }
   return entries;

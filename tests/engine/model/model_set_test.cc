@@ -164,6 +164,18 @@ TEST_F(ModelSetTest, GarbledManifestIsRefused) {
   absl::StatusOr<ModelSetVersion> set = ReadVersion(root_ / "m" / v);
   EXPECT_EQ(set.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(set.status().message(), HasSubstr(kManifestFile));
+  // Valid JSON of the wrong types is refused too, not thrown.
+  for (const char* text :
+       {"{\"format\": 3}", "[]",
+        "{\"format\": \"wentwrong.modelset.v1\", \"bundles\": [7]}",
+        "{\"format\": \"wentwrong.modelset.v1\", \"bundles\": "
+        "[{\"engine\": \"lstm\", \"file\": \"../x.pb\", \"bytes\": 1, "
+        "\"crc32c\": 1}]}"}) {
+    std::ofstream(root_ / "m" / v / kManifestFile) << text;
+    EXPECT_EQ(ReadVersion(root_ / "m" / v).status().code(),
+              absl::StatusCode::kInvalidArgument)
+        << text;
+  }
 }
 
 }  // namespace
