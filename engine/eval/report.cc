@@ -206,7 +206,7 @@ std::string ResultsJson(const EvalReport& report) {
     engines[e.engine] = EngineJson(report, e);
   }
   j["engines"] = engines;
-  return j.dump(2) + "\n";
+  return j.dump(2, ' ', false, Json::error_handler_t::replace) + "\n";
 }
 
 std::string ReportMarkdown(const EvalReport& report) {

@@ -195,8 +195,9 @@ absl::Status VersionWriter::Commit() {
                                {"bytes", e.bytes},
                                {"crc32c", e.crc32c}});
   }
-  WW_RETURN_IF_ERROR(
-      WriteFileAtomically(dir_ / kManifestFile, json.dump(2) + "\n"));
+  WW_RETURN_IF_ERROR(WriteFileAtomically(
+      dir_ / kManifestFile,
+      json.dump(2, ' ', false, Json::error_handler_t::replace) + "\n"));
   committed_ = true;
   return absl::OkStatus();
 }
@@ -213,7 +214,8 @@ absl::StatusOr<std::vector<std::string>> ListVersions(const fs::path& root,
   std::vector<std::string> versions;
   for (const fs::directory_entry& entry : fs::directory_iterator(base, ec)) {
     const std::string v = entry.path().filename().string();
-    if (!v.empty() && v[0] != '.' && entry.is_directory()) {
+    std::error_code entry_ec;
+    if (!v.empty() && v[0] != '.' && entry.is_directory(entry_ec)) {
       versions.push_back(v);
     }
   }
