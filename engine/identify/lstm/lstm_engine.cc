@@ -47,7 +47,8 @@ absl::StatusOr<int> ReadDimension(const v1::ModelBundle& bundle,
   return static_cast<int>(v);
 }
 
-// The per-episode state: h and c of the cell and the step's buffers.
+// The per-episode state: h and c of the cell and the step's buffers. It
+// reads the engine's parameters, so the engine must outlive it.
 class LstmState final : public EngineState {
  public:
   LstmState(const LstmParams<float>& p, const float* w_ih_t,

@@ -231,6 +231,22 @@ TEST(LstmEngineTest, SameSeedSameModelWhateverTheThreadCount) {
             one->bundle.parameters().at("linear.weight").values(0));
 }
 
+TEST(LstmEngineTest, ClassWeightingChangesTheLossAndIsRecorded) {
+  const TrainingSet data = Planted(8, 13);
+  // One minibatch per epoch: the first loss comes before any update.
+  const ParamMap plain = {{"hidden", "6"}, {"epochs", "2"}, {"batch", "8"}};
+  ParamMap weighted = plain;
+  weighted["weighted"] = "1";
+  absl::StatusOr<TrainResult> a = Kind().train(data, Options(plain));
+  absl::StatusOr<TrainResult> b = Kind().train(data, Options(weighted));
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(a->bundle.hyperparameters().at("weighted"), 0);
+  EXPECT_EQ(b->bundle.hyperparameters().at("weighted"), 1);
+  // Same seed and data: only the weighting differs.
+  EXPECT_EQ(a->curve[0].loss, b->curve[0].loss);
+  EXPECT_NE(a->curve[1].loss, b->curve[1].loss);
+}
+
 TEST(LstmEngineTest, BadParamsAreRefusedNamingTheKey) {
   const TrainingSet data = Planted(2, 11);
   for (const auto& [key, value] :
