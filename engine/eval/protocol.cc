@@ -216,6 +216,10 @@ absl::StatusOr<EvalReport> RunEvaluation(const Dataset& dataset,
                         dataset.info.classes().end());
   report.episodes = static_cast<int>(dataset.episodes.size());
   report.test_episodes = static_cast<int>(splits[0].test.size());
+  for (const Split& split : splits) {
+    std::vector<std::string>& ids = report.test_ids.emplace_back();
+    for (int i : split.test) ids.push_back(dataset.episodes[i].info.id());
+  }
   for (size_t e = 0; e < options.engines.size(); ++e) {
     std::vector<SplitOutcome> outcomes;
     for (size_t j = 0; j < jobs.size(); ++j) {

@@ -206,6 +206,7 @@ std::string ResultsJson(const EvalReport& report) {
     engines[e.engine] = EngineJson(report, e);
   }
   j["engines"] = engines;
+  j["test_ids"] = report.test_ids;
   return j.dump(2, ' ', false, Json::error_handler_t::replace) + "\n";
 }
 

@@ -64,6 +64,8 @@ struct EvalReport {
   std::vector<std::string> classes;  // 0 is safe
   int episodes = 0;                  // in the data set
   int test_episodes = 0;             // per split
+  // Per split, the ids of its test episodes (data set order).
+  std::vector<std::vector<std::string>> test_ids;
   std::vector<EngineSummary> engines;
   double wall_seconds = 0;
 };

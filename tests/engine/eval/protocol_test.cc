@@ -37,6 +37,9 @@ TEST(RunEvaluationTest, PlantedSignalIsFoundAndEverythingIsCounted) {
   EXPECT_EQ(r->episodes, 18);
   // Stratified: round(0.67 * 6) = 4 of 6 per class train, 2 test.
   EXPECT_EQ(r->test_episodes, 6);
+  ASSERT_EQ(r->test_ids.size(), 3u);
+  EXPECT_EQ(r->test_ids[0].size(), 6u);
+  EXPECT_NE(r->test_ids[0], r->test_ids[1]);
   ASSERT_EQ(r->engines.size(), 2u);
   for (const EngineSummary& e : r->engines) {
     EXPECT_EQ(e.splits.size(), 3u);
