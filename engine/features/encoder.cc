@@ -104,7 +104,8 @@ absl::StatusOr<v1::FeatureSchema> FitSchema(
     v1::FeatureSpec* spec = schema.mutable_features(j);
     if (spec->kind() != v1::FeatureSpec::KIND_CONTINUOUS) continue;
     spec->set_mean(moments[j].mean);
-    spec->set_scale(std::max(moments[j].Std(), options.min_scale));
+    const double std = moments[j].Std();
+    spec->set_scale(std < options.min_scale ? 1.0 : std);
   }
   return schema;
 }

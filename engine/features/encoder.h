@@ -58,9 +58,9 @@ class FeatureEncoder {
 
 // How FitSchema fits the scaling.
 struct FitSchemaOptions {
-  // Smallest scale a continuous feature gets (its fitted standard deviation
-  // is raised to this), so that constant features do not blow up. Default
-  // 1e-3.
+  // A continuous feature whose fitted standard deviation is below this is
+  // constant on the training data: it gets scale 1 (centred, not amplified),
+  // so that a value it takes later does not blow up. Default 1e-3.
   double min_scale = 1e-3;
 };
 

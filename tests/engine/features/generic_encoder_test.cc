@@ -53,7 +53,7 @@ TEST(GenericEncoderTest, EncodesAnImportedCsv) {
   EXPECT_EQ(current.source(), "current");
   EXPECT_DOUBLE_EQ(current.mean(), 3.0);
   EXPECT_NEAR(current.scale(), std::sqrt(2.0), 1e-9);
-  EXPECT_EQ(schema->features(1).scale(), 1e-3);  // constant column: floored
+  EXPECT_EQ(schema->features(1).scale(), 1.0);  // constant column: unscaled
   EXPECT_EQ(schema->features(3).group(), "mode");
   EXPECT_EQ(schema->features(3).category(), "idle");
   auto encoder = FeatureEncoder::Create(*schema);
@@ -131,10 +131,14 @@ TEST(GenericEncoderTest, SchemaMismatchIsRefused) {
 TEST(GenericEncoderTest, MinScaleOption) {
   const Dataset d = Imported();
   FitSchemaOptions options;
-  options.min_scale = 0.5;
+  options.min_scale = 2.0;  // above the std of "current", sqrt(2)
   auto schema = FitSchema(d.info, testing::Pointers(d.episodes), options);
   ASSERT_TRUE(schema.ok());
-  EXPECT_EQ(schema->features(1).scale(), 0.5);
+  EXPECT_EQ(schema->features(0).scale(), 1.0);
+  EXPECT_EQ(schema->features(1).scale(), 1.0);
+  options.min_scale = 1.0;
+  schema = FitSchema(d.info, testing::Pointers(d.episodes), options);
+  ASSERT_TRUE(schema.ok());
   EXPECT_NEAR(schema->features(0).scale(), std::sqrt(2.0), 1e-9);
 }
 

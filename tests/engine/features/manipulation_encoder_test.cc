@@ -98,12 +98,11 @@ TEST(ManipulationEncoderTest, ScalingIsFittedOnTheTrainingSteps) {
     const double mean = sum[j] / count;
     const double var = sum2[j] / count - mean * mean;
     EXPECT_NEAR(mean, 0.0, 1e-4) << spec.name();
-    if (spec.scale() > 1e-3) {
+    if (var > 1e-6) {
       ++varying;
       EXPECT_NEAR(var, 1.0, 1e-3) << spec.name();
-    } else {  // constant on the training data: floored, encodes as 0
-      EXPECT_NEAR(var, 0.0, 1e-6) << spec.name();
-      EXPECT_EQ(spec.scale(), 1e-3) << spec.name();
+    } else {  // constant on the training data: unscaled, encodes as 0
+      EXPECT_EQ(spec.scale(), 1.0) << spec.name();
     }
   }
   EXPECT_GE(varying, 5);
