@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <new>
 #include <string>
 #include <utility>
 #include <vector>
@@ -129,7 +130,12 @@ class LstmEngine final : public Engine {
     PackedLayout lay;
     BuildLayout({rows}, &lay);
     Workspace<float> ws;
-    ws.Resize(s, rows, 1, /*for_backward=*/false);
+    try {
+      ws.Resize(s, rows, 1, /*for_backward=*/false);
+    } catch (const std::bad_alloc&) {
+      return absl::ResourceExhaustedError(
+          absl::StrCat("lstm: out of memory labelling ", rows, " steps"));
+    }
     std::copy_n(history.data(), static_cast<long>(rows) * s.input, ws.x.data());
     Forward(params_, w_hh_t_.data(), lay, &ws);
     Labelling out;

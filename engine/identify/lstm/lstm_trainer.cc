@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <new>
 #include <numeric>
 #include <random>
 
@@ -393,11 +394,17 @@ absl::StatusOr<TrainedLstm> TrainLstm(const TrainingSet& data,
         options.initial->shape().classes, "; the training set needs input ",
         shape.input, ", hidden ", shape.hidden, ", classes ", shape.classes));
   }
-  Trainer trainer(data, options);
-  TrainedLstm out;
-  out.curve = trainer.Run();
-  out.params = trainer.params();
-  return out;
+  try {
+    Trainer trainer(data, options);
+    TrainedLstm out;
+    out.curve = trainer.Run();
+    out.params = trainer.params();
+    return out;
+  } catch (const std::bad_alloc&) {
+    return absl::ResourceExhaustedError(
+        "lstm: out of memory for the training workspaces (longest episode x "
+        "lanes rows)");
+  }
 }
 
 double MacroF1(const std::vector<long>& confusion, int classes) {

@@ -69,7 +69,9 @@ struct TrainedLstm {
 // Trains on `data`. InvalidArgument naming the episode for an inconsistent
 // training set (no episodes, fewer than two classes, a sequence of the wrong
 // width, an empty sequence, a label out of range, a non-finite feature),
-// options out of range, or initial parameters of another shape.
+// options out of range, or initial parameters of another shape;
+// ResourceExhausted if the workspaces (longest episode x lanes rows per
+// slice) do not fit in memory.
 [[nodiscard]] absl::StatusOr<TrainedLstm> TrainLstm(
     const TrainingSet& data, const LstmTrainOptions& options);
 
