@@ -79,6 +79,10 @@ absl::StatusOr<World> Layout(const WorldOptions& o, Rng& rng) {
       }
       world.objects[i].pos = p;
     }
+    // Every object is in sight at the start.
+    for (int i = 0; ok && i < static_cast<int>(world.objects.size()); ++i) {
+      ok = !HiddenBehind(world, o, i);
+    }
     if (ok) return world;
   }
   return absl::InternalError("simulator: no table layout fits the objects");

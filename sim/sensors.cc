@@ -72,8 +72,9 @@ void VisionModel::Update(const World& world, int i, Rng& rng) {
   }
   const bool clutter = world.clutter && NormXy(t.pos - world.clutter_center) <
                                             options_.clutter_radius_m;
-  const bool visible =
-      o.present && o.hidden_steps == 0 && InView(world_options_, o.pos);
+  const bool visible = o.present && o.hidden_steps == 0 &&
+                       InView(world_options_, o.pos) &&
+                       !HiddenBehind(world, world_options_, i);
   bool detected = false;
   if (visible) {
     const double start =

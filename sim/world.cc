@@ -1,5 +1,6 @@
 #include "sim/world.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace wentwrong::sim {
@@ -100,6 +101,58 @@ double LaserDistance(const World& world) {
   double surface = 0.0;
   SurfaceBelow(world, g.x, g.y, g.z, -1, &surface);
   return std::max(0.0, g.z - surface);
+}
+
+namespace {
+
+// Whether the segment a-b meets the axis-aligned box [lo, hi] (slabs).
+bool SegmentHitsBox(Vec3d a, Vec3d b, Vec3d lo, Vec3d hi) {
+  const double from[3] = {a.x, a.y, a.z};
+  const double to[3] = {b.x, b.y, b.z};
+  const double low[3] = {lo.x, lo.y, lo.z};
+  const double high[3] = {hi.x, hi.y, hi.z};
+  double t0 = 0.0;
+  double t1 = 1.0;
+  for (int k = 0; k < 3; ++k) {
+    const double d = to[k] - from[k];
+    if (std::abs(d) < 1e-12) {
+      if (from[k] < low[k] || from[k] > high[k]) return false;
+      continue;
+    }
+    double ta = (low[k] - from[k]) / d;
+    double tb = (high[k] - from[k]) / d;
+    if (ta > tb) std::swap(ta, tb);
+    t0 = std::max(t0, ta);
+    t1 = std::min(t1, tb);
+    if (t0 > t1) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+bool HiddenBehind(const World& world, const WorldOptions& options, int i) {
+  const ObjectState& o = world.objects[i];
+  const Vec3d camera{options.camera_x, options.camera_y, options.camera_z};
+  // The camera sees an object by its top or by the face towards it (a
+  // block under another still shows its front).
+  const Vec3d points[2] = {
+      {o.pos.x, o.pos.y, o.TopZ() + 0.001},
+      {o.pos.x - o.spec.size.x / 2.0 - 0.001, o.pos.y, o.pos.z}};
+  for (const Vec3d& p : points) {
+    bool blocked = false;
+    for (size_t j = 0; j < world.objects.size() && !blocked; ++j) {
+      const ObjectState& other = world.objects[j];
+      if (static_cast<int>(j) == i || !other.present || other.held ||
+          other.handled) {
+        continue;
+      }
+      const Vec3d half = 0.5 * other.spec.size;
+      blocked = SegmentHitsBox(camera, p, other.pos - half, other.pos + half);
+    }
+    if (!blocked) return false;
+  }
+  return true;
 }
 
 bool InView(const WorldOptions& o, Vec3d p) {

@@ -141,6 +141,12 @@ double LaserDistance(const World& world);
 // Whether a point lies inside the camera's view volume.
 bool InView(const WorldOptions& options, Vec3d p);
 
+// Whether the camera's lines of sight to the top of object `i` and to the
+// centre of its face towards the camera both pass through other objects
+// present on the table (not held, not in a hand): objects behind tall ones
+// are hidden.
+bool HiddenBehind(const World& world, const WorldOptions& options, int i);
+
 // Whether a point lies over the table top.
 bool OnTable(const WorldOptions& options, Vec3d p);
 

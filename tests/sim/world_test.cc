@@ -91,5 +91,26 @@ TEST(WorldTest, SurfaceBelowCountsOverlapWithMargins) {
   EXPECT_DOUBLE_EQ(z, 0.05);
 }
 
+TEST(WorldTest, TallObjectsHideWhatIsBehindThem) {
+  World w;
+  ObjectState block;
+  block.spec = {"block_a", "block", {0.05, 0.05, 0.05}, 0.06};
+  block.pos = {0.75, 0.0, 0.025};
+  ObjectState pasta;
+  pasta.spec = {"pasta_box", "pasta_box", {0.19, 0.06, 0.23}, 0.5};
+  pasta.pos = {0.62, 0.0, 0.115};  // between the camera and the block
+  w.objects = {block, pasta};
+  const WorldOptions options;
+  EXPECT_TRUE(HiddenBehind(w, options, 0));
+  EXPECT_FALSE(HiddenBehind(w, options, 1));
+  w.objects[1].pos.y = 0.25;  // moved aside
+  EXPECT_FALSE(HiddenBehind(w, options, 0));
+  // A block under another still shows its front face.
+  w.objects[1] = block;
+  w.objects[1].spec.id = "block_b";
+  w.objects[1].pos.z = 0.075;
+  EXPECT_FALSE(HiddenBehind(w, options, 0));
+}
+
 }  // namespace
 }  // namespace wentwrong::sim
