@@ -14,15 +14,19 @@
 namespace wentwrong::cli {
 namespace {
 
-// The command line that remakes the set, without the output folder.
+// The command line that remakes the set, without the flags that do not
+// change it (the output folder, the thread count).
 std::string Source(const Args& args) {
   std::vector<std::string> kept;
   for (size_t i = 0; i < args.size(); ++i) {
-    if (args[i] == "--out") {
+    if (args[i] == "--out" || args[i] == "--threads") {
       ++i;
       continue;
     }
-    if (args[i].rfind("--out=", 0) == 0) continue;
+    if (args[i].rfind("--out=", 0) == 0 ||
+        args[i].rfind("--threads=", 0) == 0) {
+      continue;
+    }
     kept.push_back(args[i]);
   }
   return absl::StrCat("wentwrong simulate", kept.empty() ? "" : " ",

@@ -99,12 +99,13 @@ TEST(SimulateCommandTest, WritesADataSetThatReadsBack) {
   const std::string command =
       wentwrong.string() + " simulate --out " + out.string() +
       " --seed 3 --episodes-dis 1 --episodes-loc 1 --episodes-tower 1"
-      " --unb-fraction 1 --safe 1 --safe-scenarios tower > " +
+      " --unb-fraction 1 --safe 1 --safe-scenarios tower --threads 2 > " +
       (out.string() + ".txt");
   ASSERT_EQ(std::system(command.c_str()), 0) << command;
   auto d = ReadDataset(out);
   ASSERT_TRUE(d.ok()) << d.status();
   EXPECT_EQ(d->episodes.size(), 4u);
+  // The source remakes the set; the thread count does not change it.
   EXPECT_EQ(d->info.source(),
             "wentwrong simulate --seed 3 --episodes-dis 1 --episodes-loc 1 "
             "--episodes-tower 1 --unb-fraction 1 --safe 1 --safe-scenarios "
