@@ -73,7 +73,10 @@ add_subdirectory(clients/cli)
 enable_testing()
 include(GoogleTest)
 # ww_test(<name> <source>... LIBS <lib>...): one test executable, discovered
-# by ctest test by test.
+# by ctest test by test. Tests run in the source root with
+# WENTWRONG_SOURCE_DIR set; they find the binaries in bin/ beside their own
+# tests/ folder unless WENTWRONG_BIN_DIR says otherwise. (One variable only:
+# gtest_discover_tests splits a list of environment entries.)
 function(ww_test name)
   cmake_parse_arguments(ARG "" "" "LIBS" ${ARGN})
   add_executable(${name} ${ARG_UNPARSED_ARGUMENTS})
@@ -81,7 +84,7 @@ function(ww_test name)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
   gtest_discover_tests(${name}
     WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
-    PROPERTIES ENVIRONMENT "WENTWRONG_SOURCE_DIR=${PROJECT_SOURCE_DIR};WENTWRONG_BIN_DIR=${CMAKE_BINARY_DIR}/bin"
+    PROPERTIES ENVIRONMENT "WENTWRONG_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
     DISCOVERY_TIMEOUT 60)
 endfunction()
 add_subdirectory(tests)
