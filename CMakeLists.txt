@@ -73,7 +73,7 @@ add_subdirectory(clients/cli)
 enable_testing()
 include(GoogleTest)
 # ww_test(<name> <source>... LIBS <lib>...): one test executable, discovered
-# by ctest test by test. Tests run in the source root with
+# by ctest test by test. Tests run in their source folder with
 # WENTWRONG_SOURCE_DIR set; they find the binaries in bin/ beside their own
 # tests/ folder unless WENTWRONG_BIN_DIR says otherwise. (One variable only:
 # gtest_discover_tests splits a list of environment entries.)
