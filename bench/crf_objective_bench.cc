@@ -4,11 +4,15 @@
 // per pass, the figures CRFsuite reports for the same work.
 //
 //   crf_objective_bench [--repeats N] [--epochs N] [--train]
+//                       [--export-crfsuite FILE]
 //
 // --repeats N  objective evaluations timed per thread count (default 30)
 // --epochs N   AROW epochs timed (default 20)
 // --train      also trains crf-lbfgs and crf-arow with their defaults and
 //              reports the training time and the training accuracy
+// --export-crfsuite FILE  writes the synthetic training set's attributes in
+//              CRFsuite's text format, so that `crfsuite learn` can be timed
+//              on exactly the same binary features
 //
 // Synthetic data: 96 episodes of 270..330 steps (the 80% training share of
 // the 120-episode default set), 4 labels (safe until an onset, then one of
@@ -24,10 +28,13 @@
 #include <string>
 #include <vector>
 
+#include <fstream>
+
 #include "absl/strings/str_cat.h"
 #include "engine/data/dataset.h"
 #include "engine/features/encoder.h"
 #include "engine/identify/crf/crf_arow_trainer.h"
+#include "engine/identify/crf/crf_export.h"
 #include "engine/identify/crf/crf_features.h"
 #include "engine/identify/crf/crf_lbfgs_trainer.h"
 #include "engine/identify/crf/crf_objective.h"
@@ -221,9 +228,39 @@ void Run(const char* what, const TrainingSet& set, int repeats, int epochs,
   if (train) BenchTraining(*data);
 }
 
+// Writes `set` in CRFsuite's format to `path`; false after printing why.
+bool ExportCrfsuite(const TrainingSet& set, const char* path) {
+  auto map = AttributeMap::Fit(set.sequences, set.num_features);
+  if (!map.ok()) {
+    std::fprintf(stderr, "export: %s\n",
+                 std::string(map.status().message()).c_str());
+    return false;
+  }
+  const std::vector<std::string> names = AttributeNames(*map, {});
+  std::string text;
+  for (const LabelledSequence& sequence : set.sequences) {
+    const absl::Status s =
+        AppendCrfsuite(*map, names, set.classes, sequence, &text);
+    if (!s.ok()) {
+      std::fprintf(stderr, "export: %s\n", std::string(s.message()).c_str());
+      return false;
+    }
+  }
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+  if (!out.good()) {
+    std::fprintf(stderr, "export: cannot write %s\n", path);
+    return false;
+  }
+  std::printf("wrote %zu sequences in CRFsuite's format to %s\n",
+              set.sequences.size(), path);
+  return true;
+}
+
 int Main(int argc, char** argv) {
   int repeats = 30, epochs = 20;
   bool train = false;
+  const char* export_path = nullptr;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--repeats") && i + 1 < argc) {
       repeats = std::max(1, std::atoi(argv[++i]));
@@ -231,14 +268,20 @@ int Main(int argc, char** argv) {
       epochs = std::max(1, std::atoi(argv[++i]));
     } else if (!std::strcmp(argv[i], "--train")) {
       train = true;
+    } else if (!std::strcmp(argv[i], "--export-crfsuite") && i + 1 < argc) {
+      export_path = argv[++i];
     } else {
       std::fprintf(stderr,
                    "usage: crf_objective_bench [--repeats N] [--epochs N] "
-                   "[--train]\n");
+                   "[--train] [--export-crfsuite FILE]\n");
       return 2;
     }
   }
-  Run("synthetic", Synthetic(1), repeats, epochs, train);
+  const TrainingSet synthetic = Synthetic(1);
+  if (export_path != nullptr && !ExportCrfsuite(synthetic, export_path)) {
+    return 1;
+  }
+  Run("synthetic", synthetic, repeats, epochs, train);
   if (const char* dir = std::getenv("WENTWRONG_BENCH_DATA")) {
     const TrainingSet set = FromDataset(dir);
     if (!set.sequences.empty()) Run(dir, set, repeats, epochs, train);
