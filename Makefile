@@ -5,7 +5,7 @@ CMAKE_FLAGS ?=
 JOBS ?= $(shell nproc)
 SOURCES := $(shell git ls-files '*.cc' '*.h' 2>/dev/null)
 
-.PHONY: all deps configure build test demo format check-format bench clean
+.PHONY: all deps configure build test test-asan demo format check-format bench clean
 
 all: build
 
@@ -23,6 +23,18 @@ build: configure
 test: build check-format
 	@echo "== running the tests"
 	@ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
+
+# The whole suite under AddressSanitizer and UndefinedBehaviorSanitizer, in
+# build-asan/. (-Werror off: GCC 12 warns falsely inside Eigen there.)
+test-asan: deps
+	@echo "== building into build-asan/ with AddressSanitizer and UBSan"
+	@cmake -S . -B build-asan -G Ninja -DCMAKE_CXX_COMPILER_LAUNCHER=ccache \
+	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DWENTWRONG_SANITIZE=ON \
+	  -DWENTWRONG_WERROR=OFF $(CMAKE_FLAGS) >/dev/null
+	@cmake --build build-asan -j $(JOBS)
+	@echo "== running the tests under the sanitizers"
+	@UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
+	  ctest --test-dir build-asan --output-on-failure -j $(JOBS)
 
 demo: build
 	@scripts/demo.sh $(BUILD)
