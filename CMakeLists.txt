@@ -16,6 +16,7 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(WENTWRONG_ARCH "native" CACHE STRING "value for -march (empty: compiler default)")
 option(WENTWRONG_WERROR "treat warnings as errors" ON)
 option(WENTWRONG_SANITIZE "build with AddressSanitizer and UBSan" OFF)
+option(WENTWRONG_TSAN "build with ThreadSanitizer" OFF)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 if(WENTWRONG_WERROR)
@@ -28,8 +29,13 @@ if(WENTWRONG_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
+if(WENTWRONG_TSAN)
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
+endif()
 
 find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
 find_package(absl CONFIG REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenCV REQUIRED core imgproc imgcodecs)
@@ -39,10 +45,13 @@ find_package(benchmark REQUIRED)
 
 # Protobuf code generation: proto/wentwrong/v1/<name>.proto becomes
 # <build>/proto/wentwrong/v1/<name>.pb.{h,cc}, included as
-# "wentwrong/v1/<name>.pb.h".
+# "wentwrong/v1/<name>.pb.h". The data-only messages are one library
+# (wentwrong_proto, used by engine/ which never links gRPC); the service and
+# its gRPC stubs (<name>.grpc.pb.{h,cc}) are another (wentwrong_service_proto).
 set(WENTWRONG_PROTO_DIR ${CMAKE_CURRENT_SOURCE_DIR}/proto)
 set(WENTWRONG_PROTO_OUT ${CMAKE_CURRENT_BINARY_DIR}/proto)
-set(WENTWRONG_PROTOS observation dataset model)
+set(WENTWRONG_PROTOS observation dataset model service)
+set(WENTWRONG_GRPC_PROTOS service)
 set(proto_files "")
 set(proto_generated "")
 foreach(name ${WENTWRONG_PROTOS})
@@ -51,23 +60,42 @@ foreach(name ${WENTWRONG_PROTOS})
     ${WENTWRONG_PROTO_OUT}/wentwrong/v1/${name}.pb.cc
     ${WENTWRONG_PROTO_OUT}/wentwrong/v1/${name}.pb.h)
 endforeach()
+set(grpc_files "")
+set(grpc_generated "")
+foreach(name ${WENTWRONG_GRPC_PROTOS})
+  list(APPEND grpc_files ${WENTWRONG_PROTO_DIR}/wentwrong/v1/${name}.proto)
+  list(APPEND grpc_generated
+    ${WENTWRONG_PROTO_OUT}/wentwrong/v1/${name}.grpc.pb.cc
+    ${WENTWRONG_PROTO_OUT}/wentwrong/v1/${name}.grpc.pb.h)
+endforeach()
 file(MAKE_DIRECTORY ${WENTWRONG_PROTO_OUT})
 add_custom_command(
   OUTPUT ${proto_generated}
   COMMAND protobuf::protoc -I ${WENTWRONG_PROTO_DIR} --cpp_out=${WENTWRONG_PROTO_OUT} ${proto_files}
   DEPENDS ${proto_files} protobuf::protoc
   COMMENT "Generating C++ from proto/wentwrong/v1/*.proto")
+add_custom_command(
+  OUTPUT ${grpc_generated}
+  COMMAND protobuf::protoc -I ${WENTWRONG_PROTO_DIR} --grpc_out=${WENTWRONG_PROTO_OUT}
+    --plugin=protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin> ${grpc_files}
+  DEPENDS ${grpc_files} protobuf::protoc gRPC::grpc_cpp_plugin
+  COMMENT "Generating gRPC C++ stubs from proto/wentwrong/v1/service.proto")
 add_library(wentwrong_proto ${proto_generated})
 target_link_libraries(wentwrong_proto PUBLIC protobuf::libprotobuf)
 target_include_directories(wentwrong_proto SYSTEM PUBLIC ${WENTWRONG_PROTO_OUT})
+add_library(wentwrong_service_proto ${grpc_generated})
+target_link_libraries(wentwrong_service_proto PUBLIC wentwrong_proto gRPC::grpc++)
 # Generated code is not ours to warn about.
 target_compile_options(wentwrong_proto PRIVATE -w)
+target_compile_options(wentwrong_service_proto PRIVATE -w)
 
 # Every library includes from the source root: #include "engine/core/types.h".
 include_directories(${CMAKE_CURRENT_SOURCE_DIR})
 
 add_subdirectory(engine)
 add_subdirectory(sim)
+add_subdirectory(service)
+add_subdirectory(clients/cpp)
 add_subdirectory(clients/cli)
 
 enable_testing()

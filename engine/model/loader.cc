@@ -29,6 +29,10 @@ absl::StatusOr<LoadedModelSet> LoadEngines(const ModelSetVersion& set) {
   loaded.schema = set.bundles[0].schema();
   loaded.bundles = set.bundles;
   for (const v1::ModelBundle& bundle : set.bundles) {
+    if (bundle.engine() == kDetectorBundleEngine) {
+      loaded.detector_bundle = bundle;
+      continue;
+    }
     absl::StatusOr<std::unique_ptr<Engine>> engine = LoadEngine(bundle);
     if (!engine.ok()) {
       return absl::Status(
@@ -37,6 +41,10 @@ absl::StatusOr<LoadedModelSet> LoadEngines(const ModelSetVersion& set) {
                        engine.status().message()));
     }
     loaded.engines.push_back(std::shared_ptr<const Engine>(std::move(*engine)));
+  }
+  if (loaded.engines.empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(set.dir.string(), ": no engine bundles"));
   }
   return loaded;
 }

@@ -3,6 +3,7 @@
 
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -14,6 +15,11 @@
 
 namespace wentwrong::model {
 
+// The ModelBundle.engine of a model set's anomaly detector (detector.pb,
+// engine/detect). It is not an identification engine: LoadEngines keeps its
+// bundle aside for the detector code to build.
+inline constexpr char kDetectorBundleEngine[] = "detector";
+
 // The engines of one complete version. Immutable; engines are shared so
 // that sessions may keep them alive across a reload.
 struct LoadedModelSet {
@@ -23,15 +29,19 @@ struct LoadedModelSet {
   std::vector<std::string> classes;  // shared by every engine; 0 is safe
   v1::FeatureSchema schema;          // shared by every engine
   std::vector<v1::ModelBundle> bundles;
-  std::vector<std::shared_ptr<const Engine>> engines;  // as bundles
+  // The identification engines, in bundle order (the detector left out).
+  std::vector<std::shared_ptr<const Engine>> engines;
+  // The detector's bundle, when the version has one.
+  std::optional<v1::ModelBundle> detector_bundle;
 
   // The engine named `engine`, or nullptr.
   std::shared_ptr<const Engine> Find(const std::string& engine) const;
 };
 
-// Builds the engines of `set` with LoadEngine (engine/identify/registry.h).
-// Errors name the bundle file; an engine this build does not know is
-// NotFound.
+// Builds the engines of `set` with LoadEngine (engine/identify/registry.h)
+// and sets the detector bundle aside. Errors name the bundle file; an
+// engine this build does not know is NotFound; a set with a detector only
+// is InvalidArgument.
 [[nodiscard]] absl::StatusOr<LoadedModelSet> LoadEngines(
     const ModelSetVersion& set);
 

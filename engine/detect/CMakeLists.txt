@@ -1,0 +1,1 @@
+# engine/detect: targets to come.

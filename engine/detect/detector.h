@@ -1,0 +1,87 @@
+// Anomaly detection, in the spirit of Altan & Sariel's detector of nominal
+// execution: for every action type, an HMM of SAFE behaviour; a step is
+// anomalous when the windowed log-likelihood of the recent steps under the
+// running action's model falls below a threshold calibrated on the training
+// data for a target false-alarm rate. See docs/detection.md.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "engine/core/types.h"
+#include "engine/data/dataset.h"
+#include "wentwrong/v1/model.pb.h"
+
+namespace wentwrong::detect {
+
+// The ModelBundle.engine value of a detector bundle; it is stored beside the
+// engines of a model set as detector.pb, with the same schema and classes.
+inline constexpr char kDetectorBundleName[] =
+    "detector";  // = model::kDetectorBundleEngine
+
+// Action types run from 0 (none) to kNumActionTypes - 1 (ActionType values).
+inline constexpr int kNumActionTypes = 7;
+
+struct DetectorTrainOptions {
+  uint64_t seed = 1;
+  // Hidden states of each action's nominal HMM (1 .. 4).
+  int states = 3;
+  // Baum-Welch iterations after the initial fit.
+  int iterations = 5;
+  // Steps in the windowed log-likelihood (>= 1).
+  int window = 5;
+  // Target fraction of safe training steps whose window would fire; the
+  // threshold is that quantile of the windowed scores on the safe training
+  // steps, per action type. In (0, 1).
+  double false_alarm_rate = 0.01;
+  // An action type with fewer safe training steps than this shares the
+  // model of action 0 (any action).
+  int min_steps_per_action = 50;
+};
+
+// Trains the detector on the SAFE-labelled steps of dataset.episodes[i] for
+// every i in `train_episodes`, with the feature schema fitted on those
+// episodes (the same schema train::TrainEngine fits, so the bundle can join
+// their model set). InvalidArgument for bad indices or options, or when
+// there are no safe steps.
+[[nodiscard]] absl::StatusOr<v1::ModelBundle> TrainDetector(
+    const Dataset& dataset, const std::vector<int>& train_episodes,
+    const DetectorTrainOptions& options);
+
+// The per-episode state: each action's filter and the recent window. Not
+// thread-safe; one per episode.
+class DetectorState {
+ public:
+  virtual ~DetectorState() = default;
+  // Consumes x_t (num_features() floats) while `action` (an ActionType
+  // value; out-of-range values count as 0) runs, and returns the step's
+  // score: the negative windowed log-likelihood per step minus the action's
+  // threshold. A score > 0 fires. O(1) per step.
+  virtual double Step(const float* x, int action) = 0;
+};
+
+// A trained detector. Immutable, safe for concurrent use.
+class NominalDetector {
+ public:
+  virtual ~NominalDetector() = default;
+  NominalDetector(const NominalDetector&) = delete;
+  NominalDetector& operator=(const NominalDetector&) = delete;
+
+  // Builds the detector from a bundle with engine kDetectorBundleName.
+  // InvalidArgument naming the parameter for a missing or inconsistent
+  // tensor.
+  [[nodiscard]] static absl::StatusOr<std::unique_ptr<NominalDetector>> Load(
+      const v1::ModelBundle& bundle);
+
+  virtual int num_features() const = 0;
+  virtual int window() const = 0;
+  virtual std::unique_ptr<DetectorState> NewState() const = 0;
+
+ protected:
+  NominalDetector() = default;
+};
+
+}  // namespace wentwrong::detect

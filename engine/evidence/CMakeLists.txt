@@ -1,0 +1,1 @@
+# engine/evidence: targets to come.

@@ -1,0 +1,79 @@
+// The model sets a server serves: loaded once per version, immutable, and
+// shared by every session that started on them. A reload swaps in a new
+// version for new sessions; running sessions keep theirs alive.
+#pragma once
+
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "engine/detect/detector.h"
+#include "engine/features/encoder.h"
+#include "engine/model/loader.h"
+#include "wentwrong/v1/service.pb.h"
+
+namespace wentwrong::service {
+
+// One loaded version with everything a session needs. Immutable.
+struct ServingModelSet {
+  model::LoadedModelSet set;  // engines, classes, schema
+  std::unique_ptr<const FeatureEncoder> encoder;
+  // The detector of SAFE behaviour; null when the set has none.
+  std::shared_ptr<const detect::NominalDetector> detector;
+  v1::ModelSetSummary summary;  // is_default is filled by the registry
+
+  // Builds the encoder and the detector (from set.detector_bundle) of
+  // `set`. InvalidArgument naming the bundle when they do not build.
+  [[nodiscard]] static absl::StatusOr<std::shared_ptr<const ServingModelSet>>
+  Create(model::LoadedModelSet set);
+};
+
+struct ModelRegistryOptions {
+  // Folder holding <name>/<version>/ model sets (flag --models).
+  std::filesystem::path root = "models";
+  // The set a Start without model_set gets (flag --model-set).
+  std::string default_name = "default";
+  model::ModelSetReadOptions read;
+};
+
+// Thread-safe: Find and List may run while Reload runs.
+class ModelRegistry {
+ public:
+  explicit ModelRegistry(ModelRegistryOptions options);
+
+  // Loads the newest complete version of every model set under root. A set
+  // whose newest version fails to load keeps the version it served (or is
+  // left out, if it has none), and the failure is returned (the other sets
+  // still reload). FailedPrecondition when the default set is not loaded
+  // afterwards.
+  [[nodiscard]] absl::Status Reload();
+
+  // The set named `name` (empty: the default). NotFound listing the names
+  // served when there is none.
+  [[nodiscard]] absl::StatusOr<std::shared_ptr<const ServingModelSet>> Find(
+      const std::string& name) const;
+
+  // Every set served, by name.
+  std::vector<v1::ModelSetSummary> List() const;
+
+  // How many reloads swapped in a new version; how many failed.
+  uint64_t reloads() const;
+  uint64_t failed_reloads() const;
+  const ModelRegistryOptions& options() const { return options_; }
+
+ private:
+  const ModelRegistryOptions options_;
+  mutable std::mutex mu_;
+  std::map<std::string, std::shared_ptr<const ServingModelSet>> sets_
+      ABSL_GUARDED_BY(mu_);
+  uint64_t reloads_ ABSL_GUARDED_BY(mu_) = 0;
+  uint64_t failed_reloads_ ABSL_GUARDED_BY(mu_) = 0;
+};
+
+}  // namespace wentwrong::service

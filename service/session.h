@@ -1,0 +1,117 @@
+// One episode's session: everything the service keeps about a stream, and
+// nothing it shares with other sessions but the immutable model set. It
+// knows protobuf messages, not gRPC: the stream reactor, Identify and the
+// HTTP endpoint all drive the same Session, so their answers agree.
+//
+// Per accepted observation the session validates it, encodes it, appends
+// the features to the history, steps the detector and every engine (O(1)
+// per step each) and answers a StepResult. At the first detection (unless
+// identify_at_end_only) and at End it labels the whole history with every
+// engine, votes, finds the onset, collects evidence and answers an
+// Identification.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "engine/detect/expectations.h"
+#include "engine/evidence/evidence.h"
+#include "engine/identify/vote.h"
+#include "service/serving_models.h"
+#include "wentwrong/v1/service.pb.h"
+
+namespace wentwrong::service {
+
+// The cause name for a detected anomaly no engine is confident about.
+inline constexpr char kUnknownCause[] = "UNKNOWN";
+
+// Limits and thresholds; each is a wentwrongd flag (docs/service.md).
+struct SessionOptions {
+  // Most observations in one episode (--max-steps): 100,000 steps are
+  // 2 h 47 min at 10 Hz. Further observations are refused with
+  // RESOURCE_EXHAUSTED; the session goes on (End still identifies).
+  uint32_t max_steps = 100'000;
+  // Most objects in one observation (--max-objects).
+  uint32_t max_objects = 64;
+  // Most plan events in one episode (--max-plan-events).
+  uint32_t max_plan_events = 100'000;
+  // A detected anomaly is UNKNOWN when no engine's confidence in its
+  // (known) cause reaches this (--unknown-confidence).
+  double unknown_confidence = 0.5;
+  detect::ExpectationOptions expectations;
+  evidence::EvidenceOptions evidence;
+  VoteOptions vote;
+};
+
+// Where the session reports what it did, for metrics. Called on the
+// session's thread; implementations must be thread-safe across sessions.
+class SessionObserver {
+ public:
+  virtual ~SessionObserver() = default;
+  // An observation was accepted and stepped; seconds[i] is the time engine
+  // i of SessionInfo.engines took for it.
+  virtual void OnStep(const std::vector<std::string>& engines,
+                      const std::vector<double>& seconds) = 0;
+  // A request was refused with a RequestError of `code` (a grpc code).
+  virtual void OnRefused(int code) = 0;
+  // The first detection of the episode.
+  virtual void OnDetection(const v1::Detection& detection) = 0;
+  // An Identification was made; seconds[i] is engine i's labelling time.
+  virtual void OnIdentification(const v1::Identification& identification,
+                                const std::vector<double>& seconds) = 0;
+};
+
+class Session {
+ public:
+  // Starts a session for `start` on `models` (which it keeps alive).
+  // InvalidArgument for a missing or over-long episode_id (field named),
+  // NotFound for an engine the set does not have (naming the engines it
+  // has), InvalidArgument for an engine named twice. `observer` may be null
+  // and must outlive the session.
+  [[nodiscard]] static absl::StatusOr<std::unique_ptr<Session>> Create(
+      const v1::Start& start, std::shared_ptr<const ServingModelSet> models,
+      const SessionOptions& options, SessionObserver* observer = nullptr);
+
+  Session(const Session&) = delete;
+  Session& operator=(const Session&) = delete;
+  ~Session();
+
+  const v1::SessionInfo& info() const;
+
+  // Handles one request after Start and appends its answers to `out`, each
+  // with request.seq: a StepResult (then an Identification if the detector
+  // first fired), an Identification at End, or a RequestError for a
+  // request refused (a second Start, a request after End, an observation
+  // that does not validate: wrong kind, NaN or infinite values, time not
+  // after the previous step's, too many objects or steps; a plan event of
+  // an unknown kind). A refused request changes nothing.
+  void Handle(const v1::EpisodeRequest& request,
+              std::vector<v1::EpisodeResponse>* out);
+
+  bool ended() const;
+  uint32_t steps() const;  // observations accepted so far
+
+ private:
+  struct State;
+  explicit Session(std::unique_ptr<State> state);
+  std::unique_ptr<State> state_;
+};
+
+// The stream that IdentifyRequest stands for: Start (seq 1), then the
+// observations and plan events merged by time (a plan event before an
+// observation at the same time), seq 2, 3, ..., then End.
+std::vector<v1::EpisodeRequest> ExpandIdentifyRequest(
+    const v1::IdentifyRequest& request);
+
+// Runs a whole IdentifyRequest through a Session. Errors as Session::Create;
+// refused requests are listed in the response's errors.
+[[nodiscard]] absl::StatusOr<v1::IdentifyResponse> RunIdentify(
+    const v1::IdentifyRequest& request,
+    std::shared_ptr<const ServingModelSet> models,
+    const SessionOptions& options, SessionObserver* observer = nullptr);
+
+}  // namespace wentwrong::service

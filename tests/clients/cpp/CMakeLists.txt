@@ -1,0 +1,1 @@
+# tests/clients/cpp: targets to come.

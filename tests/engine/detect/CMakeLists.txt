@@ -1,0 +1,1 @@
+# tests/engine/detect: targets to come.

@@ -1,0 +1,1 @@
+# tests/engine/evidence: targets to come.

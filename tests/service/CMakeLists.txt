@@ -1,0 +1,1 @@
+# tests/service: targets to come.
