@@ -1,1 +1,33 @@
-# service: targets to come.
+# wentwrongd: sessions (protobuf only), the gRPC and HTTP server around them,
+# and the thin main.cc.
+find_package(prometheus-cpp CONFIG REQUIRED)
+
+# Sessions and the model sets they serve: no gRPC, so Identify, the stream
+# and the HTTP endpoint share one implementation.
+add_library(wentwrong_session
+  serving_models.cc
+  session.cc
+  session_validate.cc
+  identify_request.cc)
+target_link_libraries(wentwrong_session
+  PUBLIC wentwrong_proto wentwrong_model wentwrong_features wentwrong_detect
+         wentwrong_evidence wentwrong_identify_base absl::status absl::statusor
+  PRIVATE absl::strings absl::str_format)
+target_compile_options(wentwrong_session PRIVATE -Wno-maybe-uninitialized)
+
+# The server: gRPC service and stream reactor, HTTP endpoints, metrics,
+# model reloads and draining.
+add_library(wentwrong_server
+  grpc_service.cc
+  http_server.cc
+  metrics.cc
+  server.cc
+  status_codes.cc)
+target_link_libraries(wentwrong_server
+  PUBLIC wentwrong_session wentwrong_service_proto gRPC::grpc++
+         prometheus-cpp::core
+  PRIVATE gRPC::grpc++_reflection absl::strings absl::str_format
+          Threads::Threads)
+
+add_executable(wentwrongd main.cc)
+target_link_libraries(wentwrongd PRIVATE wentwrong_server wentwrong_cli_flags)

@@ -1,1 +1,1 @@
-# tests/service: targets to come.
+# Service tests: sessions directly, the server through an in-process channel.

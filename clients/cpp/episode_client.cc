@@ -1,0 +1,1 @@
+// clients/cpp/episode_client.cc: to come.

@@ -1,0 +1,1 @@
+// clients/cpp/episode_requests.cc: to come.

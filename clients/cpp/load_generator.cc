@@ -1,0 +1,1 @@
+// clients/cpp/load_generator.cc: to come.

@@ -1,0 +1,1 @@
+// engine/detect/detector.cc: to come.

@@ -1,0 +1,1 @@
+// engine/detect/detector_train.cc: to come.

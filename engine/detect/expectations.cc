@@ -1,0 +1,1 @@
+// engine/detect/expectations.cc: to come.

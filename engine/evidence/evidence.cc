@@ -1,0 +1,1 @@
+// engine/evidence/evidence.cc: to come.

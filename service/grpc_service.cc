@@ -1,0 +1,1 @@
+// service/grpc_service.cc: to come.

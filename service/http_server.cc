@@ -1,0 +1,1 @@
+// service/http_server.cc: to come.

@@ -1,0 +1,1 @@
+// service/identify_request.cc: to come.

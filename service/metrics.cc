@@ -1,0 +1,1 @@
+// service/metrics.cc: to come.

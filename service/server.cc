@@ -1,0 +1,1 @@
+// service/server.cc: to come.

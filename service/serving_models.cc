@@ -1,0 +1,1 @@
+// service/serving_models.cc: to come.

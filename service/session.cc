@@ -1,0 +1,1 @@
+// service/session.cc: to come.

@@ -1,0 +1,1 @@
+// service/session_validate.cc: to come.

@@ -1,0 +1,1 @@
+// service/status_codes.cc: to come.
