@@ -1,1 +1,196 @@
-// clients/cpp/episode_client.cc: to come.
+#include "clients/cpp/episode_client.h"
+
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+
+namespace wentwrong::client {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using Stream =
+    grpc::ClientReaderWriterInterface<v1::EpisodeRequest, v1::EpisodeResponse>;
+
+// Lets the reader wake the writer from its pacing sleep.
+class StopFlag {
+ public:
+  void Stop() {
+    std::lock_guard<std::mutex> lock(mu_);
+    stopped_ = true;
+    cv_.notify_all();
+  }
+  // Sleeps until `when`; false when stopped first.
+  bool SleepUntil(Clock::time_point when) {
+    std::unique_lock<std::mutex> lock(mu_);
+    return !cv_.wait_until(lock, when, [this] { return stopped_; });
+  }
+  bool stopped() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return stopped_;
+  }
+
+ private:
+  std::mutex mu_;
+  std::condition_variable cv_;
+  bool stopped_ = false;
+};
+
+// The recorded time of a request, if it has one.
+std::optional<double> RequestTime(const v1::EpisodeRequest& request) {
+  if (request.has_observation()) return request.observation().t();
+  if (request.has_plan()) return request.plan().t();
+  return std::nullopt;
+}
+
+// Writes every request (paced when asked), then half-closes. Returns how
+// many were written; stops early when a write fails or `stop` is set.
+uint64_t WriteAll(Stream& stream,
+                  const std::vector<v1::EpisodeRequest>& requests,
+                  const StreamOptions& options, StopFlag& stop) {
+  uint64_t written = 0;
+  std::optional<double> t0;
+  Clock::time_point started;
+  for (const v1::EpisodeRequest& request : requests) {
+    const std::optional<double> t = RequestTime(request);
+    if (options.realtime && t.has_value()) {
+      if (!t0.has_value()) {
+        t0 = *t;
+        started = Clock::now();
+      }
+      const auto offset = std::chrono::duration_cast<Clock::duration>(
+          std::chrono::duration<double>((*t - *t0) / options.speed));
+      if (!stop.SleepUntil(started + offset)) return written;
+    } else if (stop.stopped()) {
+      return written;
+    }
+    if (!stream.Write(request)) return written;
+    ++written;
+  }
+  stream.WritesDone();
+  return written;
+}
+
+void Collect(v1::EpisodeResponse& response, const StreamOptions& options,
+             EpisodeAnswers& answers) {
+  answers.last_answered_seq =
+      std::max<uint64_t>(answers.last_answered_seq, response.seq());
+  switch (response.kind_case()) {
+    case v1::EpisodeResponse::kSession:
+      answers.has_session = true;
+      answers.session = std::move(*response.mutable_session());
+      break;
+    case v1::EpisodeResponse::kStep:
+      ++answers.steps_answered;
+      if (options.keep_steps) {
+        answers.steps.push_back(std::move(*response.mutable_step()));
+      }
+      break;
+    case v1::EpisodeResponse::kIdentification:
+      answers.identifications.push_back(
+          std::move(*response.mutable_identification()));
+      break;
+    case v1::EpisodeResponse::kError:
+      answers.errors.push_back(std::move(response));
+      break;
+    case v1::EpisodeResponse::KIND_NOT_SET:
+      break;
+  }
+}
+
+absl::Status Validate(const std::vector<v1::EpisodeRequest>& requests,
+                      const StreamOptions& options) {
+  if (requests.empty()) {
+    return absl::InvalidArgumentError("StreamEpisode: no requests");
+  }
+  if (!requests.front().has_start()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("StreamEpisode: the first request (seq ",
+                     requests.front().seq(), ") is not Start"));
+  }
+  if (!std::isfinite(options.speed) || options.speed <= 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "StreamOptions.speed: ", options.speed, " is not a positive number"));
+  }
+  if (!std::isfinite(options.deadline_seconds) ||
+      options.deadline_seconds < 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "StreamOptions.deadline_seconds: ", options.deadline_seconds,
+        " is not >= 0"));
+  }
+  return absl::OkStatus();
+}
+
+const v1::Identification* FindTrigger(
+    const std::vector<v1::Identification>& identifications,
+    v1::Identification::Trigger trigger) {
+  for (const v1::Identification& identification : identifications) {
+    if (identification.trigger() == trigger) return &identification;
+  }
+  return nullptr;
+}
+
+}  // namespace
+
+const v1::Identification* EpisodeAnswers::final_identification() const {
+  return FindTrigger(identifications, v1::Identification::TRIGGER_END);
+}
+
+const v1::Identification* EpisodeAnswers::detection_identification() const {
+  return FindTrigger(identifications, v1::Identification::TRIGGER_DETECTION);
+}
+
+absl::StatusOr<EpisodeAnswers> StreamEpisode(
+    v1::AnomalyService::StubInterface& stub,
+    const std::vector<v1::EpisodeRequest>& requests,
+    const StreamOptions& options) {
+  absl::Status valid = Validate(requests, options);
+  if (!valid.ok()) return valid;
+
+  grpc::ClientContext context;
+  if (options.deadline_seconds > 0) {
+    context.set_deadline(
+        std::chrono::system_clock::now() +
+        std::chrono::duration_cast<std::chrono::system_clock::duration>(
+            std::chrono::duration<double>(options.deadline_seconds)));
+  }
+  std::unique_ptr<Stream> stream = stub.StreamEpisode(&context);
+  EpisodeAnswers answers;
+  StopFlag stop;
+  uint64_t written = 0;
+  std::thread writer(
+      [&] { written = WriteAll(*stream, requests, options, stop); });
+  v1::EpisodeResponse response;
+  while (stream->Read(&response)) {
+    Collect(response, options, answers);
+    response.Clear();
+  }
+  // The server closed the stream (or it broke): stop writing, then wait
+  // for its status.
+  stop.Stop();
+  writer.join();
+  answers.requests_written = written;
+  answers.status = stream->Finish();
+  return answers;
+}
+
+absl::Status ToAbslStatus(const grpc::Status& status) {
+  if (status.ok()) return absl::OkStatus();
+  return absl::Status(static_cast<absl::StatusCode>(status.error_code()),
+                      status.error_message());
+}
+
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& target,
+                                           int max_message_bytes) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(max_message_bytes);
+  args.SetMaxSendMessageSize(max_message_bytes);
+  return grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(),
+                                   args);
+}
+
+}  // namespace wentwrong::client

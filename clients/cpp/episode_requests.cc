@@ -1,1 +1,79 @@
-// clients/cpp/episode_requests.cc: to come.
+#include "clients/cpp/episode_requests.h"
+
+#include <utility>
+
+namespace wentwrong::client {
+namespace {
+
+bool SameAction(const v1::ActionState& a, const v1::ActionState& b) {
+  return a.type() == b.type() && a.target() == b.target() &&
+         a.support() == b.support();
+}
+
+v1::PlanEvent Event(v1::PlanEvent::Kind kind, double t,
+                    const v1::ActionState* action) {
+  v1::PlanEvent event;
+  event.set_t(t);
+  event.set_kind(kind);
+  if (action != nullptr) *event.mutable_action() = *action;
+  return event;
+}
+
+}  // namespace
+
+std::vector<v1::PlanEvent> PlanEventsBetween(const v1::ActionState& previous,
+                                             const v1::ActionState& current,
+                                             double t) {
+  std::vector<v1::PlanEvent> events;
+  const bool was_running = previous.type() != v1::ACTION_TYPE_UNSPECIFIED;
+  const bool runs = current.type() != v1::ACTION_TYPE_UNSPECIFIED;
+  if (SameAction(previous, current)) {
+    if (runs && previous.phase() != current.phase()) {
+      events.push_back(Event(v1::PlanEvent::KIND_ACTION_PHASE, t, &current));
+    }
+    return events;
+  }
+  if (was_running) {
+    events.push_back(Event(v1::PlanEvent::KIND_ACTION_END, t, nullptr));
+  }
+  if (runs) {
+    events.push_back(Event(v1::PlanEvent::KIND_ACTION_START, t, &current));
+  }
+  return events;
+}
+
+std::vector<v1::EpisodeRequest> EpisodeRequests(
+    const Episode& episode, const EpisodeRequestOptions& options) {
+  std::vector<v1::EpisodeRequest> requests;
+  requests.reserve(episode.steps.size() + 2);
+  uint64_t seq = 0;
+  auto next = [&]() -> v1::EpisodeRequest& {
+    requests.emplace_back().set_seq(++seq);
+    return requests.back();
+  };
+
+  v1::Start* start = next().mutable_start();
+  start->set_episode_id(options.episode_id.empty() ? episode.info.id()
+                                                   : options.episode_id);
+  start->set_model_set(options.model_set);
+  for (const std::string& engine : options.engines) start->add_engines(engine);
+  *start->mutable_options() = options.start_options;
+
+  v1::ActionState previous;  // no action before the first step
+  for (const v1::EpisodeStep& step : episode.steps) {
+    const v1::Observation& observation = step.observation();
+    if (options.plan_events && observation.has_manipulation()) {
+      const v1::ActionState& action = observation.manipulation().action();
+      for (v1::PlanEvent& event :
+           PlanEventsBetween(previous, action, observation.t())) {
+        *next().mutable_plan() = std::move(event);
+      }
+      previous = action;
+    }
+    *next().mutable_observation() = observation;
+  }
+  next().mutable_end();
+  return requests;
+}
+
+}  // namespace wentwrong::client

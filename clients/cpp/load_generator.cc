@@ -1,1 +1,424 @@
-// clients/cpp/load_generator.cc: to come.
+#include "clients/cpp/load_generator.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "clients/cpp/episode_client.h"
+#include "clients/cpp/episode_requests.h"
+#include "grpcpp/grpcpp.h"
+#include "wentwrong/v1/service.grpc.pb.h"
+
+namespace wentwrong::client {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using Request = v1::EpisodeRequest;
+using Response = v1::EpisodeResponse;
+constexpr size_t kMaxErrorExamples = 5;
+
+// What one stream counted; read by the pacing thread once it is done.
+struct CallStats {
+  uint64_t observations_sent = 0;
+  uint64_t observations_answered = 0;
+  uint64_t request_errors = 0;
+  uint64_t skipped_ticks = 0;
+  bool completed = false;
+  std::vector<float> latencies;  // seconds
+  std::vector<std::string> error_examples;
+};
+
+// One episode on one stream. The pacing thread calls Advance() once per
+// tick; gRPC's threads run the reactions. A hold keeps OnDone away until
+// the write side is finished, so Advance never writes on a finished call;
+// the owner deletes the call after done() turns true (OnDone's last act).
+class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
+ public:
+  EpisodeCall(v1::AnomalyService::Stub* stub,
+              const std::vector<Request>* requests, Request start,
+              const std::atomic<bool>* measuring, int max_queued)
+      : requests_(requests),
+        start_(std::move(start)),
+        measuring_(measuring),
+        max_queued_(static_cast<size_t>(max_queued)) {
+    AddHold();
+    stub->async()->StreamEpisode(&context_, this);
+    StartRead(&response_);
+    StartCall();
+  }
+
+  // Queues this tick's request (Start and the first observation on the
+  // first tick; End, as the last write, after the last observation).
+  void Advance() {
+    const Request* write = nullptr;
+    bool last = false;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (writes_closed_ || next_ > requests_->size()) return;
+      if (queue_.size() >= max_queued_) {
+        ++stats_.skipped_ticks;
+        return;
+      }
+      if (next_ == 0) queue_.push_back(&start_), ++next_;
+      if (next_ < requests_->size()) queue_.push_back(&(*requests_)[next_]);
+      ++next_;
+      if (!writing_) write = PopLocked(&last);
+    }
+    if (write != nullptr) Write(write, last);
+  }
+
+  void Cancel() { context_.TryCancel(); }
+  bool done() const { return done_.load(std::memory_order_acquire); }
+  // Valid once done().
+  const grpc::Status& status() const { return status_; }
+  CallStats& stats() { return stats_; }
+
+  void OnWriteDone(bool ok) override {
+    const Request* write = nullptr;
+    bool last = false, release = false;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      writing_ = false;
+      if (!ok || writes_closed_ || last_written_) {
+        release = CloseWritesLocked();
+      } else if (!queue_.empty()) {
+        write = PopLocked(&last);
+      }
+    }
+    if (write != nullptr) Write(write, last);
+    if (release) RemoveHold();
+  }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) {
+      bool release;
+      {
+        std::lock_guard<std::mutex> lock(mu_);
+        release = CloseWritesLocked();
+      }
+      if (release) RemoveHold();
+      return;
+    }
+    Record(response_);
+    response_.Clear();
+    StartRead(&response_);
+  }
+
+  void OnDone(const grpc::Status& status) override {
+    status_ = status;
+    done_.store(true, std::memory_order_release);
+  }
+
+ private:
+  struct Pending {
+    uint64_t seq;
+    Clock::time_point written;
+  };
+
+  // The next queued write; notes when an observation goes out.
+  const Request* PopLocked(bool* last) {
+    const Request* write = queue_.front();
+    queue_.pop_front();
+    writing_ = true;
+    *last = write->has_end();
+    last_written_ = *last;
+    if (write->has_observation()) {
+      ++stats_.observations_sent;
+      pending_.push_back({write->seq(), Clock::now()});
+    }
+    return write;
+  }
+
+  void Write(const Request* write, bool last) {
+    if (last) {
+      StartWriteLast(write, grpc::WriteOptions());
+    } else {
+      StartWrite(write);
+    }
+  }
+
+  // Ends the write side; true when the caller must release the hold:
+  // exactly once, and never while a write is committed (popped, its
+  // StartWrite perhaps not yet called), whose OnWriteDone releases it.
+  bool CloseWritesLocked() {
+    writes_closed_ = true;
+    queue_.clear();
+    if (writing_ || hold_released_) return false;
+    hold_released_ = true;
+    return true;
+  }
+
+  void Record(const Response& response) {
+    const Clock::time_point now = Clock::now();
+    const bool measuring = measuring_->load(std::memory_order_relaxed);
+    std::lock_guard<std::mutex> lock(mu_);
+    if (response.has_identification() && response.identification().trigger() ==
+                                             v1::Identification::TRIGGER_END) {
+      stats_.completed = true;
+    }
+    if (!response.has_step() && !response.has_error()) return;
+    if (response.has_error()) {
+      ++stats_.request_errors;
+      if (stats_.error_examples.size() < kMaxErrorExamples) {
+        stats_.error_examples.push_back(absl::StrCat(
+            "seq ", response.seq(), ": ", response.error().message()));
+      }
+    }
+    while (!pending_.empty() && pending_.front().seq < response.seq()) {
+      pending_.pop_front();
+    }
+    if (pending_.empty() || pending_.front().seq != response.seq()) return;
+    if (measuring && response.has_step()) {
+      ++stats_.observations_answered;
+      stats_.latencies.push_back(
+          std::chrono::duration<float>(now - pending_.front().written).count());
+    }
+    pending_.pop_front();
+  }
+
+  grpc::ClientContext context_;
+  const std::vector<Request>* const requests_;
+  const Request start_;
+  const std::atomic<bool>* const measuring_;
+  const size_t max_queued_;
+  Response response_;  // the read in flight
+  std::atomic<bool> done_{false};
+  grpc::Status status_;
+
+  std::mutex mu_;
+  std::deque<const Request*> queue_;  // guarded by mu_
+  std::deque<Pending> pending_;       // guarded by mu_
+  size_t next_ = 0;                   // next index of *requests_ to queue
+  bool writing_ = false;
+  bool last_written_ = false;
+  bool writes_closed_ = false;
+  bool hold_released_ = false;
+  CallStats stats_;  // guarded by mu_ while the call runs
+};
+
+// The totals of a run, merged from every finished stream.
+struct Totals {
+  LoadReport report;
+  std::vector<float> latencies;
+
+  void Add(CallStats& stats, const grpc::Status& status, bool cancelled) {
+    report.observations_sent += stats.observations_sent;
+    report.observations_answered += stats.observations_answered;
+    report.request_errors += stats.request_errors;
+    report.skipped_ticks += stats.skipped_ticks;
+    if (stats.completed) ++report.episodes_completed;
+    latencies.insert(latencies.end(), stats.latencies.begin(),
+                     stats.latencies.end());
+    for (std::string& e : stats.error_examples) AddExample(std::move(e));
+    const bool ours =
+        cancelled && status.error_code() == grpc::StatusCode::CANCELLED;
+    if (!status.ok() && !ours) {
+      ++report.stream_errors;
+      AddExample(absl::StrCat("stream: ", status.error_code(), " ",
+                              status.error_message()));
+    }
+  }
+  void AddExample(std::string example) {
+    if (report.error_examples.size() < kMaxErrorExamples) {
+      report.error_examples.push_back(std::move(example));
+    }
+  }
+};
+
+// One robot: its streams one after another, driven by the pacing thread
+// only (which alone creates, advances and deletes its calls).
+class Robot {
+ public:
+  Robot(int index, v1::AnomalyService::Stub* stub,
+        const std::vector<std::vector<Request>>* episodes,
+        const std::atomic<bool>* measuring, int max_queued)
+      : index_(index),
+        stub_(stub),
+        episodes_(episodes),
+        measuring_(measuring),
+        max_queued_(max_queued) {}
+
+  void Tick(Totals& totals) {
+    if (call_ != nullptr && call_->done()) Harvest(totals);
+    if (call_ == nullptr) StartNext(totals);
+    call_->Advance();
+  }
+  bool open() const { return call_ != nullptr && !call_->done(); }
+  void Cancel() {
+    if (!open()) return;
+    cancelled_ = true;
+    call_->Cancel();
+  }
+  // Once every call is done.
+  void Finish(Totals& totals) {
+    if (call_ != nullptr) Harvest(totals);
+  }
+
+ private:
+  void Harvest(Totals& totals) {
+    totals.Add(call_->stats(), call_->status(), cancelled_);
+    call_.reset();
+  }
+
+  void StartNext(Totals& totals) {
+    const size_t which = (index_ + streams_) % episodes_->size();
+    const std::vector<Request>& requests = (*episodes_)[which];
+    Request start = requests.front();
+    start.mutable_start()->set_episode_id(absl::StrCat(
+        "robot", index_, "-", streams_, "-", start.start().episode_id()));
+    ++streams_;
+    ++totals.report.episodes_started;
+    call_ = std::make_unique<EpisodeCall>(stub_, &requests, std::move(start),
+                                          measuring_, max_queued_);
+  }
+
+  const int index_;
+  v1::AnomalyService::Stub* const stub_;
+  const std::vector<std::vector<Request>>* const episodes_;
+  const std::atomic<bool>* const measuring_;
+  const int max_queued_;
+  std::unique_ptr<EpisodeCall> call_;
+  uint64_t streams_ = 0;
+  bool cancelled_ = false;
+};
+
+absl::Status ValidateOptions(const std::vector<Episode>& episodes,
+                             const LoadOptions& o) {
+  auto bad = [](const char* field, double value, const char* want) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("LoadOptions.", field, ": ", value, " is not ", want));
+  };
+  if (episodes.empty()) {
+    return absl::InvalidArgumentError("RunLoad: no episodes to stream");
+  }
+  if (o.robots < 1) return bad("robots", o.robots, ">= 1");
+  if (o.channels < 1) return bad("channels", o.channels, ">= 1");
+  if (o.max_queued_writes < 1) {
+    return bad("max_queued_writes", o.max_queued_writes, ">= 1");
+  }
+  if (!(o.rate_hz > 0) || !std::isfinite(o.rate_hz)) {
+    return bad("rate_hz", o.rate_hz, "> 0");
+  }
+  if (!(o.duration_seconds > 0) || !std::isfinite(o.duration_seconds)) {
+    return bad("duration_seconds", o.duration_seconds, "> 0");
+  }
+  if (!(o.connect_timeout_seconds > 0)) {
+    return bad("connect_timeout_seconds", o.connect_timeout_seconds, "> 0");
+  }
+  return absl::OkStatus();
+}
+
+// Channels that do not share a connection (a local subchannel pool each).
+absl::StatusOr<std::vector<std::unique_ptr<v1::AnomalyService::Stub>>>
+ConnectStubs(const std::string& target, const LoadOptions& o) {
+  std::vector<std::unique_ptr<v1::AnomalyService::Stub>> stubs;
+  const auto deadline =
+      std::chrono::system_clock::now() +
+      std::chrono::duration_cast<std::chrono::system_clock::duration>(
+          std::chrono::duration<double>(o.connect_timeout_seconds));
+  for (int i = 0; i < o.channels; ++i) {
+    grpc::ChannelArguments args;
+    args.SetMaxReceiveMessageSize(o.max_message_bytes);
+    args.SetMaxSendMessageSize(o.max_message_bytes);
+    args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+    std::shared_ptr<grpc::Channel> channel = grpc::CreateCustomChannel(
+        target, grpc::InsecureChannelCredentials(), args);
+    if (!channel->WaitForConnected(deadline)) {
+      return absl::UnavailableError(
+          absl::StrCat("could not connect to ", target, " within ",
+                       o.connect_timeout_seconds, " s"));
+    }
+    stubs.push_back(v1::AnomalyService::NewStub(channel));
+  }
+  return stubs;
+}
+
+double Quantile(std::vector<float>& values, double q) {
+  if (values.empty()) return 0;
+  const size_t k =
+      std::min(values.size() - 1, static_cast<size_t>(q * values.size()));
+  std::nth_element(values.begin(), values.begin() + k, values.end());
+  return values[k];
+}
+
+// Ticks the robots in turn, one slot of 1 / (robots * rate) seconds each,
+// until the run's end. Returns the seconds it ran.
+double Pace(std::vector<Robot>& robots, const LoadOptions& o, Totals& totals) {
+  using Seconds = std::chrono::duration<double>;
+  const auto slot = std::chrono::duration_cast<Clock::duration>(
+      Seconds(1.0 / (o.rate_hz * robots.size())));
+  const auto period =
+      std::chrono::duration_cast<Clock::duration>(Seconds(1.0 / o.rate_hz));
+  const Clock::time_point t0 = Clock::now();
+  const Clock::time_point end =
+      t0 +
+      std::chrono::duration_cast<Clock::duration>(Seconds(o.duration_seconds));
+  uint64_t s = 0;
+  Clock::time_point now = t0;
+  while (now < end) {
+    for (Clock::time_point due = t0 + static_cast<int64_t>(s) * slot;
+         due <= now && now < end; due = t0 + static_cast<int64_t>(s) * slot) {
+      if (now - due > period) ++totals.report.late_ticks;
+      robots[s % robots.size()].Tick(totals);
+      ++s;
+      now = Clock::now();
+    }
+    const Clock::time_point next = t0 + static_cast<int64_t>(s) * slot;
+    std::this_thread::sleep_until(std::min(next, end));
+    now = Clock::now();
+  }
+  return Seconds(now - t0).count();
+}
+
+}  // namespace
+
+absl::StatusOr<LoadReport> RunLoad(const std::string& target,
+                                   const std::vector<Episode>& episodes,
+                                   const LoadOptions& options) {
+  absl::Status valid = ValidateOptions(episodes, options);
+  if (!valid.ok()) return valid;
+  EpisodeRequestOptions request_options;
+  request_options.model_set = options.model_set;
+  request_options.engines = options.engines;
+  std::vector<std::vector<Request>> requests;
+  for (const Episode& e : episodes) {
+    requests.push_back(EpisodeRequests(e, request_options));
+  }
+  auto stubs = ConnectStubs(target, options);
+  if (!stubs.ok()) return stubs.status();
+
+  std::atomic<bool> measuring{true};
+  std::vector<Robot> robots;
+  robots.reserve(options.robots);
+  for (int i = 0; i < options.robots; ++i) {
+    robots.emplace_back(i, (*stubs)[i % stubs->size()].get(), &requests,
+                        &measuring, options.max_queued_writes);
+  }
+  Totals totals;
+  if (options.on_start) options.on_start();
+  const double elapsed = Pace(robots, options, totals);
+  measuring.store(false);
+  for (const Robot& r : robots) totals.report.open_streams_at_end += r.open();
+  if (options.on_end) options.on_end(totals.report.open_streams_at_end);
+
+  for (Robot& r : robots) r.Cancel();
+  for (Robot& r : robots) {
+    while (r.open()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    r.Finish(totals);
+  }
+  LoadReport report = std::move(totals.report);
+  report.elapsed_seconds = elapsed;
+  report.observations_per_second = report.observations_answered / elapsed;
+  report.latency_p50_seconds = Quantile(totals.latencies, 0.5);
+  report.latency_p99_seconds = Quantile(totals.latencies, 0.99);
+  report.latency_max_seconds = Quantile(totals.latencies, 1.0);
+  return report;
+}
+
+}  // namespace wentwrong::client

@@ -1,0 +1,48 @@
+// The request stream of a recorded episode: what a robot would have sent
+// wentwrongd while it ran the episode (service.proto, StreamEpisode).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "engine/data/dataset.h"
+#include "wentwrong/v1/service.pb.h"
+
+namespace wentwrong::client {
+
+struct EpisodeRequestOptions {
+  // Start.episode_id. Default empty: the episode's own id (EpisodeInfo.id).
+  std::string episode_id;
+  // Start.model_set. Default empty: the server's default model set.
+  std::string model_set;
+  // Start.engines. Default empty: every engine of the model set.
+  std::vector<std::string> engines;
+  // Start.options. Default: identify at the first detection and at End,
+  // no per-step labels, the robot's own flag honoured.
+  v1::StartOptions start_options;
+  // Derive plan events from the recorded actions. Default false. When true,
+  // before every manipulation observation whose action differs from the
+  // previous step's, the stream holds (at that observation's t) an
+  // ACTION_END when an action was running and another starts or none runs,
+  // an ACTION_START carrying the new action when one starts (type, target
+  // or support changed), or an ACTION_PHASE when only the phase changed.
+  bool plan_events = false;
+};
+
+// The requests of `episode` in stream order: Start (seq 1) with the
+// options above, then one Observation per step in the episode's order
+// (with the derived plan events before it when asked for), seq 2, 3, ...
+// without gaps, then End (the last seq). An episode without steps gives
+// Start and End only. Never fails: the episode is sent as it is recorded,
+// and the server judges it.
+std::vector<v1::EpisodeRequest> EpisodeRequests(
+    const Episode& episode, const EpisodeRequestOptions& options = {});
+
+// The plan events that stand between two consecutive recorded actions
+// (`previous` at the step before, `current` at time t), in the order
+// EpisodeRequests puts them. None when the actions are equal.
+std::vector<v1::PlanEvent> PlanEventsBetween(const v1::ActionState& previous,
+                                             const v1::ActionState& current,
+                                             double t);
+
+}  // namespace wentwrong::client

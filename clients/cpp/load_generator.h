@@ -1,0 +1,87 @@
+// The load generator behind `wentwrong load`: many simulated robots, each
+// streaming recorded episodes to wentwrongd at a fixed observation rate,
+// on the asynchronous (callback) gRPC client API over a few channels.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "engine/data/dataset.h"
+
+namespace wentwrong::client {
+
+struct LoadOptions {
+  // Robots streaming at the same time (>= 1). Default 10.
+  int robots = 10;
+  // Observations per second each robot sends (> 0). Default 10, the
+  // paper's rate.
+  double rate_hz = 10;
+  // Length of the run, seconds (> 0). Default 10.
+  double duration_seconds = 10;
+  // gRPC channels (each its own connection) the robots are spread over,
+  // round-robin (>= 1). Default 4.
+  int channels = 4;
+  // Start.model_set of every stream. Default empty: the server's default.
+  std::string model_set;
+  // Start.engines of every stream. Default empty: every engine.
+  std::vector<std::string> engines;
+  // Message size limit of the channels. Default 4 MiB (wentwrongd's
+  // --max-message-bytes default).
+  int max_message_bytes = 4 << 20;
+  // Writes a robot may have waiting behind the one in flight; a tick that
+  // finds the queue full is skipped and counted in LoadReport.skipped_ticks.
+  // Default 8.
+  int max_queued_writes = 8;
+  // Seconds to wait for every channel to connect before the run (> 0).
+  // Default 5.
+  double connect_timeout_seconds = 5;
+  // Called on the pacing thread just before the first robot starts and
+  // just after the last tick (before the streams still running are
+  // cancelled), with the number of streams open then. May be empty.
+  std::function<void()> on_start;
+  std::function<void(int open_streams)> on_end;
+};
+
+struct LoadReport {
+  double elapsed_seconds = 0;      // from the first tick to the last
+  uint64_t observations_sent = 0;  // observation writes started
+  // StepResults received during the run, and per second of it.
+  uint64_t observations_answered = 0;
+  double observations_per_second = 0;
+  // Latency from an observation's write to its StepResult, seconds.
+  double latency_p50_seconds = 0;
+  double latency_p99_seconds = 0;
+  double latency_max_seconds = 0;
+  uint64_t episodes_started = 0;
+  uint64_t episodes_completed = 0;  // answered with the End Identification
+  // RequestError answers, and streams that ended with a status other than
+  // OK (streams the generator cancelled at the end are not counted).
+  uint64_t request_errors = 0;
+  uint64_t stream_errors = 0;
+  // Ticks skipped because a robot's writes were queued up, and ticks the
+  // pacing thread ran more than one robot period late: both mean the
+  // generator (or the server behind it) did not keep up.
+  uint64_t skipped_ticks = 0;
+  uint64_t late_ticks = 0;
+  int open_streams_at_end = 0;
+  // The first few error messages, "seq N: message" or "stream: status".
+  std::vector<std::string> error_examples;
+};
+
+// Runs the load against `target` (HOST:PORT): robot i streams the episodes
+// episodes[(i + k) % size] for k = 0, 1, ... one stream per episode (Start,
+// one observation per tick, End), its first tick i / (robots * rate_hz)
+// seconds into the run, so that starts spread over the first period; it
+// opens its next stream at the first tick after the previous one closed.
+// After duration_seconds every stream still open is cancelled and the
+// figures are returned. InvalidArgument naming the option out of range or
+// for no episodes; Unavailable when a channel does not connect in time.
+// Stream failures are counted, not returned.
+[[nodiscard]] absl::StatusOr<LoadReport> RunLoad(
+    const std::string& target, const std::vector<Episode>& episodes,
+    const LoadOptions& options);
+
+}  // namespace wentwrong::client
