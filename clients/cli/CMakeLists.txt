@@ -6,7 +6,10 @@ add_executable(wentwrong
   simulate_command.cc
   import_csv_command.cc
   train_command.cc
-  eval_command.cc)
+  eval_command.cc
+  replay_command.cc
+  load_command.cc)
 target_link_libraries(wentwrong PRIVATE
   wentwrong_cli_flags wentwrong_sim wentwrong_data wentwrong_features
-  wentwrong_engines wentwrong_model wentwrong_train wentwrong_eval)
+  wentwrong_engines wentwrong_model wentwrong_train wentwrong_eval
+  wentwrong_client)

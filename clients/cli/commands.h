@@ -13,5 +13,7 @@ int RunSimulate(const Args& args);   // simulate_command.cc
 int RunImportCsv(const Args& args);  // import_csv_command.cc
 int RunTrain(const Args& args);      // train_command.cc
 int RunEval(const Args& args);       // eval_command.cc
+int RunReplay(const Args& args);     // replay_command.cc
+int RunLoad(const Args& args);       // load_command.cc
 
 }  // namespace wentwrong::cli

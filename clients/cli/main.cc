@@ -1,4 +1,5 @@
-// wentwrong: the offline command line (simulate, import-csv, train, eval).
+// wentwrong: the command line: offline (simulate, import-csv, train, eval)
+// and against a running wentwrongd (replay, load).
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -22,6 +23,10 @@ constexpr Command kCommands[] = {
     {"train", wentwrong::cli::RunTrain, "train engines on a data set"},
     {"eval", wentwrong::cli::RunEval,
      "run the paper's evaluation protocol and write a report"},
+    {"replay", wentwrong::cli::RunReplay,
+     "stream recorded episodes to wentwrongd and print its verdicts"},
+    {"load", wentwrong::cli::RunLoad,
+     "drive wentwrongd with many robots and measure it"},
 };
 
 void PrintUsage(FILE* out) {
