@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# make models: remakes the shipped model set models/default/<version>/ from
+# the default simulated data set (wentwrong simulate --seed 1): every engine
+# with its default parameters (the LSTM's full 500 epochs) and the anomaly
+# detector, seed 1. The new version is trained aside and replaces the old
+# one only when training succeeded, so models/default holds one version.
+# Usage: scripts/make_models.sh [BUILD_DIR] [MODELS_DIR]
+set -euo pipefail
+build=${1:-build}
+models=${2:-models}
+bin=$build/bin/wentwrong
+data=$build/models-data
+staging=$build/models-staging
+
+echo "== simulating the default data set (120 episodes, seed 1) into $data"
+rm -rf "$data"
+"$bin" simulate --out "$data" --seed 1
+
+echo "== training every engine (full epochs) and the detector into $staging"
+rm -rf "$staging"
+start=$(date +%s)
+"$bin" train --data "$data" --engine all --detector --seed 1 \
+  --out "$staging" --name default
+echo "== trained in $(( $(date +%s) - start )) s"
+
+version=$(ls "$staging/default")
+echo "== replacing $models/default with version $version"
+mkdir -p "$models"
+rm -rf "$models/default"
+mv "$staging/default" "$models/default"
+rm -rf "$staging"
+ls -l "$models/default/$version"
