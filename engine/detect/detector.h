@@ -38,8 +38,13 @@ struct DetectorTrainOptions {
   // steps, per action type. In (0, 1).
   double false_alarm_rate = 0.01;
   // An action type with fewer safe training steps than this shares the
-  // model of action 0 (any action).
+  // model of action 0 (any action), and the threshold calibrated on all
+  // the safe steps.
   int min_steps_per_action = 50;
+  // Smallest Gaussian variance of an emission (features are scaled to unit
+  // variance over the training steps; a feature nearly constant while one
+  // action runs must not make every small change an anomaly). > 0.
+  double variance_floor = 0.1;
 };
 
 // Trains the detector on the SAFE-labelled steps of dataset.episodes[i] for
