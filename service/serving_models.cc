@@ -1,1 +1,195 @@
-// service/serving_models.cc: to come.
+#include "service/serving_models.h"
+
+#include <algorithm>
+#include <chrono>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "engine/model/clock.h"
+
+namespace wentwrong::service {
+namespace {
+
+// "<dir>/<engine>.pb", the name errors give a bundle.
+std::string BundleName(const model::LoadedModelSet& set,
+                       const std::string& engine) {
+  return (set.dir / (engine + ".pb")).string();
+}
+
+absl::Status Invalid(const std::string& bundle, absl::string_view message) {
+  return absl::InvalidArgumentError(absl::StrCat(bundle, ": ", message));
+}
+
+v1::ModelSetSummary Summarise(const model::LoadedModelSet& set,
+                              bool nominal_detector) {
+  v1::ModelSetSummary summary;
+  summary.set_name(set.name);
+  summary.set_version(set.version);
+  for (const std::string& c : set.classes) summary.add_classes(c);
+  for (const v1::ModelBundle& bundle : set.bundles) {
+    if (bundle.engine() == model::kDetectorBundleEngine) continue;
+    v1::EngineSummary* e = summary.add_engines();
+    e->set_engine(bundle.engine());
+    e->set_created_at(bundle.provenance().created_at());
+    e->set_train_episodes(bundle.provenance().train_episodes());
+    e->set_data_hash(bundle.provenance().data_hash());
+    *e->mutable_metrics() = bundle.provenance().metrics();
+  }
+  summary.set_nominal_detector(nominal_detector);
+  summary.set_loaded_at(model::FormatRfc3339(std::chrono::system_clock::now()));
+  return summary;
+}
+
+// The model set folders under `root`, sorted; a listing error joins
+// `failures`.
+std::vector<std::string> SetNames(const std::filesystem::path& root,
+                                  std::vector<std::string>* failures) {
+  std::vector<std::string> names;
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(root, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.empty() || name[0] == '.' || !entry.is_directory()) continue;
+    names.push_back(name);
+  }
+  if (ec) failures->push_back(absl::StrCat(root.string(), ": ", ec.message()));
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+}  // namespace
+
+absl::StatusOr<std::shared_ptr<const ServingModelSet>> ServingModelSet::Create(
+    model::LoadedModelSet set) {
+  if (set.engines.empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(set.dir.string(), ": no engine bundles"));
+  }
+  auto serving = std::make_shared<ServingModelSet>();
+  const std::string first = BundleName(set, set.engines[0]->name());
+  absl::StatusOr<std::unique_ptr<FeatureEncoder>> encoder =
+      FeatureEncoder::Create(set.schema);
+  if (!encoder.ok()) return Invalid(first, encoder.status().message());
+  for (const auto& engine : set.engines) {
+    if (engine->num_features() != (*encoder)->size()) {
+      return Invalid(
+          BundleName(set, engine->name()),
+          absl::StrCat("the engine reads ", engine->num_features(),
+                       " features but the schema has ", (*encoder)->size()));
+    }
+    if (engine->classes() != set.classes) {
+      return Invalid(
+          BundleName(set, engine->name()),
+          absl::StrCat("classes ", absl::StrJoin(engine->classes(), ","),
+                       " differ from the set's ",
+                       absl::StrJoin(set.classes, ",")));
+    }
+  }
+  if (set.detector_bundle.has_value()) {
+    const std::string name = BundleName(set, model::kDetectorBundleEngine);
+    absl::StatusOr<std::unique_ptr<detect::NominalDetector>> detector =
+        detect::NominalDetector::Load(*set.detector_bundle);
+    if (!detector.ok()) return Invalid(name, detector.status().message());
+    if ((*detector)->num_features() != (*encoder)->size()) {
+      return Invalid(
+          name,
+          absl::StrCat("the detector reads ", (*detector)->num_features(),
+                       " features but the schema has ", (*encoder)->size()));
+    }
+    serving->detector = std::move(*detector);
+  }
+  serving->encoder = std::move(*encoder);
+  serving->summary = Summarise(set, serving->detector != nullptr);
+  serving->set = std::move(set);
+  return std::shared_ptr<const ServingModelSet>(std::move(serving));
+}
+
+ModelRegistry::ModelRegistry(ModelRegistryOptions options)
+    : options_(std::move(options)) {}
+
+absl::Status ModelRegistry::Reload() {
+  std::vector<std::string> failures;
+  bool swapped = false;
+  for (const std::string& name : SetNames(options_.root, &failures)) {
+    std::string served;  // the version served now, if any
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      auto it = sets_.find(name);
+      if (it != sets_.end()) served = it->second->set.version;
+    }
+    // Nothing to load when the newest complete version is the one served.
+    absl::StatusOr<model::ModelSetVersion> newest =
+        model::FindNewestComplete(options_.root, name, options_.read);
+    if (newest.ok() && newest->version == served) continue;
+    absl::StatusOr<model::LoadedModelSet> loaded =
+        model::LoadModelSet(options_.root, name, options_.read);
+    if (!loaded.ok()) {
+      failures.push_back(absl::StrCat(name, ": ", loaded.status().message()));
+      continue;
+    }
+    if (!served.empty() && loaded->version <= served) {
+      // The newer versions did not load; keep serving ours.
+      failures.push_back(absl::StrCat(
+          name, ": the newest version does not load; serving ", served));
+      continue;
+    }
+    absl::StatusOr<std::shared_ptr<const ServingModelSet>> serving =
+        ServingModelSet::Create(*std::move(loaded));
+    if (!serving.ok()) {
+      failures.push_back(absl::StrCat(name, ": ", serving.status().message()));
+      continue;
+    }
+    std::lock_guard<std::mutex> lock(mu_);
+    sets_[name] = *std::move(serving);
+    swapped = true;
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  if (swapped) ++reloads_;
+  if (!failures.empty()) ++failed_reloads_;
+  if (sets_.count(options_.default_name) == 0) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the default model set \"", options_.default_name,
+        "\" is not loaded from ", options_.root.string(),
+        failures.empty() ? "" : ": ", absl::StrJoin(failures, "; ")));
+  }
+  if (!failures.empty()) {
+    return absl::UnavailableError(
+        absl::StrCat("model reload: ", absl::StrJoin(failures, "; ")));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::shared_ptr<const ServingModelSet>> ModelRegistry::Find(
+    const std::string& name) const {
+  const std::string& wanted = name.empty() ? options_.default_name : name;
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = sets_.find(wanted);
+  if (it != sets_.end()) return it->second;
+  std::vector<std::string> served;
+  for (const auto& [n, s] : sets_) served.push_back(n);
+  return absl::NotFoundError(
+      absl::StrCat("model set \"", wanted, "\" is not served (served: ",
+                   served.empty() ? "none" : absl::StrJoin(served, ", "), ")"));
+}
+
+std::vector<v1::ModelSetSummary> ModelRegistry::List() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  std::vector<v1::ModelSetSummary> out;
+  for (const auto& [name, set] : sets_) {
+    out.push_back(set->summary);
+    out.back().set_is_default(name == options_.default_name);
+  }
+  return out;
+}
+
+uint64_t ModelRegistry::reloads() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return reloads_;
+}
+
+uint64_t ModelRegistry::failed_reloads() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return failed_reloads_;
+}
+
+}  // namespace wentwrong::service
