@@ -34,6 +34,11 @@ struct EvidenceOptions {
   double window_after_s = 3.0;
   // Generic data: a feature departs when |scaled value| exceeds this.
   double feature_departure = 4.0;
+  // Normalised grip force (0..100) below which the gripper holds nothing
+  // (a grasp or push on nothing, a held object lost).
+  double min_hold_force = 5.0;
+  // Most objects whose state the recorder follows; further ids are ignored.
+  size_t max_objects = 256;
 };
 
 // Per-episode recorder. Not thread-safe; one per episode. Memory is bounded
