@@ -7,6 +7,7 @@ find_package(prometheus-cpp CONFIG REQUIRED)
 add_library(wentwrong_session
   serving_models.cc
   session.cc
+  session_identify.cc
   session_validate.cc
   identify_request.cc)
 target_link_libraries(wentwrong_session

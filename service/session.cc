@@ -1,1 +1,410 @@
-// service/session.cc: to come.
+#include "service/session.h"
+
+#include <algorithm>
+#include <chrono>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "engine/features/layouts.h"
+#include "service/session_identify.h"
+#include "service/session_validate.h"
+
+namespace wentwrong::service {
+namespace {
+
+using session_internal::ActionHistory;
+using session_internal::Refusal;
+using session_internal::StreamPosition;
+
+constexpr size_t kMaxEpisodeIdBytes = 256;
+
+// A growing float or double buffer whose capacity doubles up to `limit`
+// elements and never beyond: memory stays within the session's bound.
+template <typename T>
+void Append(std::vector<T>& v, const T* values, size_t n, size_t limit) {
+  if (v.size() + n > v.capacity()) {
+    v.reserve(std::min(std::max(v.capacity() * 2, n * 64), limit));
+  }
+  v.insert(v.end(), values, values + n);
+}
+
+absl::Status CheckStart(const v1::Start& start, const ServingModelSet& models,
+                        const SessionOptions& options) {
+  if (start.episode_id().empty()) {
+    return absl::InvalidArgumentError("start.episode_id is required");
+  }
+  if (start.episode_id().size() > kMaxEpisodeIdBytes) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("start.episode_id is ", start.episode_id().size(),
+                     " bytes; at most ", kMaxEpisodeIdBytes, " are allowed"));
+  }
+  for (int i = 0; i < start.engines_size(); ++i) {
+    const std::string& name = start.engines(i);
+    if (models.set.Find(name) == nullptr) {
+      std::vector<std::string> have;
+      for (const auto& e : models.set.engines) have.push_back(e->name());
+      return absl::NotFoundError(
+          absl::StrCat("start.engines[", i, "]: model set ", models.set.name,
+                       " ", models.set.version, " has no engine \"", name,
+                       "\" (it has ", absl::StrJoin(have, ", "), ")"));
+    }
+    for (int j = 0; j < i; ++j) {
+      if (start.engines(j) == name) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "start.engines[", i, "]: engine \"", name, "\" is named twice"));
+      }
+    }
+  }
+  if (!(options.unknown_confidence >= 0 && options.unknown_confidence <= 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("unknown_confidence ", options.unknown_confidence,
+                     " must be in [0, 1] (--unknown-confidence)"));
+  }
+  if (options.max_steps < 1) {
+    return absl::InvalidArgumentError("max_steps must be >= 1 (--max-steps)");
+  }
+  return absl::OkStatus();
+}
+
+std::string ActionName(int type) {
+  std::string name = v1::ActionType_Name(static_cast<v1::ActionType>(type));
+  if (name.rfind("ACTION_TYPE_", 0) == 0) name = name.substr(12);
+  std::transform(name.begin(), name.end(), name.begin(),
+                 [](unsigned char c) { return std::tolower(c); });
+  return name;
+}
+
+}  // namespace
+
+struct Session::State {
+  State(std::shared_ptr<const ServingModelSet> m, const SessionOptions& o,
+        SessionObserver* obs)
+      : models(std::move(m)),
+        options(o),
+        observer(obs),
+        manipulation(models->encoder->schema().encoder() ==
+                     features_internal::kManipulationEncoder),
+        width(models->encoder->size()),
+        encoder(models->encoder->NewState()),
+        monitor(o.expectations),
+        recorder(models->encoder->schema(), models->set.classes, o.evidence) {}
+
+  const std::shared_ptr<const ServingModelSet> models;
+  const SessionOptions options;
+  SessionObserver* const observer;
+  const bool manipulation;  // manipulation/v1, else generic/v1
+  const int width;          // features per step
+  v1::SessionInfo info;
+  v1::StartOptions start;
+  std::vector<std::shared_ptr<const Engine>> engines;  // info.engines order
+  std::vector<std::string> engine_names;
+  std::vector<std::unique_ptr<EngineState>> engine_states;
+  std::unique_ptr<EncoderState> encoder;
+  std::unique_ptr<detect::DetectorState> detector;  // null without one
+  detect::ExpectationMonitor monitor;
+  evidence::EvidenceRecorder recorder;
+
+  StreamPosition position;
+  std::vector<float> history;  // steps x width
+  std::vector<double> times;   // per step
+  ActionHistory actions;
+  v1::ActionState plan_action;  // what the plan says runs now
+  bool robot_pending = false;   // the robot flagged an anomaly
+  std::string robot_note;
+  std::optional<v1::Detection> detection;
+  bool ended = false;
+
+  // Per-step buffers, reused.
+  std::vector<float> x;
+  std::vector<float> probs;
+  std::vector<double> seconds;
+
+  void Refuse(uint64_t seq, const Refusal& r,
+              std::vector<v1::EpisodeResponse>* out);
+  void Observe(uint64_t seq, const v1::Observation& observation,
+               std::vector<v1::EpisodeResponse>* out);
+  void Plan(uint64_t seq, const v1::PlanEvent& event,
+            std::vector<v1::EpisodeResponse>* out);
+  // The first detection at this step, if any source fires.
+  std::optional<v1::Detection> Detect(uint32_t step, double t, int action,
+                                      double score,
+                                      const v1::Observation& observation,
+                                      const v1::ActionState& running);
+  void OnFirstDetection(uint64_t seq, const v1::Detection& detection,
+                        double score, std::vector<v1::EpisodeResponse>* out);
+  v1::Identification Identification(v1::Identification::Trigger trigger);
+};
+
+void Session::State::Refuse(uint64_t seq, const Refusal& r,
+                            std::vector<v1::EpisodeResponse>* out) {
+  v1::EpisodeResponse& response = out->emplace_back();
+  response.set_seq(seq);
+  v1::RequestError* error = response.mutable_error();
+  error->set_code(static_cast<int32_t>(r.code));
+  error->set_field(r.field);
+  error->set_message(absl::StrCat("seq ", seq, ": ", r.message));
+  if (observer != nullptr) observer->OnRefused(static_cast<int>(r.code));
+}
+
+void Session::State::Observe(uint64_t seq, const v1::Observation& observation,
+                             std::vector<v1::EpisodeResponse>* out) {
+  if (auto refusal = session_internal::CheckObservation(
+          observation, manipulation, position, options)) {
+    Refuse(seq, *refusal, out);
+    return;
+  }
+  const absl::Status encoded = encoder->Encode(observation, x.data());
+  if (!encoded.ok()) {
+    Refuse(seq, session_internal::EncoderRefusal(encoded), out);
+    return;
+  }
+  // Accepted: nothing below refuses.
+  const uint32_t step = position.steps;
+  const double t = observation.t();
+  const size_t limit = static_cast<size_t>(options.max_steps);
+  Append(history, x.data(), x.size(), limit * width);
+  Append(times, &t, 1, limit);
+  ++position.steps;
+  position.last_t = t;
+
+  const v1::ActionState& running =
+      manipulation && observation.manipulation().action().type() !=
+                          v1::ACTION_TYPE_UNSPECIFIED
+          ? observation.manipulation().action()
+          : plan_action;
+  actions.Record(step, running);
+
+  v1::EpisodeResponse& response = out->emplace_back();
+  response.set_seq(seq);
+  v1::StepResult* result = response.mutable_step();
+  result->set_step(step);
+  result->set_t(t);
+  const int num_classes = static_cast<int>(info.classes_size());
+  for (size_t i = 0; i < engine_states.size(); ++i) {
+    const auto start_time = std::chrono::steady_clock::now();
+    engine_states[i]->Step(x.data(), probs.data());
+    seconds[i] = std::chrono::duration<double>(
+                     std::chrono::steady_clock::now() - start_time)
+                     .count();
+    v1::EngineStep* engine_step = result->add_engines();
+    engine_step->set_engine(info.engines(static_cast<int>(i)));
+    engine_step->mutable_probabilities()->Add(probs.begin(),
+                                              probs.begin() + num_classes);
+  }
+  const double score =
+      detector != nullptr ? detector->Step(x.data(), running.type()) : 0.0;
+  result->set_detector_score(score);
+  recorder.Observe(step, observation, x.data(), running);
+  std::optional<v1::Detection> fired =
+      Detect(step, t, running.type(), score, observation, running);
+  result->set_detected(detection.has_value() || fired.has_value());
+  if (observer != nullptr) observer->OnStep(engine_names, seconds);
+  if (fired.has_value()) OnFirstDetection(seq, *fired, score, out);
+}
+
+std::optional<v1::Detection> Session::State::Detect(
+    uint32_t step, double t, int action, double score,
+    const v1::Observation& observation, const v1::ActionState& running) {
+  // Every source keeps its state current; only the first firing counts.
+  std::optional<detect::Violation> violation;
+  if (manipulation) {
+    violation = monitor.Step(step, observation.manipulation(), t, running);
+  }
+  const bool robot = robot_pending;
+  robot_pending = false;
+  if (detection.has_value()) return std::nullopt;
+  v1::Detection d;
+  d.set_step(step);
+  d.set_t(t);
+  if (robot) {
+    d.set_source(v1::Detection::SOURCE_ROBOT);
+    d.set_reason(robot_note.empty() ? "the robot's own detector fired"
+                                    : robot_note);
+  } else if (violation.has_value()) {
+    d.set_source(v1::Detection::SOURCE_EXPECTATION);
+    d.set_reason(violation->reason);
+  } else if (score > 0) {
+    d.set_source(v1::Detection::SOURCE_NOMINAL_MODEL);
+    d.set_reason(absl::StrCat("nominal model score ", score,
+                              " above its threshold while ", ActionName(action),
+                              " runs"));
+  } else {
+    return std::nullopt;
+  }
+  return d;
+}
+
+void Session::State::OnFirstDetection(uint64_t seq, const v1::Detection& fired,
+                                      double score,
+                                      std::vector<v1::EpisodeResponse>* out) {
+  detection = fired;
+  v1::Evidence note;
+  note.set_t(fired.t());
+  note.set_step(fired.step());
+  note.set_text(absl::StrCat(fired.reason(), " at ", fired.t(), " s"));
+  switch (fired.source()) {
+    case v1::Detection::SOURCE_ROBOT:
+      note.set_kind(v1::Evidence::KIND_ROBOT);
+      note.set_text(absl::StrCat("the robot detected an anomaly at ", fired.t(),
+                                 " s: ", fired.reason()));
+      break;
+    case v1::Detection::SOURCE_EXPECTATION:
+      note.set_kind(v1::Evidence::KIND_EXPECTATION);
+      break;
+    default:
+      note.set_kind(v1::Evidence::KIND_DETECTOR);
+      note.set_value(score);
+  }
+  recorder.Note(note);
+  if (observer != nullptr) observer->OnDetection(fired);
+  if (start.identify_at_end_only()) return;
+  v1::EpisodeResponse& response = out->emplace_back();
+  response.set_seq(seq);
+  *response.mutable_identification() =
+      Identification(v1::Identification::TRIGGER_DETECTION);
+}
+
+void Session::State::Plan(uint64_t seq, const v1::PlanEvent& event,
+                          std::vector<v1::EpisodeResponse>* out) {
+  if (auto refusal =
+          session_internal::CheckPlanEvent(event, position, options)) {
+    Refuse(seq, *refusal, out);
+    return;
+  }
+  ++position.plan_events;
+  position.any_plan = true;
+  position.last_plan_t = event.t();
+  switch (event.kind()) {
+    case v1::PlanEvent::KIND_ACTION_START:
+      plan_action = event.action();
+      break;
+    case v1::PlanEvent::KIND_ACTION_PHASE:
+      plan_action.set_phase(event.action().phase());
+      break;
+    case v1::PlanEvent::KIND_ACTION_END:
+      plan_action.Clear();
+      break;
+    case v1::PlanEvent::KIND_ANOMALY_DETECTED:
+      if (!start.ignore_robot_detection() && !detection.has_value()) {
+        robot_pending = true;
+        robot_note = event.note().substr(0, 1024);
+      }
+      break;
+    default:
+      break;
+  }
+}
+
+v1::Identification Session::State::Identification(
+    v1::Identification::Trigger trigger) {
+  session_internal::HistoryView view;
+  view.x = history.data();
+  view.steps = position.steps;
+  view.width = width;
+  view.times = times.data();
+  view.actions = &actions;
+  session_internal::IdentifyContext context;
+  context.engines = &engines;
+  context.classes = &models->set.classes;
+  context.options = &options;
+  context.include_labels = start.include_labels();
+  context.detection = &detection;
+  context.recorder = &recorder;
+  std::vector<double> label_seconds;
+  v1::Identification id =
+      session_internal::Identify(trigger, view, context, &label_seconds);
+  if (observer != nullptr) observer->OnIdentification(id, label_seconds);
+  return id;
+}
+
+absl::StatusOr<std::unique_ptr<Session>> Session::Create(
+    const v1::Start& start, std::shared_ptr<const ServingModelSet> models,
+    const SessionOptions& options, SessionObserver* observer) {
+  if (models == nullptr) {
+    return absl::FailedPreconditionError("no model set to serve");
+  }
+  absl::Status ok = CheckStart(start, *models, options);
+  if (!ok.ok()) return ok;
+  auto state = std::make_unique<State>(models, options, observer);
+  state->start = start.options();
+  if (start.engines().empty()) {
+    state->engines = models->set.engines;
+  } else {
+    for (const std::string& name : start.engines()) {
+      state->engines.push_back(models->set.Find(name));
+    }
+  }
+  v1::SessionInfo& info = state->info;
+  info.set_episode_id(start.episode_id());
+  info.set_model_set(models->set.name);
+  info.set_model_version(models->set.version);
+  for (const std::string& c : models->set.classes) info.add_classes(c);
+  for (const auto& engine : state->engines) {
+    info.add_engines(engine->name());
+    state->engine_names.push_back(engine->name());
+    state->engine_states.push_back(engine->NewState());
+  }
+  info.set_nominal_detector(models->detector != nullptr);
+  info.set_max_steps(options.max_steps);
+  if (models->detector != nullptr) {
+    state->detector = models->detector->NewState();
+  }
+  state->x.assign(state->width, 0.0f);
+  state->probs.assign(models->set.classes.size(), 0.0f);
+  state->seconds.assign(state->engines.size(), 0.0);
+  return std::unique_ptr<Session>(new Session(std::move(state)));
+}
+
+Session::Session(std::unique_ptr<State> state) : state_(std::move(state)) {}
+Session::~Session() = default;
+
+const v1::SessionInfo& Session::info() const { return state_->info; }
+bool Session::ended() const { return state_->ended; }
+uint32_t Session::steps() const { return state_->position.steps; }
+
+void Session::Handle(const v1::EpisodeRequest& request,
+                     std::vector<v1::EpisodeResponse>* out) {
+  State& s = *state_;
+  const uint64_t seq = request.seq();
+  if (request.kind_case() == v1::EpisodeRequest::KIND_NOT_SET) {
+    s.Refuse(seq,
+             {absl::StatusCode::kInvalidArgument, "kind",
+              "the request has no kind (start, observation, plan or end)"},
+             out);
+    return;
+  }
+  if (s.ended) {
+    s.Refuse(seq,
+             {absl::StatusCode::kFailedPrecondition, "kind",
+              "the episode has ended; nothing may follow End"},
+             out);
+    return;
+  }
+  switch (request.kind_case()) {
+    case v1::EpisodeRequest::kStart:
+      s.Refuse(seq,
+               {absl::StatusCode::kFailedPrecondition, "start",
+                "the session has already started; Start comes once"},
+               out);
+      return;
+    case v1::EpisodeRequest::kObservation:
+      s.Observe(seq, request.observation(), out);
+      return;
+    case v1::EpisodeRequest::kPlan:
+      s.Plan(seq, request.plan(), out);
+      return;
+    case v1::EpisodeRequest::kEnd: {
+      v1::EpisodeResponse& response = out->emplace_back();
+      response.set_seq(seq);
+      *response.mutable_identification() =
+          s.Identification(v1::Identification::TRIGGER_END);
+      s.ended = true;
+      return;
+    }
+    default:
+      return;
+  }
+}
+
+}  // namespace wentwrong::service

@@ -1,0 +1,188 @@
+#include "service/session_identify.h"
+
+#include <algorithm>
+#include <chrono>
+#include <climits>
+#include <cstring>
+#include <map>
+
+#include "engine/identify/vote.h"
+
+namespace wentwrong::service::session_internal {
+namespace {
+
+bool SameAction(const v1::ActionState& a, const v1::ActionState& b) {
+  return a.type() == b.type() && a.phase() == b.phase() &&
+         a.target() == b.target() && a.support() == b.support();
+}
+
+// Mean of posteriors(t, c) over steps [from, rows).
+double MeanPosterior(const FeatureMatrix& posteriors, int from, int c) {
+  const int rows = static_cast<int>(posteriors.rows());
+  if (from >= rows || c >= posteriors.cols()) return 0;
+  double sum = 0;
+  for (int t = from; t < rows; ++t) sum += posteriors(t, c);
+  return sum / (rows - from);
+}
+
+// The verdict of one engine on `history`; the zero-step episode is safe.
+v1::EngineVerdict Verdict(const Engine& engine, const FeatureMatrix* x,
+                          const HistoryView& history,
+                          const IdentifyContext& context) {
+  const std::vector<std::string>& classes = *context.classes;
+  const int num_classes = static_cast<int>(classes.size());
+  v1::EngineVerdict v;
+  v.set_engine(engine.name());
+  v.set_cause(classes[kSafeClass]);
+  absl::StatusOr<Labelling> labelling =
+      x != nullptr ? engine.Label(*x)
+                   : absl::StatusOr<Labelling>(
+                         absl::FailedPreconditionError("no steps"));
+  if (!labelling.ok()) {
+    // No steps (or an engine that cannot label them): nothing is known to
+    // have gone wrong, and nothing supports it.
+    for (int c = 0; c < num_classes; ++c) v.add_votes(0);
+    return v;
+  }
+  const Vote vote =
+      MajorityVote(labelling->labels, num_classes, context.options->vote);
+  for (int c = 0; c < num_classes; ++c) {
+    v.add_votes(c < static_cast<int>(vote.votes.size()) ? vote.votes[c] : 0);
+  }
+  v.set_cause(classes[vote.cause]);
+  if (vote.cause != kSafeClass && vote.onset_step >= 0) {
+    v.set_onset_step(static_cast<uint32_t>(vote.onset_step));
+    v.set_onset_t(history.times[vote.onset_step]);
+    *v.mutable_onset_action() = history.actions->At(vote.onset_step);
+    v.set_confidence(
+        MeanPosterior(labelling->posteriors, vote.onset_step, vote.cause));
+  } else {
+    v.set_confidence(MeanPosterior(labelling->posteriors, 0, kSafeClass));
+  }
+  if (context.include_labels) {
+    for (int label : labelling->labels) v.add_labels(label);
+  }
+  return v;
+}
+
+struct Tally {
+  int count = 0;
+  int64_t earliest_onset = INT64_MAX;  // the safe cause has none
+  int first_engine = INT_MAX;
+};
+
+// The cause most of `verdicts` give, with its earliest onset (-1: none).
+// Ties: the earliest onset, then the engine order. Only verdicts `use`
+// accepts count; the safe class when none does.
+template <typename Use>
+std::pair<std::string, int> Consensus(
+    const google::protobuf::RepeatedPtrField<v1::EngineVerdict>& verdicts,
+    const std::string& safe, Use use) {
+  std::map<std::string, Tally> tallies;
+  for (int i = 0; i < verdicts.size(); ++i) {
+    const v1::EngineVerdict& v = verdicts[i];
+    if (!use(v)) continue;
+    Tally& t = tallies[v.cause()];
+    ++t.count;
+    if (v.has_onset_step()) {
+      t.earliest_onset = std::min<int64_t>(t.earliest_onset, v.onset_step());
+    }
+    t.first_engine = std::min(t.first_engine, i);
+  }
+  const std::string* best = nullptr;
+  const Tally* best_tally = nullptr;
+  for (const auto& [cause, t] : tallies) {
+    const bool better = best == nullptr || t.count > best_tally->count ||
+                        (t.count == best_tally->count &&
+                         (t.earliest_onset < best_tally->earliest_onset ||
+                          (t.earliest_onset == best_tally->earliest_onset &&
+                           t.first_engine < best_tally->first_engine)));
+    if (better) {
+      best = &cause;
+      best_tally = &t;
+    }
+  }
+  if (best == nullptr) return {safe, -1};
+  const int onset = best_tally->earliest_onset == INT64_MAX
+                        ? -1
+                        : static_cast<int>(best_tally->earliest_onset);
+  return {*best, onset};
+}
+
+}  // namespace
+
+void ActionHistory::Record(uint32_t step, const v1::ActionState& action) {
+  if (!changes_.empty() && SameAction(changes_.back().second, action)) return;
+  if (changes_.empty() &&
+      SameAction(v1::ActionState::default_instance(), action)) {
+    return;
+  }
+  changes_.emplace_back(step, action);
+}
+
+const v1::ActionState& ActionHistory::At(uint32_t step) const {
+  // The last change at or before `step`.
+  auto it = std::upper_bound(
+      changes_.begin(), changes_.end(), step,
+      [](uint32_t s, const std::pair<uint32_t, v1::ActionState>& change) {
+        return s < change.first;
+      });
+  if (it == changes_.begin()) return v1::ActionState::default_instance();
+  return std::prev(it)->second;
+}
+
+v1::Identification Identify(v1::Identification::Trigger trigger,
+                            const HistoryView& history,
+                            const IdentifyContext& context,
+                            std::vector<double>* seconds) {
+  v1::Identification id;
+  id.set_trigger(trigger);
+  id.set_steps(history.steps);
+  id.set_t(history.steps > 0 ? history.times[history.steps - 1] : 0.0);
+  // One copy of the history for every engine's whole-history inference.
+  FeatureMatrix x;
+  if (history.steps > 0) {
+    x.resize(history.steps, history.width);
+    std::memcpy(x.data(), history.x,
+                sizeof(float) * history.steps * history.width);
+  }
+  seconds->assign(context.engines->size(), 0.0);
+  for (size_t i = 0; i < context.engines->size(); ++i) {
+    const auto start = std::chrono::steady_clock::now();
+    *id.add_verdicts() =
+        Verdict(*(*context.engines)[i], history.steps > 0 ? &x : nullptr,
+                history, context);
+    (*seconds)[i] =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+            .count();
+  }
+  const std::string& safe = (*context.classes)[kSafeClass];
+  auto [cause, onset] = Consensus(
+      id.verdicts(), safe, [](const v1::EngineVerdict&) { return true; });
+  const std::optional<v1::Detection>& detection = *context.detection;
+  if (detection.has_value()) {
+    // Something went wrong: only an engine confident of a known anomaly
+    // cause may name it.
+    const double threshold = context.options->unknown_confidence;
+    auto confident = [&](const v1::EngineVerdict& v) {
+      return v.cause() != safe && v.confidence() >= threshold;
+    };
+    bool any = false;
+    for (const v1::EngineVerdict& v : id.verdicts()) any = any || confident(v);
+    if (!any) {
+      cause = kUnknownCause;
+      onset = static_cast<int>(detection->step());
+      id.set_unknown(true);
+    } else if (cause == safe) {
+      std::tie(cause, onset) = Consensus(id.verdicts(), safe, confident);
+    }
+    *id.mutable_detection() = *detection;
+  }
+  id.set_cause(cause);
+  for (v1::Evidence& e : context.recorder->Explain(cause, onset)) {
+    *id.add_evidence() = std::move(e);
+  }
+  return id;
+}
+
+}  // namespace wentwrong::service::session_internal
