@@ -1,1 +1,13 @@
 # Service tests: sessions directly, the server through an in-process channel.
+# Mirrors the source tree; each folder lists its own tests.
+
+# The shared fixture: a small model set trained once per test process.
+add_library(wentwrong_test_models test_models.cc)
+target_link_libraries(wentwrong_test_models
+  PUBLIC wentwrong_session wentwrong_data
+  PRIVATE wentwrong_sim wentwrong_train wentwrong_engines wentwrong_model
+          wentwrong_detect)
+
+ww_test(session_test session_test.cc LIBS wentwrong_test_models)
+ww_test(identify_test identify_test.cc LIBS wentwrong_test_models
+        wentwrong_features wentwrong_identify_base)

@@ -1,0 +1,39 @@
+// The model set that service tests run against: trained once per test
+// process on a small simulated data set, written as a real model set
+// version and loaded the way wentwrongd loads it.
+#pragma once
+
+#include <filesystem>
+#include <memory>
+
+#include "engine/data/dataset.h"
+#include "service/serving_models.h"
+#include "wentwrong/v1/service.pb.h"
+
+namespace wentwrong::testing {
+
+// A temporary folder holding default/<version>/ (MANIFEST, lstm.pb, hmm.pb,
+// crf-lbfgs.pb, crf-arow.pb and, once the detector trains, detector.pb),
+// made on first use and removed when the process exits. The engines are
+// trained briefly (seconds in all) on TrainingEpisodes(): good enough to
+// tell causes apart on most episodes, not to reproduce the paper's scores.
+const std::filesystem::path& TestModelRoot();
+
+// The version under TestModelRoot(), loaded with model::LoadModelSet and
+// ServingModelSet::Create. Shared; immutable.
+std::shared_ptr<const service::ServingModelSet> TestModels();
+
+// The episodes the test models were trained on: 30 simulated episodes,
+// seed 7 (DIS 12, LOC 8, tower 10).
+const Dataset& TrainingEpisodes();
+
+// The IdentifyRequest of `episode`: start.episode_id is its id, the
+// observations are its steps'; no plan events (the observations carry the
+// action).
+v1::IdentifyRequest IdentifyRequestFor(const Episode& episode);
+
+// data/sample (9 episodes of every scenario and cause) read with
+// ReadDataset.
+const Dataset& SampleEpisodes();
+
+}  // namespace wentwrong::testing
