@@ -31,12 +31,15 @@ struct DetectorTrainOptions {
   int states = 3;
   // Baum-Welch iterations after the initial fit.
   int iterations = 5;
-  // Steps in the windowed log-likelihood (>= 1).
-  int window = 5;
+  // Steps in the windowed log-likelihood (1 .. 10000). Ten steps (1 s at
+  // 10 Hz) smooth out single noisy readings (docs/detection.md).
+  int window = 10;
   // Target fraction of safe training steps whose window would fire; the
-  // threshold is that quantile of the windowed scores on the safe training
-  // steps, per action type. In (0, 1).
-  double false_alarm_rate = 0.01;
+  // threshold is the (1 - rate) quantile of the windowed scores on the safe
+  // training steps, per action type. In (0, 1). An episode has hundreds of
+  // steps, so the per-step rate must be small for a safe episode to pass
+  // without any alarm.
+  double false_alarm_rate = 0.001;
   // An action type with fewer safe training steps than this shares the
   // model of action 0 (any action), and the threshold calibrated on all
   // the safe steps.

@@ -3,8 +3,10 @@
 //   - after pick-up (from its lift phase on, and while the object is
 //     carried), the gripper is closed and holds force;
 //   - after put-down-on, the target rests on its support;
-//   - an object that no action touches does not vanish or move.
-// See docs/detection.md.
+//   - an object the arm is not handling (grasping, holding, putting down,
+//     pushing) does not move from where it came to rest.
+// Each instance of a rule (a hold, a placement, an object) fires at most
+// once per episode. See docs/detection.md.
 #pragma once
 
 #include <cstdint>
@@ -22,14 +24,16 @@ struct ExpectationOptions {
   // Consecutive steps a rule must be violated before it fires (>= 1), so
   // that one noisy reading does not.
   int persistence = 3;
-  // Metres an untouched object may move before it counts as moved.
+  // Metres an object the arm is not handling may move from where it came to
+  // rest (as the world model believes it) before it counts as moved.
   double max_untouched_motion_m = 0.03;
 };
 
 struct Violation {
   uint32_t step = 0;  // the step at which the rule fired
   double t = 0;
-  std::string rule;    // "hold_after_pick_up", "on_support_after_put_down_on"
+  // "hold_after_pick_up", "on_support_after_put_down_on", "untouched_moved"
+  std::string rule;
   std::string object;  // the object concerned
   std::string reason;  // for people: "block_a: grip force 0.0 after pick-up"
 };
