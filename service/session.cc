@@ -5,6 +5,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "engine/features/layouts.h"
 #include "service/session_identify.h"
@@ -226,9 +227,9 @@ std::optional<v1::Detection> Session::State::Detect(
     d.set_reason(violation->reason);
   } else if (score > 0) {
     d.set_source(v1::Detection::SOURCE_NOMINAL_MODEL);
-    d.set_reason(absl::StrCat("nominal model score ", score,
-                              " above its threshold while ", ActionName(action),
-                              " runs"));
+    d.set_reason(absl::StrFormat(
+        "nominal model score %.2f above its threshold while %s runs", score,
+        ActionName(action)));
   } else {
     return std::nullopt;
   }
@@ -242,12 +243,13 @@ void Session::State::OnFirstDetection(uint64_t seq, const v1::Detection& fired,
   v1::Evidence note;
   note.set_t(fired.t());
   note.set_step(fired.step());
-  note.set_text(absl::StrCat(fired.reason(), " at ", fired.t(), " s"));
+  note.set_text(absl::StrFormat("%s at %.1f s", fired.reason(), fired.t()));
   switch (fired.source()) {
     case v1::Detection::SOURCE_ROBOT:
       note.set_kind(v1::Evidence::KIND_ROBOT);
-      note.set_text(absl::StrCat("the robot detected an anomaly at ", fired.t(),
-                                 " s: ", fired.reason()));
+      note.set_text(
+          absl::StrFormat("the robot detected an anomaly at %.1f s: %s",
+                          fired.t(), fired.reason()));
       break;
     case v1::Detection::SOURCE_EXPECTATION:
       note.set_kind(v1::Evidence::KIND_EXPECTATION);

@@ -22,6 +22,11 @@ constexpr size_t kMaxPendingPlacements = 8;
 // Release phase of put-down and put-down-on; lifting phase of pick-up;
 // pushing phase of push (docs/simulator.md).
 constexpr uint32_t kReleasePhase = 4;
+constexpr uint32_t kGraspPhase = 4;    // pick-up
+constexpr uint32_t kDescentPhase = 3;  // put-down-on, push
+// Readings of a new existence value before it counts (vision misses an
+// object for a step or two now and then).
+constexpr int kExistenceReadings = 3;
 constexpr uint32_t kLiftPhase = 5;
 constexpr uint32_t kPushPhase = 4;
 
@@ -32,23 +37,44 @@ double Distance(const Point& a, const Point& b) {
 
 Point ToPoint(const v1::Vec3& v) { return {v.x(), v.y(), v.z()}; }
 
-// " while pick_up acted on it", " while no action touched it".
-std::string Involvement(const v1::ActionState& action, const std::string& id) {
-  if (action.type() != v1::ACTION_TYPE_UNSPECIFIED) {
-    if (action.target() == id) {
-      return absl::StrCat(" while ", ActionName(action.type()), " acted on it");
-    }
-    if (action.support() == id) {
-      return absl::StrCat(" while ", ActionName(action.type()),
-                          " used it as support");
-    }
+// Whether the arm handles the object: grasps or holds it (pick-up from
+// its grasping phase, put-down, put-down-on), puts something down on it
+// (put-down-on from its descent) or pushes it (push from its pushing
+// phase).
+// Heading for an object (moving towards it, approaching it) does not
+// touch it.
+bool Touches(const v1::ActionState& action, const std::string& id) {
+  if (id.empty()) return false;
+  const uint32_t phase = action.phase();
+  switch (action.type()) {
+    case v1::ACTION_TYPE_PICK_UP:
+      return action.target() == id && phase >= kGraspPhase;
+    case v1::ACTION_TYPE_PUT_DOWN:
+      return action.target() == id;
+    case v1::ACTION_TYPE_PUT_DOWN_ON:
+      return action.target() == id ||
+             (action.support() == id && phase >= kDescentPhase);
+    case v1::ACTION_TYPE_PUSH:
+      return action.target() == id && phase >= kPushPhase;
+    default:
+      return false;
   }
-  return " while no action touched it";
 }
 
-bool Touches(const v1::ActionState& action, const std::string& id) {
-  return action.type() != v1::ACTION_TYPE_UNSPECIFIED &&
-         (action.target() == id || action.support() == id);
+// " while pick_up acted on it", " while push was heading for it",
+// " while no action touched it".
+std::string Involvement(const v1::ActionState& action, const std::string& id) {
+  const std::string name = ActionName(action.type());
+  if (Touches(action, id)) {
+    return action.target() == id
+               ? absl::StrCat(" while ", name, " acted on it")
+               : absl::StrCat(" while ", name, " put something on it");
+  }
+  if (action.type() != v1::ACTION_TYPE_UNSPECIFIED &&
+      (action.target() == id || action.support() == id)) {
+    return absl::StrCat(" while ", name, " was heading for it");
+  }
+  return " while no action touched it";
 }
 
 Symptom MakeSymptom(v1::Evidence::Kind kind, uint32_t step, double t,
@@ -139,31 +165,51 @@ void TrackObject(RecorderState& s, uint32_t step, double t,
   }
   ObjectTrack& track = it->second;
   const bool touched = Touches(action, o.id());
-  if (touched) track.touched = true;
+  // Whether the arm handled the object since it was last seen where it
+  // rested: a move that starts then is the robot's doing.
+  if (touched && !track.moving) track.touched = true;
   const v1::Existence e = o.existence();
   if (e == v1::EXISTENCE_YES || e == v1::EXISTENCE_NO) {
-    if (track.existence != v1::EXISTENCE_UNSPECIFIED && track.existence != e) {
-      Symptom sym = MakeSymptom(
-          v1::Evidence::KIND_EXISTENCE, step, t, o.id(),
-          e == v1::EXISTENCE_YES ? 1.0 : 0.0,
-          absl::StrCat(o.id(), ": existence ", ExistenceName(track.existence),
-                       "\u2192", ExistenceName(e), " at ", OneDecimal(t), " s",
-                       Involvement(action, o.id())));
-      sym.touched = touched;
-      s.Add(std::move(sym));
+    if (track.existence == v1::EXISTENCE_UNSPECIFIED) {
+      track.existence = e;
+    } else if (e == track.existence) {
+      track.change_readings = 0;
+    } else {
+      // A change counts once it holds for kExistenceReadings readings; it
+      // is dated by its first.
+      if (track.change_readings == 0) {
+        track.change_step = step;
+        track.change_t = t;
+        track.change_text = Involvement(action, o.id());
+        track.change_touched = touched;
+      }
+      if (++track.change_readings >= kExistenceReadings) {
+        Symptom sym = MakeSymptom(
+            v1::Evidence::KIND_EXISTENCE, track.change_step, track.change_t,
+            o.id(), e == v1::EXISTENCE_YES ? 1.0 : 0.0,
+            absl::StrCat(o.id(), ": existence ", ExistenceName(track.existence),
+                         "\u2192", ExistenceName(e), " at ",
+                         OneDecimal(track.change_t), " s", track.change_text));
+        sym.touched = track.change_touched;
+        s.Add(std::move(sym));
+        track.existence = e;
+        track.change_readings = 0;
+      }
     }
-    track.existence = e;
   }
   if (e != v1::EXISTENCE_YES) return;
   // Steady positions: runs of readings within half the displacement that
   // counts, so that sensor noise (millimetres) does not move anything.
   const Point p = ToPoint(o.position());
   const double tolerance = s.options.min_displacement_m / 2;
-  if (track.has_steady && !track.moving &&
-      Distance(p, track.steady) > tolerance) {
-    track.moving = true;
-    track.left_step = step;
-    track.left_t = t;
+  if (track.has_steady && !track.moving) {
+    if (Distance(p, track.steady) > tolerance) {
+      track.moving = true;
+      track.left_step = step;
+      track.left_t = t;
+    } else {
+      track.touched = touched;  // seen at rest
+    }
   }
   if (track.run_length > 0 && Distance(p, track.run_first) <= tolerance) {
     ++track.run_length;

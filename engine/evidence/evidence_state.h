@@ -29,7 +29,14 @@ struct Symptom {
 
 // What the recorder follows of one object.
 struct ObjectTrack {
-  v1::Existence existence = v1::EXISTENCE_UNSPECIFIED;  // last YES or NO
+  v1::Existence existence = v1::EXISTENCE_UNSPECIFIED;  // settled YES or NO
+  // A change of existence being confirmed: readings of the new value so
+  // far, and when it began.
+  int change_readings = 0;
+  uint32_t change_step = 0;
+  double change_t = 0;
+  bool change_touched = false;
+  std::string change_text;  // " while no action touched it"
   // Steady position: the mean of a run of readings within a tolerance.
   bool has_steady = false;
   Point steady{};
