@@ -69,10 +69,15 @@ struct Tally {
   int count = 0;
   int64_t earliest_onset = INT64_MAX;  // the safe cause has none
   int first_engine = INT_MAX;
+  // The onset of the engine most confident of the cause: its confidence
+  // covers the steps from its onset on, so an onset far off lowers it.
+  double best_confidence = -1;
+  int confident_onset = -1;
 };
 
-// The cause most of `verdicts` give, with its earliest onset (-1: none).
-// Ties: the earliest onset, then the engine order. Only verdicts `use`
+// The cause most of `verdicts` give, with the onset of the engine most
+// confident of it (-1: none). Ties: the earliest onset, then the engine
+// order. Only verdicts `use`
 // accepts count; the safe class when none does.
 template <typename Use>
 std::pair<std::string, int> Consensus(
@@ -88,6 +93,10 @@ std::pair<std::string, int> Consensus(
       t.earliest_onset = std::min<int64_t>(t.earliest_onset, v.onset_step());
     }
     t.first_engine = std::min(t.first_engine, i);
+    if (v.has_onset_step() && v.confidence() > t.best_confidence) {
+      t.best_confidence = v.confidence();
+      t.confident_onset = static_cast<int>(v.onset_step());
+    }
   }
   const std::string* best = nullptr;
   const Tally* best_tally = nullptr;
@@ -103,10 +112,7 @@ std::pair<std::string, int> Consensus(
     }
   }
   if (best == nullptr) return {safe, -1};
-  const int onset = best_tally->earliest_onset == INT64_MAX
-                        ? -1
-                        : static_cast<int>(best_tally->earliest_onset);
-  return {*best, onset};
+  return {*best, best_tally->confident_onset};
 }
 
 }  // namespace
