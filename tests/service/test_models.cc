@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "engine/detect/detector.h"
 #include "engine/identify/registry.h"
 #include "engine/model/loader.h"
 #include "engine/model/model_set.h"
@@ -92,6 +93,14 @@ void Build() {
     const absl::Status added = writer->Add(trained->bundle);
     if (!added.ok()) Die("add " + engine, added);
   }
+  // The detector of SAFE behaviour, with its default options.
+  detect::DetectorTrainOptions detector_options;
+  detector_options.seed = 7;
+  absl::StatusOr<v1::ModelBundle> detector =
+      detect::TrainDetector(f->training, all, detector_options);
+  if (!detector.ok()) Die("train detector", detector.status());
+  const absl::Status added = writer->Add(*detector);
+  if (!added.ok()) Die("add detector", added);
   const absl::Status committed = writer->Commit();
   if (!committed.ok()) Die("commit", committed);
 

@@ -13,7 +13,7 @@
 namespace wentwrong::testing {
 
 // A temporary folder holding default/<version>/ (MANIFEST, lstm.pb, hmm.pb,
-// crf-lbfgs.pb, crf-arow.pb and, once the detector trains, detector.pb),
+// crf-lbfgs.pb, crf-arow.pb and detector.pb, the nominal detector),
 // made on first use and removed when the process exits. The engines are
 // trained briefly (seconds in all) on TrainingEpisodes(): good enough to
 // tell causes apart on most episodes, not to reproduce the paper's scores.
@@ -24,7 +24,7 @@ const std::filesystem::path& TestModelRoot();
 std::shared_ptr<const service::ServingModelSet> TestModels();
 
 // The episodes the test models were trained on: 30 simulated episodes,
-// seed 7 (DIS 12, LOC 8, tower 10).
+// seed 7 (DIS 10, LOC 7, tower 7, 2 purely safe ones per scenario).
 const Dataset& TrainingEpisodes();
 
 // The IdentifyRequest of `episode`: start.episode_id is its id, the
