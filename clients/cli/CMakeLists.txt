@@ -12,4 +12,4 @@ add_executable(wentwrong
 target_link_libraries(wentwrong PRIVATE
   wentwrong_cli_flags wentwrong_sim wentwrong_data wentwrong_features
   wentwrong_engines wentwrong_model wentwrong_train wentwrong_eval
-  wentwrong_client)
+  wentwrong_client wentwrong_detect)

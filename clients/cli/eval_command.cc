@@ -1,5 +1,6 @@
-// wentwrong eval: the paper's evaluation protocol on a data set; prints the
-// table and writes report.md, results.json and heatmaps.
+// wentwrong eval: the paper's evaluation protocol on a data set, and the
+// detection figures of the anomaly detector; prints the table and writes
+// report.md, results.json and heatmaps.
 #include <cstdio>
 #include <map>
 #include <string>
@@ -9,6 +10,8 @@
 #include "clients/cli/flags.h"
 #include "engine/core/status_macros.h"
 #include "engine/data/dataset.h"
+#include "engine/detect/detector.h"
+#include "engine/detect/expectations.h"
 #include "engine/eval/protocol.h"
 #include "engine/eval/report.h"
 #include "engine/identify/registry.h"
@@ -43,6 +46,11 @@ struct EvalFlags {
   bool stratify = true;
   bool quiet = false;
   std::map<std::string, std::string> params;
+  bool detection = true;
+  int64_t detector_window = detect::DetectorTrainOptions{}.window;
+  int64_t detector_states = detect::DetectorTrainOptions{}.states;
+  double detector_rate = detect::DetectorTrainOptions{}.false_alarm_rate;
+  int64_t rule_persistence = detect::ExpectationOptions{}.persistence;
 };
 
 void AddFlags(FlagSet& flags, EvalFlags* f) {
@@ -65,6 +73,18 @@ void AddFlags(FlagSet& flags, EvalFlags* f) {
   flags.AddKeyValues("param", &f->params,
                      "engine hyper-parameter key=value, or engine.key=value "
                      "for one engine; repeatable");
+  flags.AddBool("detection", &f->detection,
+                "also train the anomaly detector on every split and report "
+                "detection rate, delay and false alarms");
+  flags.AddInt("detector-window", &f->detector_window,
+               "steps in the detector's windowed log-likelihood");
+  flags.AddInt("detector-states", &f->detector_states,
+               "hidden states of each action's nominal HMM (1..4)");
+  flags.AddDouble("detector-false-alarm-rate", &f->detector_rate,
+                  "target fraction of safe training steps that fire");
+  flags.AddInt("rule-persistence", &f->rule_persistence,
+               "consecutive violating steps before an expectation rule "
+               "fires");
   flags.AddBool("quiet", &f->quiet, "no progress lines on stderr");
   flags.Require("data");
   flags.Require("out");
@@ -81,6 +101,11 @@ absl::StatusOr<eval::EvalOptions> MakeOptions(const EvalFlags& f) {
   options.split.stratify = f.stratify;
   options.threads = static_cast<int>(f.threads);
   options.vote.min_anomaly_steps = static_cast<int>(f.min_steps);
+  options.detection.enabled = f.detection;
+  options.detection.detector.window = static_cast<int>(f.detector_window);
+  options.detection.detector.states = static_cast<int>(f.detector_states);
+  options.detection.detector.false_alarm_rate = f.detector_rate;
+  options.detection.rules.persistence = static_cast<int>(f.rule_persistence);
   if (!f.quiet) options.progress = PrintProgress;
   return options;
 }
@@ -115,10 +140,11 @@ int RunEval(const Args& args) {
                  std::string(parsed.message()).c_str(), flags.Usage().c_str());
     return 2;
   }
-  if (f.splits < 1 || f.threads < 1 || f.min_steps < 1) {
+  if (f.splits < 1 || f.threads < 1 || f.min_steps < 1 ||
+      f.rule_persistence < 1) {
     std::fprintf(stderr,
-                 "wentwrong eval: --splits, --threads and --vote-min-steps "
-                 "must be at least 1\n");
+                 "wentwrong eval: --splits, --threads, --vote-min-steps and "
+                 "--rule-persistence must be at least 1\n");
     return 2;
   }
   const absl::Status s = Evaluate(f);

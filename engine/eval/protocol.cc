@@ -154,6 +154,44 @@ JobResults RunJobs(const Dataset& dataset, const std::vector<Split>& splits,
   return results;
 }
 
+// Detection on every split, on up to options.threads threads; the first
+// error in split order, prefixed with the split.
+absl::StatusOr<DetectionSummary> RunDetection(const Dataset& dataset,
+                                              const std::vector<Split>& splits,
+                                              const EvalOptions& options) {
+  const int n = static_cast<int>(splits.size());
+  std::vector<std::optional<absl::StatusOr<std::vector<EpisodeDetection>>>>
+      results(n);
+  std::vector<double> seconds(n, 0.0);
+  std::atomic<int> next{0};
+  auto worker = [&] {
+    for (int s = next++; s < n; s = next++) {
+      results[s] = DetectOnSplit(dataset, splits[s].train, splits[s].test,
+                                 options.split.seed + static_cast<uint64_t>(s),
+                                 options.detection, &seconds[s]);
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int t = 1; t < std::min(options.threads, n); ++t) {
+    threads.emplace_back(worker);
+  }
+  worker();
+  for (std::thread& t : threads) t.join();
+  std::vector<std::vector<EpisodeDetection>> detections;
+  double total_seconds = 0;
+  for (int s = 0; s < n; ++s) {
+    if (!results[s]->ok()) {
+      const absl::Status& st = results[s]->status();
+      return absl::Status(
+          st.code(),
+          absl::StrCat("split ", s + 1, ", detector: ", st.message()));
+    }
+    detections.push_back(std::move(**results[s]));
+    total_seconds += seconds[s];
+  }
+  return SummariseDetection(detections, options.detection, total_seconds / n);
+}
+
 }  // namespace
 
 absl::StatusOr<SplitOutcome> ScoreOnTest(
@@ -232,6 +270,10 @@ absl::StatusOr<EvalReport> RunEvaluation(const Dataset& dataset,
                                         static_cast<int>(report.classes.size()),
                                         std::move(outcomes)));
     report.engines.push_back(std::move(summary));
+  }
+  if (options.detection.enabled) {
+    WW_ASSIGN_OR_RETURN(report.detection,
+                        RunDetection(dataset, splits, options));
   }
   report.wall_seconds =
       std::chrono::duration<double>(Clock::now() - start).count();

@@ -11,6 +11,7 @@
 
 #include "absl/status/statusor.h"
 #include "engine/data/dataset.h"
+#include "engine/eval/detection.h"
 #include "engine/eval/split.h"
 #include "engine/eval/summary.h"
 #include "engine/identify/registry.h"
@@ -44,6 +45,10 @@ struct EvalOptions {
   // How a labelled test episode becomes a case verdict (default: the
   // vote's defaults).
   VoteOptions vote;
+  // Detection: on every split the nominal detector is trained on the
+  // training episodes (seed split.seed + split index) and scored with the
+  // expectation rules on the test episodes (default: on, default options).
+  DetectionOptions detection;
   // Called after every job, one call at a time; may be empty.
   std::function<void(const EvalProgress&)> progress;
 };

@@ -152,6 +152,64 @@ void AppendEngineMatrices(const EvalReport& report, const EngineSummary& e,
   }
 }
 
+std::string Seconds(const DetectionFigures& f, double value) {
+  return f.detected > 0 ? absl::StrFormat("%.2f", value) : std::string("-");
+}
+
+std::string Fraction(double rate, int n, int d) {
+  return absl::StrFormat("%.2f (%d/%d)", rate, n, d);
+}
+
+Json DetectionJson(const DetectionSummary& d) {
+  Json methods = Json::object();
+  for (const DetectionFigures& f : d.methods) {
+    methods[f.method] =
+        Json{{"anomalous_episodes", f.anomalous_episodes},
+             {"safe_episodes", f.safe_episodes},
+             {"detected", f.detected},
+             {"detection_rate", f.detection_rate},
+             {"delay_mean_s", f.delay_mean_s},
+             {"delay_median_s", f.delay_median_s},
+             {"safe_alarmed", f.safe_alarmed},
+             {"safe_false_alarm_rate", f.safe_false_alarm_rate},
+             {"early", f.early},
+             {"early_false_alarm_rate", f.early_false_alarm_rate}};
+  }
+  return Json{{"early_tolerance_s", d.early_tolerance_s},
+              {"window", d.window},
+              {"states", d.states},
+              {"false_alarm_rate", d.false_alarm_rate},
+              {"persistence", d.persistence},
+              {"train_seconds", d.train_seconds},
+              {"methods", methods}};
+}
+
+void AppendDetectionTable(const DetectionSummary& d, std::string* out) {
+  absl::StrAppend(
+      out,
+      absl::StrFormat(
+          "\n## Detection, test episodes pooled over splits\n\nNominal "
+          "detector: window %d, %d states, target false-alarm rate %g per "
+          "step; rules: persistence %d steps. Detected: a detection at or "
+          "after the labelled onset; delay from the onset to it. False "
+          "alarms: safe episodes with any detection, and anomalous episodes "
+          "with one more than %g s before the onset.\n\n",
+          d.window, d.states, d.false_alarm_rate, d.persistence,
+          d.early_tolerance_s),
+      "| method | detected | delay mean s | delay median s | false alarms "
+      "(safe) | false alarms (early) |\n|---|---|---|---|---|---|\n");
+  for (const DetectionFigures& f : d.methods) {
+    absl::StrAppend(
+        out, "| ", f.method, " | ",
+        Fraction(f.detection_rate, f.detected, f.anomalous_episodes), " | ",
+        Seconds(f, f.delay_mean_s), " | ", Seconds(f, f.delay_median_s), " | ",
+        Fraction(f.safe_false_alarm_rate, f.safe_alarmed, f.safe_episodes),
+        " | ",
+        Fraction(f.early_false_alarm_rate, f.early, f.anomalous_episodes),
+        " |\n");
+  }
+}
+
 }  // namespace
 
 std::string HeatmapFileName(const std::string& engine,
@@ -187,6 +245,24 @@ std::string FormatTable(const EvalReport& report) {
     Pad(Cell(e.case_all_accuracy), kCol, &out);
     absl::StrAppend(&out, absl::StrFormat("%.2f\n", e.train_seconds.mean));
   }
+  if (report.detection.has_value()) {
+    out.append("\n");
+    Pad("detection", kHead, &out);
+    for (const char* h :
+         {"detected", "delay mean", "delay median", "false (safe)"}) {
+      Pad(h, kCol, &out);
+    }
+    out.append("false (early)\n");
+    for (const DetectionFigures& f : report.detection->methods) {
+      Pad(f.method, kHead, &out);
+      Pad(absl::StrFormat("%.2f", f.detection_rate), kCol, &out);
+      Pad(Seconds(f, f.delay_mean_s) + " s", kCol, &out);
+      Pad(Seconds(f, f.delay_median_s) + " s", kCol, &out);
+      Pad(absl::StrFormat("%.2f", f.safe_false_alarm_rate), kCol, &out);
+      absl::StrAppend(&out,
+                      absl::StrFormat("%.2f\n", f.early_false_alarm_rate));
+    }
+  }
   return out;
 }
 
@@ -206,6 +282,9 @@ std::string ResultsJson(const EvalReport& report) {
     engines[e.engine] = EngineJson(report, e);
   }
   j["engines"] = engines;
+  if (report.detection.has_value()) {
+    j["detection"] = DetectionJson(*report.detection);
+  }
   j["test_ids"] = report.test_ids;
   return j.dump(2, ' ', false, Json::error_handler_t::replace) + "\n";
 }
@@ -223,6 +302,9 @@ std::string ReportMarkdown(const EvalReport& report) {
       100 * report.train_fraction, report.test_episodes, report.wall_seconds);
   AppendStepTable(report, &out);
   AppendCaseTable(report, &out);
+  if (report.detection.has_value()) {
+    AppendDetectionTable(*report.detection, &out);
+  }
   for (const EngineSummary& e : report.engines) {
     AppendEngineMatrices(report, e, &out);
   }

@@ -3,10 +3,12 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "engine/eval/detection_summary.h"
 #include "engine/eval/metrics.h"
 
 namespace wentwrong::eval {
@@ -67,6 +69,8 @@ struct EvalReport {
   // Per split, the ids of its test episodes (data set order).
   std::vector<std::vector<std::string>> test_ids;
   std::vector<EngineSummary> engines;
+  // Detection figures, when the evaluation scored detection.
+  std::optional<DetectionSummary> detection;
   double wall_seconds = 0;
 };
 

@@ -13,6 +13,7 @@ namespace {
 
 namespace fs = std::filesystem;
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 SplitOutcome Outcome(const Labels& gold, const Labels& predicted) {
   SplitOutcome s{ConfusionMatrix(3), ConfusionMatrix(3), ConfusionMatrix(3),
@@ -118,6 +119,69 @@ TEST(ReportTest, WritesEveryFileAndReadableHeatmaps) {
     }
   }
   fs::remove_all(dir);
+}
+
+EvalReport WithDetection() {
+  EvalReport r = SampleReport();
+  DetectionSummary d;
+  d.window = 10;
+  d.states = 3;
+  d.false_alarm_rate = 0.001;
+  d.persistence = 3;
+  for (const char* method : {"nominal", "rules", "combined"}) {
+    DetectionFigures f;
+    f.method = method;
+    f.anomalous_episodes = 4;
+    f.safe_episodes = 2;
+    f.detected = 3;
+    f.detection_rate = 0.75;
+    f.delay_mean_s = 1.25;
+    f.delay_median_s = 0.5;
+    f.safe_alarmed = 1;
+    f.safe_false_alarm_rate = 0.5;
+    f.early = 1;
+    f.early_false_alarm_rate = 0.25;
+    d.methods.push_back(f);
+  }
+  r.detection = d;
+  return r;
+}
+
+TEST(ReportTest, DetectionAppearsInEveryOutputWhenScored) {
+  const nlohmann::json plain =
+      nlohmann::json::parse(ResultsJson(SampleReport()));
+  EXPECT_FALSE(plain.contains("detection"));
+  EXPECT_THAT(FormatTable(SampleReport()), Not(HasSubstr("detection")));
+
+  const EvalReport report = WithDetection();
+  const nlohmann::json j = nlohmann::json::parse(ResultsJson(report));
+  ASSERT_TRUE(j.contains("detection"));
+  const nlohmann::json& d = j["detection"];
+  EXPECT_EQ(d["window"], 10);
+  EXPECT_EQ(d["persistence"], 3);
+  EXPECT_DOUBLE_EQ(d["early_tolerance_s"].get<double>(), 1.0);
+  for (const char* method : {"nominal", "rules", "combined"}) {
+    const nlohmann::json& m = d["methods"][method];
+    EXPECT_EQ(m["detected"], 3) << method;
+    EXPECT_EQ(m["anomalous_episodes"], 4);
+    EXPECT_EQ(m["safe_episodes"], 2);
+    EXPECT_DOUBLE_EQ(m["detection_rate"].get<double>(), 0.75);
+    EXPECT_DOUBLE_EQ(m["delay_mean_s"].get<double>(), 1.25);
+    EXPECT_DOUBLE_EQ(m["delay_median_s"].get<double>(), 0.5);
+    EXPECT_DOUBLE_EQ(m["safe_false_alarm_rate"].get<double>(), 0.5);
+    EXPECT_DOUBLE_EQ(m["early_false_alarm_rate"].get<double>(), 0.25);
+  }
+  // The engines keep their shape.
+  EXPECT_EQ(j["engines"].size(), 2u);
+
+  const std::string table = FormatTable(report);
+  EXPECT_THAT(table, HasSubstr("detection"));
+  EXPECT_THAT(table, HasSubstr("nominal    0.75"));
+  EXPECT_THAT(table, HasSubstr("1.25 s"));
+  const std::string md = ReportMarkdown(report);
+  EXPECT_THAT(md, HasSubstr("## Detection"));
+  EXPECT_THAT(md, HasSubstr("| combined | 0.75 (3/4) | 1.25 | 0.50 | "
+                            "0.50 (1/2) | 0.25 (1/4) |"));
 }
 
 TEST(HeatmapTest, RefusesMismatchedLabels) {
