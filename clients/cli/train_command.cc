@@ -1,5 +1,6 @@
 // wentwrong train: trains engines on a whole data set and writes a new
-// version of a model set, with each engine's training curve beside it.
+// version of a model set, with each engine's training curve beside it and,
+// with --detector, the anomaly detector (detector.pb).
 #include <unistd.h>
 
 #include <algorithm>
@@ -16,6 +17,7 @@
 #include "clients/cli/flags.h"
 #include "engine/core/status_macros.h"
 #include "engine/data/dataset.h"
+#include "engine/detect/detector.h"
 #include "engine/identify/registry.h"
 #include "engine/model/model_set.h"
 #include "engine/train/curve.h"
@@ -35,6 +37,10 @@ struct TrainFlags {
   int64_t epochs = 0;
   int64_t progress_every = 0;
   std::map<std::string, std::string> params;
+  bool detector = false;
+  int64_t detector_window = detect::DetectorTrainOptions{}.window;
+  int64_t detector_states = detect::DetectorTrainOptions{}.states;
+  double detector_rate = detect::DetectorTrainOptions{}.false_alarm_rate;
 };
 
 // Progress on stderr: a line rewritten in place on a terminal, else one
@@ -130,6 +136,36 @@ absl::Status TrainOne(const Dataset& dataset, const std::string& engine,
   return absl::OkStatus();
 }
 
+// Trains the detector on every episode and adds detector.pb.
+absl::Status TrainDetectorInto(const Dataset& dataset, const TrainFlags& f,
+                               model::VersionWriter& writer) {
+  std::vector<int> all(dataset.episodes.size());
+  std::iota(all.begin(), all.end(), 0);
+  detect::DetectorTrainOptions options;
+  options.seed = static_cast<uint64_t>(f.seed);
+  options.window = static_cast<int>(f.detector_window);
+  options.states = static_cast<int>(f.detector_states);
+  options.false_alarm_rate = f.detector_rate;
+  absl::StatusOr<v1::ModelBundle> bundle =
+      detect::TrainDetector(dataset, all, options);
+  if (!bundle.ok()) return bundle.status();
+  if (absl::Status added = writer.Add(*bundle); !added.ok()) {
+    return absl::Status(added.code(),
+                        absl::StrCat("detector: ", added.message()));
+  }
+  const v1::Provenance& p = bundle->provenance();
+  std::printf(
+      "%-10s %6.1f s  %u episodes  train false alarms %.4f/step  %s\n",
+      detect::kDetectorBundleName, p.train_seconds(), p.train_episodes(),
+      p.metrics().contains("train_false_alarm_rate")
+          ? p.metrics().at("train_false_alarm_rate")
+          : 0.0,
+      (writer.dir() / (std::string(detect::kDetectorBundleName) + ".pb"))
+          .string()
+          .c_str());
+  return absl::OkStatus();
+}
+
 void AddFlags(FlagSet& flags, TrainFlags* f) {
   flags.AddString("data", &f->data, "data set folder");
   flags.AddString("engine", &f->engine,
@@ -147,6 +183,16 @@ void AddFlags(FlagSet& flags, TrainFlags* f) {
   flags.AddKeyValues("param", &f->params,
                      "engine hyper-parameter key=value, or engine.key=value "
                      "for one engine; repeatable");
+  flags.AddBool("detector", &f->detector,
+                "also train the anomaly detector (detector.pb) on the same "
+                "episodes");
+  flags.AddInt("detector-window", &f->detector_window,
+               "steps in the detector's windowed log-likelihood");
+  flags.AddInt("detector-states", &f->detector_states,
+               "hidden states of each action's nominal HMM (1..4)");
+  flags.AddDouble("detector-false-alarm-rate", &f->detector_rate,
+                  "target fraction of safe training steps that fire; sets "
+                  "the thresholds");
   flags.Require("data");
   flags.Require("out");
 }
@@ -165,6 +211,10 @@ void PrintHelp(const FlagSet& flags) {
 absl::Status TrainAll(const TrainFlags& f) {
   WW_ASSIGN_OR_RETURN(std::vector<std::string> engines,
                       ParseEngineList(f.engine));
+  if (engines.empty()) {
+    return absl::InvalidArgumentError(
+        "--engine: a model set needs at least one engine");
+  }
   for (size_t i = 0; i < engines.size(); ++i) {
     if (std::find(engines.begin(), engines.begin() + i, engines[i]) !=
         engines.begin() + i) {
@@ -181,6 +231,9 @@ absl::Status TrainAll(const TrainFlags& f) {
   for (const std::string& engine : engines) {
     s = TrainOne(dataset, engine, f, params[engine], writer);
     if (!s.ok()) break;
+  }
+  if (s.ok() && f.detector) {
+    s = TrainDetectorInto(dataset, f, writer);
   }
   if (s.ok()) s = writer.Commit();
   if (!s.ok()) {
@@ -200,7 +253,7 @@ int RunTrain(const Args& args) {
   TrainFlags f;
   FlagSet flags(
       "wentwrong train --data DIR --engine lstm|hmm|crf-lbfgs|crf-arow|all "
-      "--out MODELSET_DIR [flags]");
+      "--out MODELSET_DIR [--detector] [flags]");
   AddFlags(flags, &f);
   const absl::Status parsed = flags.Parse(args);
   if (flags.help_requested()) {
