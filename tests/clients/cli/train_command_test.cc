@@ -70,6 +70,26 @@ TEST_F(TrainCommandTest, SecondRunWritesANewerVersion) {
   EXPECT_EQ(set->bundles[0].engine(), "crf-arow");
 }
 
+TEST_F(TrainCommandTest, DetectorJoinsTheVersionBesideTheEngines) {
+  testing::CommandResult r = RunWentwrong(
+      Train("--engine hmm --detector --detector-window 7"), scratch_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("detector.pb"));
+  absl::StatusOr<model::ModelSetVersion> set =
+      model::FindNewestComplete(scratch_ / "models", "default");
+  ASSERT_TRUE(set.ok()) << set.status();
+  ASSERT_EQ(set->bundles.size(), 2u);
+  EXPECT_EQ(set->bundles[0].engine(), "hmm");
+  EXPECT_EQ(set->bundles[1].engine(), "detector");
+  EXPECT_EQ(set->bundles[1].hyperparameters().at("window"), 7);
+  r = RunWentwrong(Train("--engine hmm --detector --name bad "
+                         "--detector-false-alarm-rate 2"),
+                   scratch_);
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("false_alarm_rate"));
+  EXPECT_FALSE(model::FindNewestComplete(scratch_ / "models", "bad").ok());
+}
+
 TEST_F(TrainCommandTest, BadInputsFailClearlyAndLeaveNoVersion) {
   testing::CommandResult r = RunWentwrong(Train("--engine nope"), scratch_);
   EXPECT_EQ(r.exit_code, 1);
