@@ -1,1 +1,3 @@
-# tests/engine/evidence: targets to come.
+ww_test(evidence_test evidence_test.cc LIBS wentwrong_evidence)
+ww_test(evidence_sim_test evidence_sim_test.cc LIBS wentwrong_evidence
+        wentwrong_sim)
