@@ -15,3 +15,10 @@ target_compile_options(lstm_data_bench PRIVATE -Wno-maybe-uninitialized)
 add_executable(crf_objective_bench crf_objective_bench.cc)
 target_link_libraries(crf_objective_bench
   PRIVATE wentwrong_crf wentwrong_features wentwrong_data absl::strings)
+
+# Serving cost per step: EngineState::Step of every engine of a model set,
+# a whole Session step, and the identification at End.
+add_executable(engine_step_bench engine_step_bench.cc)
+target_link_libraries(engine_step_bench
+  PRIVATE wentwrong_session wentwrong_engines wentwrong_data wentwrong_features)
+target_compile_options(engine_step_bench PRIVATE -Wno-maybe-uninitialized)

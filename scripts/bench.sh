@@ -19,3 +19,6 @@ echo "== LSTM on one 80/20 split of the default data set"
 
 echo "== CRF objective-and-gradient pass and AROW epoch"
 WENTWRONG_BENCH_DATA=$data "$bin/crf_objective_bench" --repeats 30 --epochs 20
+
+echo "== serving cost per step: every engine of models/default, a session step, End"
+"$bin/engine_step_bench" --models models --data data/sample --repeats 50
