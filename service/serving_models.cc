@@ -107,6 +107,51 @@ absl::StatusOr<std::shared_ptr<const ServingModelSet>> ServingModelSet::Create(
 ModelRegistry::ModelRegistry(ModelRegistryOptions options)
     : options_(std::move(options)) {}
 
+namespace {
+
+// The newest version of root/name newer than `served` (empty: none yet),
+// built for serving; null when there is none or it does not load (then
+// `failures` says why). Versions still being written (no MANIFEST) are
+// passed over silently.
+std::shared_ptr<const ServingModelSet> LoadNewer(
+    const ModelRegistryOptions& options, const std::string& name,
+    const std::string& served, std::vector<std::string>* failures) {
+  absl::StatusOr<std::vector<std::string>> versions =
+      model::ListVersions(options.root, name);
+  if (!versions.ok()) {
+    failures->push_back(absl::StrCat(name, ": ", versions.status().message()));
+    return nullptr;
+  }
+  // Cheap when nothing changed: version names sort oldest first.
+  for (auto v = versions->rbegin(); v != versions->rend() && *v > served; ++v) {
+    absl::StatusOr<model::ModelSetVersion> read =
+        model::ReadVersion(options.root / name / *v, options.read);
+    absl::Status status = read.status();
+    if (read.ok()) {
+      absl::StatusOr<model::LoadedModelSet> loaded = model::LoadEngines(*read);
+      if (loaded.ok()) {
+        absl::StatusOr<std::shared_ptr<const ServingModelSet>> serving =
+            ServingModelSet::Create(*std::move(loaded));
+        if (serving.ok()) return *std::move(serving);
+        status = serving.status();
+      } else {
+        status = loaded.status();
+      }
+    } else if (status.code() == absl::StatusCode::kFailedPrecondition) {
+      continue;  // incomplete: still being written
+    }
+    failures->push_back(
+        absl::StrCat(name, " version ", *v, ": ", status.message(),
+                     served.empty() ? "" : "; serving " + served));
+  }
+  if (served.empty() && failures->empty()) {
+    failures->push_back(absl::StrCat(name, ": no complete version"));
+  }
+  return nullptr;
+}
+
+}  // namespace
+
 absl::Status ModelRegistry::Reload() {
   std::vector<std::string> failures;
   bool swapped = false;
@@ -117,30 +162,11 @@ absl::Status ModelRegistry::Reload() {
       auto it = sets_.find(name);
       if (it != sets_.end()) served = it->second->set.version;
     }
-    // Nothing to load when the newest complete version is the one served.
-    absl::StatusOr<model::ModelSetVersion> newest =
-        model::FindNewestComplete(options_.root, name, options_.read);
-    if (newest.ok() && newest->version == served) continue;
-    absl::StatusOr<model::LoadedModelSet> loaded =
-        model::LoadModelSet(options_.root, name, options_.read);
-    if (!loaded.ok()) {
-      failures.push_back(absl::StrCat(name, ": ", loaded.status().message()));
-      continue;
-    }
-    if (!served.empty() && loaded->version <= served) {
-      // The newer versions did not load; keep serving ours.
-      failures.push_back(absl::StrCat(
-          name, ": the newest version does not load; serving ", served));
-      continue;
-    }
-    absl::StatusOr<std::shared_ptr<const ServingModelSet>> serving =
-        ServingModelSet::Create(*std::move(loaded));
-    if (!serving.ok()) {
-      failures.push_back(absl::StrCat(name, ": ", serving.status().message()));
-      continue;
-    }
+    std::shared_ptr<const ServingModelSet> newer =
+        LoadNewer(options_, name, served, &failures);
+    if (newer == nullptr) continue;
     std::lock_guard<std::mutex> lock(mu_);
-    sets_[name] = *std::move(serving);
+    sets_[name] = std::move(newer);
     swapped = true;
   }
   std::lock_guard<std::mutex> lock(mu_);

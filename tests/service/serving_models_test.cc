@@ -1,0 +1,157 @@
+// ServingModelSet and ModelRegistry: building, finding and reloading the
+// served model sets.
+#include "service/serving_models.h"
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "engine/model/model_set.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tests/service/test_models.h"
+
+namespace wentwrong::service {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+using wentwrong::testing::TestModelRoot;
+using wentwrong::testing::TestModels;
+
+TEST(ServingModelSetTest, RefusesASchemaThatDoesNotBuild) {
+  model::LoadedModelSet set = TestModels()->set;
+  set.schema.set_encoder("nope/v1");
+  absl::StatusOr<std::shared_ptr<const ServingModelSet>> s =
+      ServingModelSet::Create(set);
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.status().message(), HasSubstr("lstm.pb"));
+}
+
+TEST(ServingModelSetTest, RefusesADetectorThatDoesNotLoad) {
+  model::LoadedModelSet set = TestModels()->set;
+  ASSERT_TRUE(set.detector_bundle.has_value());
+  set.detector_bundle->mutable_parameters()->clear();
+  absl::StatusOr<std::shared_ptr<const ServingModelSet>> s =
+      ServingModelSet::Create(set);
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.status().message(), HasSubstr("detector.pb"));
+}
+
+TEST(ServingModelSetTest, SummaryDescribesTheSet) {
+  const v1::ModelSetSummary& s = TestModels()->summary;
+  EXPECT_EQ(s.name(), "default");
+  EXPECT_EQ(s.version(), TestModels()->set.version);
+  EXPECT_EQ(s.classes_size(), 4);
+  ASSERT_EQ(s.engines_size(), 4);
+  EXPECT_EQ(s.engines(0).engine(), "lstm");
+  EXPECT_GT(s.engines(0).train_episodes(), 0u);
+  EXPECT_THAT(s.engines(0).data_hash(), HasSubstr("fnv1a64:"));
+  EXPECT_TRUE(s.nominal_detector());
+  EXPECT_NE(TestModels()->detector, nullptr);
+  EXPECT_FALSE(s.loaded_at().empty());
+}
+
+class ModelRegistryTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    root_ = fs::temp_directory_path() /
+            ("ww_registry_test_" + std::to_string(::getpid()) + "_" +
+             ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(root_);
+    fs::create_directories(root_);
+    fs::copy(TestModelRoot() / "default", root_ / "default",
+             fs::copy_options::recursive);
+    fs::copy(TestModelRoot() / "default", root_ / "other",
+             fs::copy_options::recursive);
+  }
+  void TearDown() override { fs::remove_all(root_); }
+
+  // A newer version of `name` holding the test set's bundles.
+  std::string WriteVersion(const std::string& name) {
+    absl::StatusOr<model::VersionWriter> w =
+        model::VersionWriter::Begin(root_, name);
+    EXPECT_TRUE(w.ok()) << w.status();
+    for (const v1::ModelBundle& b : TestModels()->set.bundles) {
+      EXPECT_TRUE(w->Add(b).ok());
+    }
+    EXPECT_TRUE(w->Commit().ok());
+    return w->version();
+  }
+
+  ModelRegistry Registry() {
+    ModelRegistryOptions options;
+    options.root = root_;
+    return ModelRegistry(options);
+  }
+
+  fs::path root_;
+};
+
+TEST_F(ModelRegistryTest, FindsAndListsTheSetsServed) {
+  ModelRegistry registry = Registry();
+  EXPECT_EQ(registry.Find("").status().code(), absl::StatusCode::kNotFound);
+  ASSERT_TRUE(registry.Reload().ok());
+  EXPECT_EQ(registry.reloads(), 1u);
+  absl::StatusOr<std::shared_ptr<const ServingModelSet>> d = registry.Find("");
+  ASSERT_TRUE(d.ok());
+  EXPECT_EQ((*d)->set.name, "default");
+  ASSERT_TRUE(registry.Find("other").ok());
+  const absl::Status missing = registry.Find("nope").status();
+  EXPECT_EQ(missing.code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(missing.message(), HasSubstr("default, other"));
+  const std::vector<v1::ModelSetSummary> list = registry.List();
+  ASSERT_EQ(list.size(), 2u);
+  EXPECT_EQ(list[0].name(), "default");
+  EXPECT_TRUE(list[0].is_default());
+  EXPECT_FALSE(list[1].is_default());
+}
+
+TEST_F(ModelRegistryTest, ReloadSwapsInANewVersionAndKeepsTheOldAlive) {
+  ModelRegistry registry = Registry();
+  ASSERT_TRUE(registry.Reload().ok());
+  const std::shared_ptr<const ServingModelSet> old = *registry.Find("");
+  // Nothing new: nothing swapped.
+  ASSERT_TRUE(registry.Reload().ok());
+  EXPECT_EQ(registry.reloads(), 1u);
+  EXPECT_EQ(*registry.Find(""), old);
+  const std::string v = WriteVersion("default");
+  ASSERT_TRUE(registry.Reload().ok());
+  EXPECT_EQ(registry.reloads(), 2u);
+  EXPECT_EQ((*registry.Find(""))->set.version, v);
+  // A session holding the old version still has it.
+  EXPECT_EQ(old->set.engines.size(), 4u);
+}
+
+TEST_F(ModelRegistryTest, ABrokenNewVersionKeepsTheOneServed) {
+  ModelRegistry registry = Registry();
+  ASSERT_TRUE(registry.Reload().ok());
+  const std::string served = (*registry.Find("other"))->set.version;
+  const std::string v = WriteVersion("other");
+  // Damage the new version's LSTM bundle.
+  {
+    std::ofstream f(root_ / "other" / v / "lstm.pb",
+                    std::ios::binary | std::ios::trunc);
+    f << "broken";
+  }
+  const absl::Status s = registry.Reload();
+  EXPECT_FALSE(s.ok());
+  EXPECT_THAT(s.message(), HasSubstr("other"));
+  EXPECT_EQ(registry.failed_reloads(), 1u);
+  EXPECT_EQ((*registry.Find("other"))->set.version, served);
+  EXPECT_TRUE(registry.Find("").ok());
+}
+
+TEST_F(ModelRegistryTest, NoDefaultSetIsFailedPrecondition) {
+  fs::remove_all(root_ / "default");
+  ModelRegistry registry = Registry();
+  const absl::Status s = registry.Reload();
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(s.message(), HasSubstr("\"default\""));
+  EXPECT_TRUE(registry.Find("other").ok());
+}
+
+}  // namespace
+}  // namespace wentwrong::service
