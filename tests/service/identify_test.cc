@@ -1,16 +1,21 @@
 // Identification: what the session's verdicts are made of, and the
 // whole-episode call.
+#include <limits>
 #include <map>
+#include <numeric>
 #include <string>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "engine/features/encoder.h"
 #include "engine/identify/vote.h"
+#include "engine/model/loader.h"
+#include "engine/train/train.h"
 #include "gmock/gmock.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "gtest/gtest.h"
 #include "service/session.h"
+#include "tests/engine/train/toy_dataset.h"
 #include "tests/service/test_models.h"
 
 namespace wentwrong::service {
@@ -273,6 +278,135 @@ TEST(RunIdentifyTest, RefusesABadStartAndLeavesStepsOut) {
   ASSERT_TRUE(r.ok());
   EXPECT_EQ(r->steps_size(), 0);
   EXPECT_GE(r->identifications_size(), 1);
+}
+
+}  // namespace
+}  // namespace wentwrong::service
+
+namespace wentwrong::service {
+namespace {
+
+// Whatever fires first (the detector, a rule), its Identification follows
+// the first StepResult that says detected, once.
+TEST(IdentifyTest, DetectionIdentificationFollowsTheFirstDetectedStepOnce) {
+  int detected_episodes = 0;
+  for (const Episode& e : SampleEpisodes().episodes) {
+    SCOPED_TRACE(e.info.id());
+    const std::vector<v1::EpisodeRequest> stream =
+        ExpandIdentifyRequest(IdentifyRequestFor(e));
+    absl::StatusOr<std::unique_ptr<Session>> s =
+        Session::Create(stream[0].start(), TestModels(), {});
+    ASSERT_TRUE(s.ok());
+    std::vector<v1::EpisodeResponse> out;
+    for (size_t i = 1; i < stream.size(); ++i) (*s)->Handle(stream[i], &out);
+    int detections = 0;
+    bool seen_detected = false;
+    for (size_t k = 0; k < out.size(); ++k) {
+      if (out[k].has_step() && out[k].step().detected() && !seen_detected) {
+        seen_detected = true;
+        ASSERT_LT(k + 1, out.size());
+        ASSERT_TRUE(out[k + 1].has_identification());
+        const v1::Identification& id = out[k + 1].identification();
+        EXPECT_EQ(id.trigger(), v1::Identification::TRIGGER_DETECTION);
+        EXPECT_EQ(id.detection().step(), out[k].step().step());
+        EXPECT_EQ(id.steps(), out[k].step().step() + 1);
+        EXPECT_EQ(out[k + 1].seq(), out[k].seq());
+      }
+      if (out[k].has_identification() &&
+          out[k].identification().trigger() ==
+              v1::Identification::TRIGGER_DETECTION) {
+        ++detections;
+      }
+    }
+    EXPECT_EQ(detections, seen_detected ? 1 : 0);
+    detected_episodes += seen_detected;
+    if (seen_detected) {
+      // The detector's score is what fired, or a rule or nothing else.
+      EXPECT_TRUE(out.back().identification().has_detection());
+    }
+  }
+  // The anomalous samples are detected (by the detector or a rule).
+  EXPECT_GE(detected_episodes, 4);
+}
+
+// A generic (CSV-like) model set: the toy data set's classes SAFE, UP, DOWN
+// and numeric columns "a" and "b".
+std::shared_ptr<const ServingModelSet> GenericModels() {
+  static const std::shared_ptr<const ServingModelSet> models = [] {
+    const Dataset d = wentwrong::testing::ToyDataset();
+    std::vector<int> all(d.episodes.size());
+    std::iota(all.begin(), all.end(), 0);
+    model::ModelSetVersion version;
+    version.name = "toy";
+    version.version = "1";
+    for (const char* engine : {"hmm", "crf-lbfgs"}) {
+      TrainOptions o;
+      if (std::string(engine) == "crf-lbfgs") {
+        o.params = {{"max_iterations", "30"}};
+      }
+      absl::StatusOr<TrainResult> r = train::TrainEngine(d, all, engine, o);
+      EXPECT_TRUE(r.ok()) << r.status();
+      version.bundles.push_back(r->bundle);
+    }
+    absl::StatusOr<model::LoadedModelSet> loaded = model::LoadEngines(version);
+    EXPECT_TRUE(loaded.ok()) << loaded.status();
+    absl::StatusOr<std::shared_ptr<const ServingModelSet>> s =
+        ServingModelSet::Create(*std::move(loaded));
+    EXPECT_TRUE(s.ok()) << s.status();
+    return *s;
+  }();
+  return models;
+}
+
+TEST(GenericSessionTest, RefusesWhatTheGenericEncoderCannotRead) {
+  absl::StatusOr<std::unique_ptr<Session>> s =
+      Session::Create(IdentifyRequestFor(Sample("ep001-safe-pick")).start(),
+                      GenericModels(), {});
+  ASSERT_TRUE(s.ok()) << s.status();
+  std::vector<v1::EpisodeResponse> out;
+  v1::EpisodeRequest r;
+  r.set_seq(2);
+  *r.mutable_observation() = Sample("ep001-safe-pick").steps[0].observation();
+  (*s)->Handle(r, &out);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(out[0].error().field(), "observation.generic");
+  r.set_seq(3);
+  r.mutable_observation()->Clear();
+  (*r.mutable_observation()->mutable_generic()->mutable_numeric())["a"] =
+      std::numeric_limits<double>::quiet_NaN();
+  (*r.mutable_observation()->mutable_generic()->mutable_numeric())["b"] = 0;
+  (*s)->Handle(r, &out);
+  ASSERT_EQ(out.size(), 2u);
+  EXPECT_EQ(out[1].error().field(), "observation.generic.numeric[\"a\"]");
+  r.set_seq(4);
+  r.mutable_observation()->mutable_generic()->mutable_numeric()->erase("a");
+  (*s)->Handle(r, &out);
+  ASSERT_EQ(out.size(), 3u);
+  EXPECT_EQ(out[2].error().field(), "observation.generic.numeric");
+  EXPECT_THAT(out[2].error().message(), ::testing::HasSubstr("\"a\""));
+  EXPECT_EQ((*s)->steps(), 0u);
+}
+
+TEST(GenericSessionTest, IdentifiesWithFeatureEvidence) {
+  const Dataset d = wentwrong::testing::ToyDataset();
+  const Episode& up = d.episodes[7];  // an UP episode
+  ASSERT_EQ(up.info.cause(), "UP");
+  v1::IdentifyRequest request = IdentifyRequestFor(up);
+  SessionOptions options;
+  options.evidence.feature_departure = 1.5;
+  absl::StatusOr<v1::IdentifyResponse> r =
+      RunIdentify(request, GenericModels(), options);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->session().model_set(), "toy");
+  EXPECT_EQ(r->errors_size(), 0);
+  const v1::Identification& id =
+      r->identifications(r->identifications_size() - 1);
+  EXPECT_EQ(id.cause(), "UP");
+  bool names_a = false;
+  for (const v1::Evidence& e : id.evidence()) {
+    names_a |= e.kind() == v1::Evidence::KIND_FEATURE && e.object() == "a";
+  }
+  EXPECT_TRUE(names_a) << id.DebugString();
 }
 
 }  // namespace
