@@ -46,8 +46,17 @@ struct DetectorTrainOptions {
   int min_steps_per_action = 50;
   // Smallest Gaussian variance of an emission (features are scaled to unit
   // variance over the training steps; a feature nearly constant while one
-  // action runs must not make every small change an anomaly). > 0.
-  double variance_floor = 0.1;
+  // action runs must not make every small change an anomaly). > 0. The
+  // default 0.3 halved the false alarms of 0.1 on the simulated sets
+  // (docs/detection.md).
+  double variance_floor = 0.3;
+  // The thresholds are calibrated on scores of safe steps the scoring
+  // models did not see: the training episodes are dealt into this many
+  // folds and each fold is scored by models fitted on the others (the
+  // detector itself is fitted on all of them). 0 or 1: on the final
+  // model's scores of its own training steps, which are optimistic and
+  // give more false alarms on new episodes. >= 0.
+  int calibration_folds = 5;
 };
 
 // Trains the detector on the SAFE-labelled steps of dataset.episodes[i] for

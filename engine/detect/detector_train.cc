@@ -45,6 +45,10 @@ absl::Status CheckOptions(const DetectorTrainOptions& o) {
     return bad(absl::StrCat("min_steps_per_action is ", o.min_steps_per_action,
                             ", want >= 1"));
   }
+  if (o.calibration_folds < 0) {
+    return bad(absl::StrCat("calibration_folds is ", o.calibration_folds,
+                            ", want >= 0"));
+  }
   if (!(o.variance_floor > 0) || !std::isfinite(o.variance_floor)) {
     return bad(absl::StrCat("variance_floor is ", o.variance_floor,
                             ", want a positive number"));
@@ -77,6 +81,7 @@ absl::Status CheckIndices(const Dataset& dataset,
 
 // A maximal run of consecutive SAFE steps of one episode.
 struct SafeRun {
+  int episode = 0;  // position in the training episode list
   FeatureMatrix x;
   std::vector<int> action;  // clamped ActionType per step
 };
@@ -92,8 +97,8 @@ absl::StatusOr<std::vector<SafeRun>> SafeRuns(const Dataset& dataset,
                                               const FeatureEncoder& encoder) {
   const std::string& safe = dataset.info.classes(0);
   std::vector<SafeRun> runs;
-  for (int i : episodes) {
-    const Episode& e = dataset.episodes[i];
+  for (size_t pos = 0; pos < episodes.size(); ++pos) {
+    const Episode& e = dataset.episodes[episodes[pos]];
     absl::StatusOr<FeatureMatrix> x = EncodeEpisode(encoder, e);
     if (!x.ok()) {
       return absl::InvalidArgumentError(absl::StrCat(
@@ -108,6 +113,7 @@ absl::StatusOr<std::vector<SafeRun>> SafeRuns(const Dataset& dataset,
       int end = t;
       while (end < t_count && e.steps[end].label() == safe) ++end;
       SafeRun run;
+      run.episode = static_cast<int>(pos);
       run.x = x->middleRows(t, end - t);
       for (int k = t; k < end; ++k) run.action.push_back(ActionOf(e.steps[k]));
       runs.push_back(std::move(run));
@@ -195,22 +201,95 @@ std::vector<std::vector<double>> RawScores(const DetectorModel& model,
   return scores;
 }
 
-// Sets model->threshold; returns the fraction of safe steps that fire.
-double Calibrate(const std::vector<SafeRun>& runs,
-                 const DetectorTrainOptions& options, DetectorModel* model) {
-  const std::vector<std::vector<double>> scores = RawScores(*model, runs);
+// Safe steps per action type.
+std::vector<long> CountSteps(const std::vector<SafeRun>& runs) {
+  std::vector<long> steps(kNumActionTypes, 0);
+  for (const SafeRun& run : runs) {
+    for (int a : run.action) ++steps[a];
+  }
+  return steps;
+}
+
+// Every action's model fitted on `runs`, as stored in a bundle (float
+// tensors), so that scores computed with it are those Load's detector
+// gives. Thresholds are left at 0.
+absl::StatusOr<DetectorModel> FitModels(
+    const std::vector<SafeRun>& runs,
+    const std::vector<hmm::EmissionKind>& kinds,
+    const DetectorTrainOptions& options) {
+  const std::vector<long> steps = CountSteps(runs);
+  DetectorModel fitted;
+  fitted.kinds = kinds;
+  fitted.window = options.window;
+  for (int a = 0; a < kNumActionTypes; ++a) {
+    fitted.shared[a] = a > 0 && steps[a] < options.min_steps_per_action;
+    if (fitted.shared[a]) {
+      fitted.models.push_back(fitted.models[0]);
+      continue;
+    }
+    absl::StatusOr<hmm::HmmModel> m =
+        FitAction(Segments(runs, a), kinds, options);
+    if (!m.ok()) {
+      return absl::Status(
+          m.status().code(),
+          absl::StrCat("detector: action ", a, ": ", m.status().message()));
+    }
+    fitted.models.push_back(*std::move(m));
+  }
+  v1::ModelBundle stored;
+  internal::WriteDetectorModel(fitted, &stored);
+  return internal::ReadDetectorModel(stored);
+}
+
+// The raw scores the thresholds are calibrated on: with two or more folds
+// (of whole episodes), each fold's safe steps scored by models fitted on
+// the other folds; otherwise the final model's scores of its own steps.
+absl::StatusOr<std::vector<std::vector<double>>> CalibrationScores(
+    const std::vector<SafeRun>& runs, int episodes,
+    const DetectorModel& final_model, const DetectorTrainOptions& options) {
+  const int folds = std::min(options.calibration_folds, episodes);
+  if (folds < 2) return RawScores(final_model, runs);
+  std::vector<std::vector<double>> scores(kNumActionTypes);
+  for (int k = 0; k < folds; ++k) {
+    std::vector<SafeRun> fit, held;
+    for (const SafeRun& run : runs) {
+      (run.episode % folds == k ? held : fit).push_back(run);
+    }
+    if (fit.empty() || held.empty()) continue;
+    WW_ASSIGN_OR_RETURN(const DetectorModel m,
+                        FitModels(fit, final_model.kinds, options));
+    const std::vector<std::vector<double>> fold = RawScores(m, held);
+    for (int a = 0; a < kNumActionTypes; ++a) {
+      scores[a].insert(scores[a].end(), fold[a].begin(), fold[a].end());
+    }
+  }
+  return scores;
+}
+
+// The fraction of `scores` above their action's threshold.
+double FiringRate(const std::vector<std::vector<double>>& scores,
+                  const DetectorModel& model) {
+  long fired = 0, all = 0;
+  for (int a = 0; a < kNumActionTypes; ++a) {
+    for (double s : scores[a]) fired += s > model.threshold[a] ? 1 : 0;
+    all += static_cast<long>(scores[a].size());
+  }
+  return all > 0 ? static_cast<double>(fired) / static_cast<double>(all) : 0;
+}
+
+// Sets model->threshold from `scores`: per action its own quantile when it
+// has min_steps_per_action scores, else the quantile of all of them.
+void Calibrate(const std::vector<std::vector<double>>& scores,
+               const DetectorTrainOptions& options, DetectorModel* model) {
   std::vector<double> all;
   for (const auto& s : scores) all.insert(all.end(), s.begin(), s.end());
   const double pooled = Quantile(all, options.false_alarm_rate);
-  long fired = 0;
   for (int a = 0; a < kNumActionTypes; ++a) {
     const bool own =
         static_cast<int>(scores[a].size()) >= options.min_steps_per_action;
     model->threshold[a] =
         own ? Quantile(scores[a], options.false_alarm_rate) : pooled;
-    for (double s : scores[a]) fired += s > model->threshold[a] ? 1 : 0;
   }
-  return static_cast<double>(fired) / static_cast<double>(all.size());
 }
 
 void RecordOptions(const DetectorTrainOptions& o,
@@ -221,6 +300,7 @@ void RecordOptions(const DetectorTrainOptions& o,
   h["false_alarm_rate"] = o.false_alarm_rate;
   h["min_steps_per_action"] = o.min_steps_per_action;
   h["variance_floor"] = o.variance_floor;
+  h["calibration_folds"] = o.calibration_folds;
   for (int a = 0; a < kNumActionTypes; ++a) {
     h[absl::StrCat("safe_steps.", a)] = static_cast<double>(steps[a]);
   }
@@ -245,46 +325,28 @@ absl::StatusOr<v1::ModelBundle> TrainDetector(
                       FeatureEncoder::Create(schema));
   WW_ASSIGN_OR_RETURN(const std::vector<SafeRun> runs,
                       SafeRuns(dataset, train_episodes, *encoder));
-  std::vector<long> steps(kNumActionTypes, 0);
-  for (const SafeRun& run : runs) {
-    for (int a : run.action) ++steps[a];
-  }
   if (runs.empty()) {
     return absl::InvalidArgumentError(
         "detector: the training episodes have no SAFE step");
   }
-  DetectorModel fitted;
-  fitted.kinds = internal::KindsFromSchema(schema);
-  fitted.window = options.window;
-  for (int a = 0; a < kNumActionTypes; ++a) {
-    fitted.shared[a] = a > 0 && steps[a] < options.min_steps_per_action;
-    if (fitted.shared[a]) {
-      fitted.models.push_back(fitted.models[0]);
-      continue;
-    }
-    absl::StatusOr<hmm::HmmModel> m =
-        FitAction(Segments(runs, a), fitted.kinds, options);
-    if (!m.ok()) {
-      return absl::Status(
-          m.status().code(),
-          absl::StrCat("detector: action ", a, ": ", m.status().message()));
-    }
-    fitted.models.push_back(*std::move(m));
-  }
+  WW_ASSIGN_OR_RETURN(
+      DetectorModel model,
+      FitModels(runs, internal::KindsFromSchema(schema), options));
+  WW_ASSIGN_OR_RETURN(
+      const auto calibration,
+      CalibrationScores(runs, static_cast<int>(train_episodes.size()), model,
+                        options));
+  Calibrate(calibration, options, &model);
+  const double calibration_rate = FiringRate(calibration, model);
+  const double train_rate = FiringRate(RawScores(model, runs), model);
+
   v1::ModelBundle bundle;
   bundle.set_format(model::kBundleFormat);
   bundle.set_engine(kDetectorBundleName);
   for (const std::string& c : dataset.info.classes()) bundle.add_classes(c);
   *bundle.mutable_schema() = schema;
-  // Calibrate the model as stored (float tensors), so that the thresholds
-  // hold for the detector that Load builds.
-  internal::WriteDetectorModel(fitted, &bundle);
-  WW_ASSIGN_OR_RETURN(DetectorModel stored,
-                      internal::ReadDetectorModel(bundle));
-  const double train_rate = Calibrate(runs, options, &stored);
-  internal::WriteDetectorModel(stored, &bundle);
-  RecordOptions(options, steps, &bundle);
-
+  internal::WriteDetectorModel(model, &bundle);
+  RecordOptions(options, CountSteps(runs), &bundle);
   v1::Provenance* p = bundle.mutable_provenance();
   p->set_data_name(dataset.info.name());
   p->set_data_hash(train::HashEpisodes(dataset, train_episodes));
@@ -297,6 +359,7 @@ absl::StatusOr<v1::ModelBundle> TrainDetector(
   p->set_created_at(model::FormatRfc3339(std::chrono::system_clock::now()));
   p->set_tool_version(train::ToolVersion());
   (*p->mutable_metrics())["train_false_alarm_rate"] = train_rate;
+  (*p->mutable_metrics())["calibration_false_alarm_rate"] = calibration_rate;
   if (absl::Status valid = model::ValidateBundle(bundle); !valid.ok()) {
     return absl::InternalError(
         absl::StrCat("detector: made an invalid bundle: ", valid.message()));

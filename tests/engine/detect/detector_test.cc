@@ -129,28 +129,57 @@ TEST_F(PlantedTest, FiresOnTheAnomalyAndRarelyOnNominalSteps) {
   EXPECT_LT(nominal_fired, 0.05 * nominal);
 }
 
-TEST_F(PlantedTest, CalibrationMeetsTheFalseAlarmRateOnTrainingData) {
+// The fraction of the steps of `data` on which `bundle`'s detector fires.
+double FiringRate(const v1::ModelBundle& bundle, const Dataset& data) {
+  auto detector = NominalDetector::Load(bundle);
+  EXPECT_TRUE(detector.ok()) << detector.status();
   long steps = 0, fired = 0;
-  for (const Episode& e : train_.episodes) {
-    for (double s : Scores(*detector_, bundle_, e)) {
+  for (const Episode& e : data.episodes) {
+    for (double s : Scores(**detector, bundle, e)) {
       ++steps;
       fired += s > 0;
     }
   }
-  const double rate = static_cast<double>(fired) / steps;
-  EXPECT_LE(rate, options_.false_alarm_rate);
-  EXPECT_GE(rate, options_.false_alarm_rate - 5.0 / steps);
-  EXPECT_DOUBLE_EQ(bundle_.provenance().metrics().at("train_false_alarm_rate"),
-                   rate);
+  return static_cast<double>(fired) / steps;
 }
 
-TEST_F(PlantedTest, HigherFalseAlarmRateFiresMoreOften) {
+TEST_F(PlantedTest, CalibrationMeetsTheFalseAlarmRateOnTrainingData) {
+  const double steps = 20 * 120;
+  for (double target : {0.001, 0.05}) {
+    // In-sample: the final model's own training steps.
+    DetectorTrainOptions o;
+    o.false_alarm_rate = target;
+    o.calibration_folds = 0;
+    auto b = TrainDetector(train_, All(train_), o);
+    ASSERT_TRUE(b.ok()) << b.status();
+    const double rate = FiringRate(*b, train_);
+    EXPECT_LE(rate, target);
+    EXPECT_GE(rate, target - 5 / steps);
+    EXPECT_DOUBLE_EQ(b->provenance().metrics().at("train_false_alarm_rate"),
+                     rate);
+    // Cross-fitted: the held-out scores meet the target, and the final
+    // model, which saw every step, fires no more often on them.
+    o.calibration_folds = 5;
+    b = TrainDetector(train_, All(train_), o);
+    ASSERT_TRUE(b.ok()) << b.status();
+    const double held_out =
+        b->provenance().metrics().at("calibration_false_alarm_rate");
+    EXPECT_LE(held_out, target);
+    EXPECT_GE(held_out, target - 5 / steps);
+    EXPECT_LE(FiringRate(*b, train_), target + 5 / steps);
+  }
+}
+
+TEST_F(PlantedTest, HigherFalseAlarmRateFiresMoreOftenOnNewEpisodes) {
+  const Dataset fresh = Planted(10, 0, 5);
   DetectorTrainOptions loose = options_;
   loose.false_alarm_rate = 0.2;
   auto b = TrainDetector(train_, All(train_), loose);
   ASSERT_TRUE(b.ok()) << b.status();
-  EXPECT_NEAR(b->provenance().metrics().at("train_false_alarm_rate"), 0.2,
-              0.01);
+  const double rate = FiringRate(*b, fresh);
+  EXPECT_GT(rate, 0.1);
+  EXPECT_LT(rate, 0.3);
+  EXPECT_LT(FiringRate(bundle_, fresh), 0.02);
 }
 
 TEST_F(PlantedTest, RoundTripThroughBundleBytesGivesIdenticalScores) {
