@@ -17,16 +17,21 @@ target_link_libraries(wentwrong_session
 target_compile_options(wentwrong_session PRIVATE -Wno-maybe-uninitialized)
 
 # The server: gRPC service and stream reactor, HTTP endpoints, metrics,
-# model reloads and draining.
+# model reloads and draining. Debian builds cpp-httplib as a library; its
+# pkg-config file carries the feature macros its header must see.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 add_library(wentwrong_server
   grpc_service.cc
   http_server.cc
   metrics.cc
   server.cc
-  status_codes.cc)
+  service_core.cc
+  status_codes.cc
+  stream_reactor.cc)
 target_link_libraries(wentwrong_server
   PUBLIC wentwrong_session wentwrong_service_proto gRPC::grpc++
-         prometheus-cpp::core
+         prometheus-cpp::core PkgConfig::HTTPLIB
   PRIVATE gRPC::grpc++_reflection absl::strings absl::str_format
           Threads::Threads)
 

@@ -1,1 +1,178 @@
-// service/http_server.cc: to come.
+#include "service/http_server.h"
+
+#include <httplib.h>
+
+#include <algorithm>
+#include <chrono>
+#include <utility>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_format.h"
+#include "google/protobuf/struct.pb.h"
+#include "google/protobuf/util/json_util.h"
+#include "service/status_codes.h"
+
+namespace wentwrong::service {
+namespace {
+
+constexpr char kJson[] = "application/json";
+
+std::string ErrorJson(const std::string& code, const std::string& message) {
+  google::protobuf::Struct body;
+  google::protobuf::Struct* error =
+      (*body.mutable_fields())["error"].mutable_struct_value();
+  (*error->mutable_fields())["code"].set_string_value(code);
+  (*error->mutable_fields())["message"].set_string_value(message);
+  std::string json;
+  (void)google::protobuf::util::MessageToJsonString(body, &json);
+  return json;
+}
+
+void SetError(const absl::Status& status, httplib::Response& res) {
+  res.status = HttpStatusFor(status.code());
+  res.set_content(ErrorJson(GrpcCodeName(static_cast<int>(status.code())),
+                            std::string(status.message())),
+                  kJson);
+}
+
+void SetMessage(const google::protobuf::Message& message,
+                httplib::Response& res) {
+  std::string json;
+  google::protobuf::util::Status status =
+      google::protobuf::util::MessageToJsonString(message, &json);
+  if (!status.ok()) {
+    SetError(absl::InternalError("cannot write the answer as JSON: " +
+                                 status.ToString()),
+             res);
+    return;
+  }
+  res.status = 200;
+  res.set_content(json, kJson);
+}
+
+// "host:port" (the host may be [v6]); InvalidArgument without a port.
+absl::StatusOr<std::pair<std::string, int>> SplitAddress(
+    const std::string& address) {
+  const size_t colon = address.rfind(':');
+  int port = -1;
+  if (colon == std::string::npos ||
+      !absl::SimpleAtoi(address.substr(colon + 1), &port) || port < 0 ||
+      port > 65535) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "--http-address \"%s\": want host:port (port 0 picks one)", address));
+  }
+  std::string host = address.substr(0, colon);
+  if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {
+    host = host.substr(1, host.size() - 2);
+  }
+  return std::make_pair(host, port);
+}
+
+}  // namespace
+
+HttpServer::HttpServer(ServiceCore* core, HttpServerOptions options)
+    : core_(core),
+      options_(std::move(options)),
+      server_(std::make_unique<httplib::Server>()) {
+  const size_t threads = std::max<uint32_t>(1, options_.threads);
+  server_->new_task_queue = [threads] {
+    return new httplib::ThreadPool(threads);
+  };
+  server_->set_payload_max_length(options_.max_body_bytes);
+  Route();
+}
+
+HttpServer::~HttpServer() { Stop(); }
+
+void HttpServer::Route() {
+  server_->Get("/healthz", [](const httplib::Request&, httplib::Response& res) {
+    res.set_content("ok\n", "text/plain");
+  });
+  server_->Get("/readyz", [this](const httplib::Request&,
+                                 httplib::Response& res) {
+    std::string reason;
+    if (core_->draining()) {
+      reason = "draining";
+    } else if (absl::StatusOr<std::shared_ptr<const ServingModelSet>> set =
+                   core_->models().Find("");
+               !set.ok()) {
+      reason = "the default model set is not loaded: " +
+               std::string(set.status().message());
+    }
+    res.status = reason.empty() ? 200 : 503;
+    res.set_content(reason.empty() ? "ready\n" : reason + "\n", "text/plain");
+  });
+  server_->Get("/metrics", [this](const httplib::Request&,
+                                  httplib::Response& res) {
+    res.set_content(core_->metrics().Serialize(), "text/plain; version=0.0.4");
+  });
+  server_->Get("/v1/models",
+               [this](const httplib::Request&, httplib::Response& res) {
+                 SetMessage(core_->ListModels(), res);
+               });
+  server_->Post("/v1/identify", [this](const httplib::Request& req,
+                                       httplib::Response& res) {
+    v1::IdentifyRequest request;
+    google::protobuf::util::Status parsed =
+        google::protobuf::util::JsonStringToMessage(req.body, &request);
+    if (!parsed.ok()) {
+      SetError(absl::InvalidArgumentError(
+                   "the body is not an IdentifyRequest in JSON: " +
+                   std::string(parsed.message())),
+               res);
+      return;
+    }
+    absl::StatusOr<v1::IdentifyResponse> answer = core_->Identify(request);
+    if (!answer.ok()) {
+      SetError(answer.status(), res);
+      return;
+    }
+    SetMessage(*answer, res);
+  });
+  const uint32_t max_body = options_.max_body_bytes;
+  server_->set_error_handler(
+      [max_body](const httplib::Request&, httplib::Response& res) {
+        if (!res.body.empty()) return;
+        if (res.status == 413) {
+          res.set_content(
+              ErrorJson("RESOURCE_EXHAUSTED",
+                        absl::StrFormat("the body is larger than %d bytes "
+                                        "(--max-message-bytes)",
+                                        max_body)),
+              kJson);
+        } else if (res.status == 404) {
+          res.set_content(ErrorJson("NOT_FOUND", "no such endpoint"), kJson);
+        }
+      });
+}
+
+absl::StatusOr<int> HttpServer::Start() {
+  absl::StatusOr<std::pair<std::string, int>> address =
+      SplitAddress(options_.address);
+  if (!address.ok()) return address.status();
+  const auto& [host, port] = *address;
+  int bound = port;
+  if (port == 0) {
+    bound = server_->bind_to_any_port(host);
+  } else if (!server_->bind_to_port(host, port)) {
+    bound = -1;
+  }
+  if (bound <= 0) {
+    return absl::UnavailableError(absl::StrFormat(
+        "cannot listen on %s (--http-address)", options_.address));
+  }
+  thread_ = std::thread([this] { server_->listen_after_bind(); });
+  return bound;
+}
+
+void HttpServer::Stop() {
+  if (!thread_.joinable()) return;
+  // stop() does nothing before the loop runs; give it a moment to start.
+  for (int i = 0; i < 1000 && !server_->is_running(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  server_->stop();
+  thread_.join();
+}
+
+}  // namespace wentwrong::service

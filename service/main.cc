@@ -1,1 +1,202 @@
-int main() { return 1; }  // wentwrongd: to come.
+// wentwrongd: serves anomaly identification over gRPC and HTTP.
+// SIGTERM and SIGINT drain and exit 0; SIGHUP reloads the model sets.
+#include <signal.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <string>
+#include <system_error>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/strings/str_format.h"
+#include "clients/cli/flags.h"
+#include "service/server.h"
+#include "service/server_options.h"
+
+namespace {
+
+using wentwrong::service::Server;
+using wentwrong::service::ServerOptions;
+
+struct Flags {
+  std::string grpc_address;
+  std::string http_address;
+  std::string models;
+  std::string model_set;
+  std::string ready_file;
+  int64_t max_sessions;
+  int64_t max_steps;
+  int64_t max_objects;
+  int64_t max_plan_events;
+  int64_t max_message_bytes;
+  double idle_timeout;
+  double drain_timeout;
+  double reload_every;
+  double unknown_confidence;
+  int64_t threads;
+};
+
+void Register(wentwrong::cli::FlagSet& set, Flags& f) {
+  set.AddString("grpc-address", &f.grpc_address,
+                "gRPC host:port (port 0 picks a free one)");
+  set.AddString("http-address", &f.http_address,
+                "HTTP host:port (port 0 picks a free one; empty: no HTTP)");
+  set.AddString("models", &f.models, "folder of <name>/<version>/ model sets");
+  set.AddString("model-set", &f.model_set,
+                "the model set of a Start without model_set");
+  set.AddString("ready-file", &f.ready_file,
+                "written when serving: {\"grpc_port\":N,\"http_port\":M,"
+                "\"pid\":P} (empty: none)");
+  set.AddInt("max-sessions", &f.max_sessions, "most sessions open at once");
+  set.AddInt("max-steps", &f.max_steps, "most observations per episode");
+  set.AddInt("max-objects", &f.max_objects, "most objects per observation");
+  set.AddInt("max-plan-events", &f.max_plan_events,
+             "most plan events per episode");
+  set.AddInt("max-message-bytes", &f.max_message_bytes,
+             "largest request message (gRPC) or body (HTTP)");
+  set.AddDouble("idle-timeout", &f.idle_timeout,
+                "seconds a stream may go without progress (0: forever)");
+  set.AddDouble("drain-timeout", &f.drain_timeout,
+                "seconds SIGTERM waits for running streams");
+  set.AddDouble("reload-every", &f.reload_every,
+                "seconds between model reloads (0: only on SIGHUP)");
+  set.AddDouble("unknown-confidence", &f.unknown_confidence,
+                "an anomaly is UNKNOWN below this engine confidence");
+  set.AddInt("threads", &f.threads, "HTTP worker threads (0: one per CPU)");
+}
+
+absl::Status ToOptions(const Flags& f, ServerOptions* options) {
+  const auto positive = [](int64_t value, const char* name) {
+    return value > 0 && value <= UINT32_MAX
+               ? absl::OkStatus()
+               : absl::InvalidArgumentError(absl::StrFormat(
+                     "--%s %d: want 1..%d", name, value, UINT32_MAX));
+  };
+  for (const auto& [value, name] : std::vector<std::pair<int64_t, const char*>>{
+           {f.max_sessions, "max-sessions"},
+           {f.max_steps, "max-steps"},
+           {f.max_objects, "max-objects"},
+           {f.max_plan_events, "max-plan-events"},
+           {f.max_message_bytes, "max-message-bytes"}}) {
+    if (absl::Status s = positive(value, name); !s.ok()) return s;
+  }
+  if (f.max_message_bytes > INT32_MAX) {
+    return absl::InvalidArgumentError("--max-message-bytes: at most 2^31-1");
+  }
+  if (f.threads < 0 || f.threads > 1024) {
+    return absl::InvalidArgumentError("--threads: want 0..1024");
+  }
+  if (f.idle_timeout < 0 || f.drain_timeout < 0 || f.reload_every < 0) {
+    return absl::InvalidArgumentError(
+        "--idle-timeout, --drain-timeout and --reload-every must be >= 0");
+  }
+  options->grpc_address = f.grpc_address;
+  options->http_address = f.http_address;
+  options->models = f.models;
+  options->model_set = f.model_set;
+  options->max_sessions = static_cast<uint32_t>(f.max_sessions);
+  options->max_message_bytes = static_cast<uint32_t>(f.max_message_bytes);
+  options->idle_timeout_s = f.idle_timeout;
+  options->drain_timeout_s = f.drain_timeout;
+  options->reload_every_s = f.reload_every;
+  options->threads = static_cast<uint32_t>(f.threads);
+  options->session.max_steps = static_cast<uint32_t>(f.max_steps);
+  options->session.max_objects = static_cast<uint32_t>(f.max_objects);
+  options->session.max_plan_events = static_cast<uint32_t>(f.max_plan_events);
+  options->session.unknown_confidence = f.unknown_confidence;
+  return absl::OkStatus();
+}
+
+// Written whole, then renamed into place, so a reader never sees half.
+absl::Status WriteReadyFile(const std::string& path, const Server::Ports& p) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp);
+    out << absl::StrFormat("{\"grpc_port\":%d,\"http_port\":%d,\"pid\":%d}\n",
+                           p.grpc, p.http, static_cast<int>(getpid()));
+    if (!out.good()) return absl::UnavailableError("cannot write " + tmp);
+  }
+  std::error_code error;
+  std::filesystem::rename(tmp, path, error);
+  if (error) {
+    return absl::UnavailableError("cannot rename " + tmp + ": " +
+                                  error.message());
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const ServerOptions defaults;
+  Flags f{defaults.grpc_address,
+          defaults.http_address,
+          defaults.models.string(),
+          defaults.model_set,
+          "",
+          defaults.max_sessions,
+          defaults.session.max_steps,
+          defaults.session.max_objects,
+          defaults.session.max_plan_events,
+          defaults.max_message_bytes,
+          defaults.idle_timeout_s,
+          defaults.drain_timeout_s,
+          defaults.reload_every_s,
+          defaults.session.unknown_confidence,
+          defaults.threads};
+  wentwrong::cli::FlagSet flags("wentwrongd [--flag value]...");
+  Register(flags, f);
+  ServerOptions options;
+  absl::Status status =
+      flags.Parse(std::vector<std::string>(argv + 1, argv + argc));
+  if (status.ok() && flags.help_requested()) {
+    std::cout << flags.Usage();
+    return 0;
+  }
+  if (status.ok()) status = ToOptions(f, &options);
+  if (!status.ok()) {
+    std::cerr << "wentwrongd: " << status.message() << "\n" << flags.Usage();
+    return 2;
+  }
+
+  // Signals go to the sigwait below only: block them before any thread
+  // starts, so every thread inherits the mask.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGHUP);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  signal(SIGPIPE, SIG_IGN);
+
+  Server server(options);
+  absl::StatusOr<Server::Ports> ports = server.Start();
+  if (!ports.ok()) {
+    std::cerr << "wentwrongd: " << ports.status().message() << "\n";
+    return 1;
+  }
+  if (!f.ready_file.empty()) {
+    if (absl::Status s = WriteReadyFile(f.ready_file, *ports); !s.ok()) {
+      std::cerr << "wentwrongd: " << s.message() << " (--ready-file)\n";
+      return 1;
+    }
+  }
+  for (;;) {
+    int signal_number = 0;
+    if (sigwait(&signals, &signal_number) != 0) continue;
+    if (signal_number == SIGHUP) {
+      std::cerr << "wentwrongd: SIGHUP: reloading the model sets\n";
+      (void)server.Reload();
+      continue;
+    }
+    std::cerr << "wentwrongd: " << strsignal(signal_number) << ": draining\n";
+    break;
+  }
+  server.Drain();
+  if (!f.ready_file.empty()) std::remove(f.ready_file.c_str());
+  return 0;
+}

@@ -1,1 +1,219 @@
-// service/metrics.cc: to come.
+#include "service/metrics.h"
+
+#include <cctype>
+#include <sstream>
+#include <utility>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
+#include "prometheus/text_serializer.h"
+#include "service/status_codes.h"
+
+namespace wentwrong::service {
+namespace {
+
+using prometheus::BuildCounter;
+using prometheus::BuildGauge;
+using prometheus::BuildHistogram;
+using prometheus::Counter;
+using prometheus::Family;
+using prometheus::Histogram;
+
+// 1 µs .. 1 s in steps of 1, 2.5, 5 per decade.
+const Histogram::BucketBoundaries& LatencyBuckets() {
+  static const Histogram::BucketBoundaries* const kBuckets =
+      new Histogram::BucketBoundaries{
+          1e-6,   2.5e-6, 5e-6, 1e-5,   2.5e-5, 5e-5, 1e-4, 2.5e-4, 5e-4, 1e-3,
+          2.5e-3, 5e-3,   1e-2, 2.5e-2, 5e-2,   0.1,  0.25, 0.5,    1.0};
+  return *kBuckets;
+}
+
+// "SOURCE_NOMINAL_MODEL" -> "nominal_model".
+std::string EnumLabel(const std::string& name, const std::string& prefix) {
+  std::string label = name;
+  if (absl::StartsWith(label, prefix)) label = label.substr(prefix.size());
+  return absl::AsciiStrToLower(label);
+}
+
+const char* OutcomeLabel(EpisodeOutcome outcome) {
+  switch (outcome) {
+    case EpisodeOutcome::kIdentified:
+      return "identified";
+    case EpisodeOutcome::kError:
+      return "error";
+    case EpisodeOutcome::kCancelled:
+      return "cancelled";
+    case EpisodeOutcome::kIdle:
+      return "idle";
+  }
+  return "error";
+}
+
+}  // namespace
+
+// One session's view: label children resolved once, then plain increments.
+class Metrics::Observer final : public SessionObserver {
+ public:
+  explicit Observer(Metrics* metrics) : metrics_(metrics) {}
+
+  void OnStep(const std::vector<std::string>& engines,
+              const std::vector<double>& seconds) override {
+    if (step_latency_.size() != engines.size()) {
+      step_latency_.clear();
+      for (const std::string& engine : engines) {
+        step_latency_.push_back(&metrics_->step_latency_.Add(
+            {{"engine", engine}}, LatencyBuckets()));
+      }
+    }
+    metrics_->observations_.Increment();
+    for (size_t i = 0; i < seconds.size() && i < step_latency_.size(); ++i) {
+      step_latency_[i]->Observe(seconds[i]);
+    }
+  }
+
+  void OnRefused(int code) override {
+    metrics_->requests_refused_.Add({{"code", GrpcCodeName(code)}}).Increment();
+  }
+
+  void OnDetection(const v1::Detection& detection) override {
+    const std::string source =
+        EnumLabel(v1::Detection::Source_Name(detection.source()), "SOURCE_");
+    metrics_->detections_.Add({{"source", source}}).Increment();
+  }
+
+  void OnIdentification(const v1::Identification& identification,
+                        const std::vector<double>& seconds) override {
+    const std::string trigger = EnumLabel(
+        v1::Identification::Trigger_Name(identification.trigger()), "TRIGGER_");
+    for (int i = 0; i < identification.verdicts_size(); ++i) {
+      const v1::EngineVerdict& verdict = identification.verdicts(i);
+      metrics_->identifications_
+          .Add({{"engine", verdict.engine()},
+                {"cause", verdict.cause()},
+                {"trigger", trigger}})
+          .Increment();
+      if (static_cast<size_t>(i) < seconds.size()) {
+        metrics_->identification_latency_
+            .Add({{"engine", verdict.engine()}}, LatencyBuckets())
+            .Observe(seconds[i]);
+      }
+    }
+    // The service's answer: the vote over the engines.
+    metrics_->identifications_
+        .Add({{"engine", "vote"},
+              {"cause", identification.cause()},
+              {"trigger", trigger}})
+        .Increment();
+  }
+
+ private:
+  Metrics* const metrics_;
+  std::vector<Histogram*> step_latency_;
+};
+
+Metrics::Metrics()
+    : registry_(std::make_shared<prometheus::Registry>()),
+      observations_(BuildCounter()
+                        .Name("wentwrong_observations_total")
+                        .Help("Observations accepted and stepped.")
+                        .Register(*registry_)
+                        .Add({})),
+      episodes_(BuildCounter()
+                    .Name("wentwrong_episodes_total")
+                    .Help("Episodes (streams and whole-episode calls) by "
+                          "how they ended.")
+                    .Register(*registry_)),
+      identifications_(BuildCounter()
+                           .Name("wentwrong_identifications_total")
+                           .Help("Identifications by engine (vote: the "
+                                 "combined answer), cause and trigger.")
+                           .Register(*registry_)),
+      active_sessions_(BuildGauge()
+                           .Name("wentwrong_active_sessions")
+                           .Help("Sessions open now.")
+                           .Register(*registry_)
+                           .Add({})),
+      step_latency_(BuildHistogram()
+                        .Name("wentwrong_step_latency_seconds")
+                        .Help("Time an engine took for one observation.")
+                        .Register(*registry_)),
+      identification_latency_(
+          BuildHistogram()
+              .Name("wentwrong_identification_latency_seconds")
+              .Help("Time an engine took to label a whole history.")
+              .Register(*registry_)),
+      detections_(BuildCounter()
+                      .Name("wentwrong_detections_total")
+                      .Help("First detections of an episode by source.")
+                      .Register(*registry_)),
+      stream_errors_(BuildCounter()
+                         .Name("wentwrong_stream_errors_total")
+                         .Help("Streams ended with a status other than OK, "
+                               "by gRPC code.")
+                         .Register(*registry_)),
+      requests_refused_(BuildCounter()
+                            .Name("wentwrong_requests_refused_total")
+                            .Help("Requests answered with a RequestError, "
+                                  "by gRPC code.")
+                            .Register(*registry_)),
+      model_info_(BuildGauge()
+                      .Name("wentwrong_model_info")
+                      .Help("1 for every engine of every model set served.")
+                      .Register(*registry_)),
+      model_reloads_(BuildCounter()
+                         .Name("wentwrong_model_reloads_total")
+                         .Help("Model set reloads by result.")
+                         .Register(*registry_)) {
+  // Series that exist from the start, so that rates are defined at zero.
+  for (EpisodeOutcome outcome :
+       {EpisodeOutcome::kIdentified, EpisodeOutcome::kError,
+        EpisodeOutcome::kCancelled, EpisodeOutcome::kIdle}) {
+    episodes_.Add({{"outcome", OutcomeLabel(outcome)}});
+  }
+  model_reloads_.Add({{"result", "ok"}});
+  model_reloads_.Add({{"result", "failed"}});
+}
+
+std::unique_ptr<SessionObserver> Metrics::NewSessionObserver() {
+  return std::make_unique<Observer>(this);
+}
+
+void Metrics::SessionOpened() { active_sessions_.Increment(); }
+void Metrics::SessionClosed() { active_sessions_.Decrement(); }
+
+void Metrics::EpisodeEnded(EpisodeOutcome outcome) {
+  episodes_.Add({{"outcome", OutcomeLabel(outcome)}}).Increment();
+}
+
+void Metrics::StreamError(int code) {
+  stream_errors_.Add({{"code", GrpcCodeName(code)}}).Increment();
+}
+
+void Metrics::ModelReload(bool ok) {
+  model_reloads_.Add({{"result", ok ? "ok" : "failed"}}).Increment();
+}
+
+void Metrics::SetModels(const std::vector<v1::ModelSetSummary>& sets) {
+  std::lock_guard<std::mutex> lock(models_mu_);
+  for (prometheus::Gauge* series : model_info_series_) {
+    model_info_.Remove(series);
+  }
+  model_info_series_.clear();
+  for (const v1::ModelSetSummary& set : sets) {
+    for (const v1::EngineSummary& engine : set.engines()) {
+      prometheus::Gauge& series =
+          model_info_.Add({{"model_set", set.name()},
+                           {"version", set.version()},
+                           {"engine", engine.engine()}});
+      series.Set(1);
+      model_info_series_.push_back(&series);
+    }
+  }
+}
+
+std::string Metrics::Serialize() const {
+  prometheus::TextSerializer serializer;
+  return serializer.Serialize(registry_->Collect());
+}
+
+}  // namespace wentwrong::service

@@ -1,1 +1,179 @@
-// service/server.cc: to come.
+#include "service/server.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/health_check_service_interface.h>
+
+#include <chrono>
+#include <iostream>
+#include <utility>
+
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+
+namespace wentwrong::service {
+namespace {
+
+constexpr char kServiceName[] = "wentwrong.v1.AnomalyService";
+
+void Log(const std::string& line) {
+  std::cerr << "wentwrongd: " << line << std::endl;
+}
+
+ModelRegistryOptions RegistryOptions(const ServerOptions& options) {
+  ModelRegistryOptions registry;
+  registry.root = options.models;
+  registry.default_name = options.model_set;
+  return registry;
+}
+
+std::string Describe(const std::vector<v1::ModelSetSummary>& sets) {
+  std::vector<std::string> parts;
+  for (const v1::ModelSetSummary& set : sets) {
+    std::vector<std::string> engines;
+    for (const v1::EngineSummary& engine : set.engines()) {
+      engines.push_back(engine.engine());
+    }
+    parts.push_back(absl::StrFormat(
+        "%s/%s (%s%s)", set.name(), set.version(), absl::StrJoin(engines, ", "),
+        set.nominal_detector() ? ", detector" : ""));
+  }
+  return parts.empty() ? "none" : absl::StrJoin(parts, "; ");
+}
+
+}  // namespace
+
+Server::Server(ServerOptions options)
+    : options_(std::move(options)),
+      models_(RegistryOptions(options_)),
+      core_(&models_, &metrics_, options_.max_sessions, options_.session),
+      streams_(options_.idle_timeout_s),
+      service_(&core_, &streams_) {}
+
+Server::~Server() { Shutdown(); }
+
+absl::StatusOr<Server::Ports> Server::Start() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (started_) return absl::FailedPreconditionError("started twice");
+    started_ = true;
+  }
+  (void)Reload();
+  Ports ports;
+  if (absl::Status status = StartGrpc(&ports); !status.ok()) return status;
+  if (!options_.http_address.empty()) {
+    HttpServerOptions http;
+    http.address = options_.http_address;
+    http.threads = options_.threads > 0
+                       ? options_.threads
+                       : std::max(2u, std::thread::hardware_concurrency());
+    http.max_body_bytes = options_.max_message_bytes;
+    http_ = std::make_unique<HttpServer>(&core_, http);
+    absl::StatusOr<int> port = http_->Start();
+    if (!port.ok()) return port.status();
+    ports.http = *port;
+  }
+  if (options_.reload_every_s > 0) {
+    reloader_ = std::thread([this] { ReloadLoop(); });
+  }
+  Log(absl::StrFormat("listening: gRPC port %d, HTTP port %d", ports.grpc,
+                      ports.http));
+  return ports;
+}
+
+absl::Status Server::StartGrpc(Ports* ports) {
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  int port = 0;
+  if (!options_.grpc_address.empty()) {
+    builder.AddListeningPort(options_.grpc_address,
+                             grpc::InsecureServerCredentials(), &port);
+  }
+  builder.SetMaxReceiveMessageSize(
+      static_cast<int>(options_.max_message_bytes));
+  builder.RegisterService(&service_);
+  grpc_ = builder.BuildAndStart();
+  if (grpc_ == nullptr || (!options_.grpc_address.empty() && port == 0)) {
+    return absl::UnavailableError(absl::StrFormat(
+        "cannot listen on %s (--grpc-address)", options_.grpc_address));
+  }
+  if (grpc::HealthCheckServiceInterface* health =
+          grpc_->GetHealthCheckService()) {
+    health->SetServingStatus(true);
+    health->SetServingStatus(kServiceName, true);
+  }
+  ports->grpc = port;
+  return absl::OkStatus();
+}
+
+absl::Status Server::Reload() {
+  absl::Status status = models_.Reload();
+  metrics_.ModelReload(status.ok());
+  const std::vector<v1::ModelSetSummary> sets = models_.List();
+  metrics_.SetModels(sets);
+  if (status.ok()) {
+    Log("model sets loaded from " + options_.models.string() + ": " +
+        Describe(sets));
+  } else {
+    Log(absl::StrFormat("reload failed, serving %s: %s", Describe(sets),
+                        status.ToString()));
+  }
+  return status;
+}
+
+void Server::ReloadLoop() {
+  const auto period = std::chrono::duration<double>(options_.reload_every_s);
+  std::unique_lock<std::mutex> lock(mu_);
+  while (!shut_down_) {
+    if (stop_reloads_.wait_for(lock, period, [this]() { return shut_down_; })) {
+      break;
+    }
+    lock.unlock();
+    (void)Reload();
+    lock.lock();
+  }
+}
+
+bool Server::Drain() {
+  core_.StartDraining();
+  if (grpc_ != nullptr) {
+    if (grpc::HealthCheckServiceInterface* health =
+            grpc_->GetHealthCheckService()) {
+      health->SetServingStatus(false);
+      health->SetServingStatus(kServiceName, false);
+    }
+  }
+  Log(
+      absl::StrFormat("draining: %d streams open, waiting up to %g s "
+                      "(--drain-timeout)",
+                      streams_.size(), options_.drain_timeout_s));
+  const bool ended = streams_.WaitEmpty(options_.drain_timeout_s);
+  if (!ended) {
+    Log(absl::StrFormat("drain timeout: cancelling %d streams",
+                        streams_.size()));
+  }
+  Shutdown();
+  return ended;
+}
+
+void Server::Shutdown() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (shut_down_) return;
+    shut_down_ = true;
+  }
+  stop_reloads_.notify_all();
+  if (reloader_.joinable()) reloader_.join();
+  if (grpc_ != nullptr) {
+    grpc_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
+    grpc_->Wait();
+  }
+  if (http_ != nullptr) http_->Stop();
+  Log("stopped");
+}
+
+std::shared_ptr<grpc::Channel> Server::InProcessChannel() {
+  return grpc_->InProcessChannel(grpc::ChannelArguments());
+}
+
+}  // namespace wentwrong::service

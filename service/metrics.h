@@ -1,0 +1,83 @@
+// The server's Prometheus metrics (prometheus-cpp core), served on /metrics.
+// Names follow wentwrong_<what>_<unit>; labels are bounded (engine, cause,
+// trigger, source, code, outcome; model set, version and engine of the
+// sets served), never episode ids.
+#pragma once
+
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "prometheus/counter.h"
+#include "prometheus/family.h"
+#include "prometheus/gauge.h"
+#include "prometheus/histogram.h"
+#include "prometheus/registry.h"
+#include "service/session.h"
+#include "wentwrong/v1/service.pb.h"
+
+namespace wentwrong::service {
+
+// How a stream or a whole-episode call ended, for
+// wentwrong_episodes_total{outcome}.
+enum class EpisodeOutcome {
+  kIdentified,  // answered its final identification
+  kError,       // ended with a status other than OK (not idle, not cancel)
+  kCancelled,   // the client went away or the server shut down
+  kIdle,        // no request for --idle-timeout
+};
+
+// Thread-safe: every method may run on any thread.
+class Metrics {
+ public:
+  Metrics();
+  Metrics(const Metrics&) = delete;
+  Metrics& operator=(const Metrics&) = delete;
+
+  // An observer for one session; it looks up its label children on the
+  // session's first step and identification, so a step costs two
+  // histogram observations and one counter increment. It must outlive the
+  // session and serve one session at a time.
+  std::unique_ptr<SessionObserver> NewSessionObserver();
+
+  void SessionOpened();  // wentwrong_active_sessions + 1
+  void SessionClosed();  // wentwrong_active_sessions - 1
+  void EpisodeEnded(EpisodeOutcome outcome);
+  // A stream ended with the non-OK gRPC `code`.
+  void StreamError(int code);
+  // A reload finished (ok) or failed.
+  void ModelReload(bool ok);
+  // Replaces wentwrong_model_info with one series (value 1) per engine of
+  // every set in `sets`.
+  void SetModels(const std::vector<v1::ModelSetSummary>& sets);
+
+  // Everything in the Prometheus text format, version 0.0.4.
+  std::string Serialize() const;
+  const std::shared_ptr<prometheus::Registry>& registry() const {
+    return registry_;
+  }
+
+ private:
+  class Observer;
+
+  std::shared_ptr<prometheus::Registry> registry_;
+  prometheus::Counter& observations_;
+  prometheus::Family<prometheus::Counter>& episodes_;
+  prometheus::Family<prometheus::Counter>& identifications_;
+  prometheus::Gauge& active_sessions_;
+  prometheus::Family<prometheus::Histogram>& step_latency_;
+  prometheus::Family<prometheus::Histogram>& identification_latency_;
+  prometheus::Family<prometheus::Counter>& detections_;
+  prometheus::Family<prometheus::Counter>& stream_errors_;
+  prometheus::Family<prometheus::Counter>& requests_refused_;
+  prometheus::Family<prometheus::Gauge>& model_info_;
+  prometheus::Family<prometheus::Counter>& model_reloads_;
+
+  std::mutex models_mu_;
+  std::vector<prometheus::Gauge*> model_info_series_
+      ABSL_GUARDED_BY(models_mu_);
+};
+
+}  // namespace wentwrong::service

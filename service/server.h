@@ -1,0 +1,87 @@
+// wentwrongd's server: the model registry, the gRPC service (with health
+// checking and reflection), the HTTP endpoints and the metrics, started,
+// reloaded and drained together.
+#pragma once
+
+#include <condition_variable>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "grpcpp/grpcpp.h"
+#include "service/grpc_service.h"
+#include "service/http_server.h"
+#include "service/metrics.h"
+#include "service/server_options.h"
+#include "service/service_core.h"
+#include "service/serving_models.h"
+#include "service/stream_reactor.h"
+
+namespace wentwrong::service {
+
+class Server {
+ public:
+  struct Ports {
+    int grpc = 0;  // 0: no network port (in-process only)
+    int http = 0;  // 0: no HTTP server
+  };
+
+  explicit Server(ServerOptions options);
+  Server(const Server&) = delete;
+  Server& operator=(const Server&) = delete;
+  ~Server();  // Shutdown()
+
+  // Loads the model sets, then serves gRPC and HTTP. Returns the ports
+  // bound (the chosen ones for port 0). A model load failure is logged and
+  // counted, and does not stop the server (/readyz answers 503 until a
+  // reload loads the default set). Unavailable when an address cannot be
+  // bound; FailedPrecondition when called twice.
+  [[nodiscard]] absl::StatusOr<Ports> Start();
+
+  // Reloads every model set: new sessions get the new versions, running
+  // ones keep theirs. A failure is logged and counted; what was served
+  // goes on being served. Returns the registry's status.
+  absl::Status Reload();
+
+  // Stops taking new sessions (health NOT_SERVING, /readyz 503, a new
+  // Start UNAVAILABLE "draining"), waits up to --drain-timeout for the
+  // running streams to end, then shuts down, cancelling the rest. Returns
+  // whether every stream ended in time.
+  bool Drain();
+
+  // Shuts gRPC and HTTP down now, cancelling running streams. Idempotent.
+  void Shutdown();
+
+  // A channel to the gRPC server in this process (after Start).
+  std::shared_ptr<grpc::Channel> InProcessChannel();
+
+  const ServerOptions& options() const { return options_; }
+  Metrics& metrics() { return metrics_; }
+  ModelRegistry& models() { return models_; }
+  ServiceCore& core() { return core_; }
+  size_t open_streams() const { return streams_.size(); }
+
+ private:
+  [[nodiscard]] absl::Status StartGrpc(Ports* ports);
+  void ReloadLoop();
+
+  const ServerOptions options_;
+  Metrics metrics_;
+  ModelRegistry models_;
+  ServiceCore core_;
+  StreamRegistry streams_;
+  AnomalyServiceImpl service_;
+  std::unique_ptr<grpc::Server> grpc_;
+  std::unique_ptr<HttpServer> http_;
+
+  std::mutex mu_;
+  std::condition_variable stop_reloads_;
+  bool started_ ABSL_GUARDED_BY(mu_) = false;
+  bool shut_down_ ABSL_GUARDED_BY(mu_) = false;
+  std::thread reloader_;
+};
+
+}  // namespace wentwrong::service

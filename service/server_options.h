@@ -1,0 +1,46 @@
+// The options of wentwrongd: one field per flag, each with its default.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+
+#include "service/session.h"
+
+namespace wentwrong::service {
+
+struct ServerOptions {
+  // Where gRPC listens (--grpc-address); port 0 picks a free port, which
+  // Server::Start reports. Empty: no network port (in-process only).
+  std::string grpc_address = "0.0.0.0:50051";
+  // Where the HTTP endpoints listen (--http-address); port 0 picks a free
+  // port. Empty: no HTTP server.
+  std::string http_address = "0.0.0.0:8080";
+  // Folder of <name>/<version>/ model sets (--models).
+  std::filesystem::path models = "models";
+  // The model set a Start without model_set gets (--model-set).
+  std::string model_set = "default";
+  // Most sessions open at once, streams and whole-episode calls together
+  // (--max-sessions); more are refused with RESOURCE_EXHAUSTED.
+  uint32_t max_sessions = 10'000;
+  // Largest request message, gRPC or HTTP body (--max-message-bytes);
+  // larger ones get RESOURCE_EXHAUSTED (HTTP 413).
+  uint32_t max_message_bytes = 4 * 1024 * 1024;
+  // A stream without a request for this long ends with DEADLINE_EXCEEDED
+  // (--idle-timeout, seconds; 0 never).
+  double idle_timeout_s = 60;
+  // How long a drain waits for running streams before it cancels them
+  // (--drain-timeout, seconds).
+  double drain_timeout_s = 30;
+  // Reload the model sets this often (--reload-every, seconds; 0 never;
+  // SIGHUP reloads in wentwrongd either way).
+  double reload_every_s = 0;
+  // Worker threads of the HTTP server, and the most threads gRPC may use
+  // for its callbacks (--threads; 0: the number of CPUs).
+  uint32_t threads = 0;
+  // Per-session limits and thresholds: --max-steps (default 100000),
+  // --max-objects (64), --unknown-confidence (0.5).
+  SessionOptions session;
+};
+
+}  // namespace wentwrong::service

@@ -1,0 +1,90 @@
+#include "service/service_core.h"
+
+#include <utility>
+
+#include "absl/strings/str_format.h"
+
+namespace wentwrong::service {
+
+ServiceCore::ServiceCore(ModelRegistry* models, Metrics* metrics,
+                         uint32_t max_sessions, SessionOptions session_options)
+    : models_(models),
+      metrics_(metrics),
+      max_sessions_(max_sessions),
+      session_options_(std::move(session_options)) {}
+
+ServiceCore::Slot& ServiceCore::Slot::operator=(Slot&& other) noexcept {
+  if (this != &other) {
+    Release();
+    core_ = other.core_;
+    other.core_ = nullptr;
+  }
+  return *this;
+}
+
+void ServiceCore::Slot::Release() {
+  if (core_ == nullptr) return;
+  core_->open_.fetch_sub(1);
+  core_->metrics_->SessionClosed();
+  core_ = nullptr;
+}
+
+absl::StatusOr<ServiceCore::Slot> ServiceCore::Admit() {
+  if (draining()) {
+    return absl::UnavailableError(
+        "draining: the server is shutting down and takes no new sessions");
+  }
+  uint32_t open = open_.load();
+  do {
+    if (open >= max_sessions_) {
+      return absl::ResourceExhaustedError(
+          absl::StrFormat("%d sessions are open, the most this server takes "
+                          "(--max-sessions %d)",
+                          open, max_sessions_));
+    }
+  } while (!open_.compare_exchange_weak(open, open + 1));
+  metrics_->SessionOpened();
+  return Slot(this);
+}
+
+absl::StatusOr<std::unique_ptr<Session>> ServiceCore::StartSession(
+    const v1::Start& start, SessionObserver* observer, Slot* slot) {
+  absl::StatusOr<Slot> admitted = Admit();
+  if (!admitted.ok()) return admitted.status();
+  absl::StatusOr<std::shared_ptr<const ServingModelSet>> models =
+      models_->Find(start.model_set());
+  if (!models.ok()) return models.status();
+  absl::StatusOr<std::unique_ptr<Session>> session =
+      Session::Create(start, *std::move(models), session_options_, observer);
+  if (!session.ok()) return session.status();
+  *slot = *std::move(admitted);
+  return session;
+}
+
+absl::StatusOr<v1::IdentifyResponse> ServiceCore::Identify(
+    const v1::IdentifyRequest& request) {
+  absl::StatusOr<Slot> slot = Admit();
+  if (!slot.ok()) return slot.status();
+  absl::StatusOr<std::shared_ptr<const ServingModelSet>> models =
+      models_->Find(request.start().model_set());
+  if (!models.ok()) {
+    metrics_->EpisodeEnded(EpisodeOutcome::kError);
+    return models.status();
+  }
+  std::unique_ptr<SessionObserver> observer = metrics_->NewSessionObserver();
+  absl::StatusOr<v1::IdentifyResponse> response = RunIdentify(
+      request, *std::move(models), session_options_, observer.get());
+  metrics_->EpisodeEnded(response.ok() ? EpisodeOutcome::kIdentified
+                                       : EpisodeOutcome::kError);
+  return response;
+}
+
+v1::ListModelsResponse ServiceCore::ListModels() const {
+  v1::ListModelsResponse response;
+  for (v1::ModelSetSummary& set : models_->List()) {
+    *response.add_model_sets() = std::move(set);
+  }
+  return response;
+}
+
+}  // namespace wentwrong::service

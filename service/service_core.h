@@ -1,0 +1,80 @@
+// What the gRPC service and the HTTP endpoints share: the model registry,
+// the metrics, the session limits, the count of open sessions and the
+// draining flag. Owned by Server; every method is thread-safe.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "service/metrics.h"
+#include "service/serving_models.h"
+#include "service/session.h"
+#include "wentwrong/v1/service.pb.h"
+
+namespace wentwrong::service {
+
+class ServiceCore {
+ public:
+  // `models` and `metrics` must outlive the core. `max_sessions` is
+  // --max-sessions.
+  ServiceCore(ModelRegistry* models, Metrics* metrics, uint32_t max_sessions,
+              SessionOptions session_options);
+  ServiceCore(const ServiceCore&) = delete;
+  ServiceCore& operator=(const ServiceCore&) = delete;
+
+  // One open session's place under --max-sessions; released (and
+  // wentwrong_active_sessions lowered) when destroyed.
+  class Slot {
+   public:
+    Slot() = default;
+    explicit Slot(ServiceCore* core) : core_(core) {}
+    Slot(Slot&& other) noexcept : core_(other.core_) { other.core_ = nullptr; }
+    Slot& operator=(Slot&& other) noexcept;
+    Slot(const Slot&) = delete;
+    Slot& operator=(const Slot&) = delete;
+    ~Slot() { Release(); }
+    void Release();
+
+   private:
+    ServiceCore* core_ = nullptr;
+  };
+
+  // A slot for a new session: Unavailable "draining" while draining,
+  // ResourceExhausted naming --max-sessions when the limit is reached.
+  [[nodiscard]] absl::StatusOr<Slot> Admit();
+
+  // Admits and starts a session for `start` (model set found through the
+  // registry: NotFound for an unknown set; then Session::Create's errors).
+  // `observer` may be null and must outlive the session.
+  [[nodiscard]] absl::StatusOr<std::unique_ptr<Session>> StartSession(
+      const v1::Start& start, SessionObserver* observer, Slot* slot);
+
+  // A whole episode (gRPC Identify and POST /v1/identify): admitted like a
+  // stream, answered by RunIdentify, counted in the metrics.
+  [[nodiscard]] absl::StatusOr<v1::IdentifyResponse> Identify(
+      const v1::IdentifyRequest& request);
+
+  v1::ListModelsResponse ListModels() const;
+
+  // From now on Admit refuses with Unavailable.
+  void StartDraining() { draining_.store(true); }
+  bool draining() const { return draining_.load(); }
+  uint32_t open_sessions() const { return open_.load(); }
+
+  ModelRegistry& models() const { return *models_; }
+  Metrics& metrics() const { return *metrics_; }
+  const SessionOptions& session_options() const { return session_options_; }
+
+ private:
+  ModelRegistry* const models_;
+  Metrics* const metrics_;
+  const uint32_t max_sessions_;
+  const SessionOptions session_options_;
+  std::atomic<uint32_t> open_{0};
+  std::atomic<bool> draining_{false};
+};
+
+}  // namespace wentwrong::service

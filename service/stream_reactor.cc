@@ -1,0 +1,294 @@
+#include "service/stream_reactor.h"
+
+#include <algorithm>
+#include <chrono>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/str_format.h"
+#include "service/status_codes.h"
+
+namespace wentwrong::service {
+namespace {
+
+int64_t NowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+const char* KindName(const v1::EpisodeRequest& request) {
+  switch (request.kind_case()) {
+    case v1::EpisodeRequest::kStart:
+      return "start";
+    case v1::EpisodeRequest::kObservation:
+      return "observation";
+    case v1::EpisodeRequest::kPlan:
+      return "plan";
+    case v1::EpisodeRequest::kEnd:
+      return "end";
+    case v1::EpisodeRequest::KIND_NOT_SET:
+      break;
+  }
+  return "a request without a kind";
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------
+// StreamRegistry
+
+StreamRegistry::StreamRegistry(double idle_timeout_s)
+    : idle_timeout_s_(idle_timeout_s) {
+  if (idle_timeout_s_ > 0) reaper_ = std::thread([this] { ReapLoop(); });
+}
+
+StreamRegistry::~StreamRegistry() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    stop_ = true;
+  }
+  changed_.notify_all();
+  if (reaper_.joinable()) reaper_.join();
+}
+
+void StreamRegistry::Add(EpisodeReactor* reactor) {
+  std::lock_guard<std::mutex> lock(mu_);
+  reactors_.insert(reactor);
+}
+
+void StreamRegistry::Remove(EpisodeReactor* reactor) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    reactors_.erase(reactor);
+  }
+  changed_.notify_all();
+}
+
+size_t StreamRegistry::size() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return reactors_.size();
+}
+
+bool StreamRegistry::WaitEmpty(double timeout_s) {
+  std::unique_lock<std::mutex> lock(mu_);
+  return changed_.wait_for(
+      lock, std::chrono::duration<double>(std::max(0.0, timeout_s)),
+      [this]()
+          ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return reactors_.empty(); });
+}
+
+void StreamRegistry::ReapLoop() {
+  // Look four times per timeout, at most once per second.
+  const auto period =
+      std::chrono::duration<double>(std::clamp(idle_timeout_s_ / 4, 0.01, 1.0));
+  const auto timeout_ns = static_cast<int64_t>(idle_timeout_s_ * 1e9);
+  std::unique_lock<std::mutex> lock(mu_);
+  while (!stop_) {
+    changed_.wait_for(lock, period);
+    if (stop_) break;
+    // Hold a reference to each, so that none is deleted while it is
+    // examined; examine them outside mu_ (OnDone takes it to unregister).
+    std::vector<EpisodeReactor*> live(reactors_.begin(), reactors_.end());
+    for (EpisodeReactor* reactor : live) reactor->Ref();
+    lock.unlock();
+    const int64_t cutoff_ns = NowNs() - timeout_ns;
+    for (EpisodeReactor* reactor : live) {
+      reactor->ExpireIfIdleSince(cutoff_ns);
+      reactor->Unref();
+    }
+    lock.lock();
+  }
+}
+
+// ---------------------------------------------------------------------------
+// EpisodeReactor
+
+EpisodeReactor::EpisodeReactor(grpc::CallbackServerContext* context,
+                               ServiceCore* core, StreamRegistry* registry)
+    : context_(context),
+      core_(core),
+      registry_(registry),
+      observer_(core->metrics().NewSessionObserver()),
+      last_progress_ns_(NowNs()) {
+  registry_->Add(this);
+  std::lock_guard<std::mutex> lock(mu_);
+  StartRead(&request_);  // reading_ starts true
+}
+
+EpisodeReactor::~EpisodeReactor() = default;
+
+void EpisodeReactor::Unref() {
+  if (refs_.fetch_sub(1) == 1) delete this;
+}
+
+void EpisodeReactor::Touch() { last_progress_ns_.store(NowNs()); }
+
+void EpisodeReactor::OnReadDone(bool ok) {
+  if (ok) Touch();
+  {
+    std::unique_lock<std::mutex> lock(mu_);
+    if (finish_.has_value()) {  // ending already (idle, cancelled)
+      reading_ = false;
+      Pump(lock);
+      return;
+    }
+  }
+  std::optional<grpc::Status> finish;
+  std::vector<v1::EpisodeResponse> answers;
+  if (ok) {
+    answers = Handle(&finish);
+  } else if (context_->IsCancelled()) {
+    finish = grpc::Status(grpc::StatusCode::CANCELLED, "cancelled");
+  } else {
+    answers = HandleHalfClose(&finish);
+  }
+  std::unique_lock<std::mutex> lock(mu_);
+  reading_ = false;
+  if (!finish_.has_value()) {
+    for (v1::EpisodeResponse& answer : answers) {
+      queue_.push_back(std::move(answer));
+    }
+    if (finish.has_value()) {
+      const grpc::StatusCode code = finish->error_code();
+      RequestFinish(*std::move(finish), code == grpc::StatusCode::OK
+                                            ? EpisodeOutcome::kIdentified
+                                        : code == grpc::StatusCode::CANCELLED
+                                            ? EpisodeOutcome::kCancelled
+                                            : EpisodeOutcome::kError);
+    }
+  }
+  Pump(lock);
+}
+
+std::vector<v1::EpisodeResponse> EpisodeReactor::Handle(
+    std::optional<grpc::Status>* finish) {
+  last_seq_ = request_.seq();
+  std::vector<v1::EpisodeResponse> answers;
+  if (session_ == nullptr) {
+    if (request_.kind_case() != v1::EpisodeRequest::kStart) {
+      *finish = grpc::Status(
+          grpc::StatusCode::FAILED_PRECONDITION,
+          absl::StrFormat("seq %d: the first request must be Start, got %s",
+                          request_.seq(), KindName(request_)));
+      return answers;
+    }
+    absl::StatusOr<std::unique_ptr<Session>> session =
+        core_->StartSession(request_.start(), observer_.get(), &slot_);
+    if (!session.ok()) {
+      *finish = ToGrpcStatus(session.status());
+      return answers;
+    }
+    session_ = *std::move(session);
+    v1::EpisodeResponse& info = answers.emplace_back();
+    info.set_seq(request_.seq());
+    *info.mutable_session() = session_->info();
+    return answers;
+  }
+  session_->Handle(request_, &answers);
+  if (session_->ended()) *finish = grpc::Status::OK;
+  return answers;
+}
+
+std::vector<v1::EpisodeResponse> EpisodeReactor::HandleHalfClose(
+    std::optional<grpc::Status>* finish) {
+  std::vector<v1::EpisodeResponse> answers;
+  if (session_ == nullptr) {
+    *finish = grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,
+                           "the stream was closed before Start");
+    return answers;
+  }
+  // A client that closes without End gets the answer End would have given.
+  v1::EpisodeRequest end;
+  end.set_seq(last_seq_ + 1);
+  end.mutable_end();
+  session_->Handle(end, &answers);
+  *finish = grpc::Status::OK;
+  return answers;
+}
+
+void EpisodeReactor::OnWriteDone(bool ok) {
+  if (ok) Touch();
+  std::unique_lock<std::mutex> lock(mu_);
+  writing_ = false;
+  if (!queue_.empty()) queue_.pop_front();
+  if (!ok && (!finish_.has_value() || finish_->ok())) {
+    // The stream broke: the rest cannot be written.
+    finish_.reset();
+    RequestFinish(grpc::Status(grpc::StatusCode::CANCELLED,
+                               "the stream broke while writing"),
+                  EpisodeOutcome::kCancelled);
+  }
+  Pump(lock);
+}
+
+void EpisodeReactor::OnCancel() {
+  std::unique_lock<std::mutex> lock(mu_);
+  RequestFinish(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"),
+                EpisodeOutcome::kCancelled);
+  Pump(lock);
+}
+
+void EpisodeReactor::ExpireIfIdleSince(int64_t cutoff_ns) {
+  std::unique_lock<std::mutex> lock(mu_);
+  if (finish_.has_value() || last_progress_ns_.load() > cutoff_ns) return;
+  RequestFinish(grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
+                             absl::StrFormat("idle for %g s (--idle-timeout)",
+                                             registry_->idle_timeout_s())),
+                EpisodeOutcome::kIdle);
+  // A write the client does not read would hold the stream forever.
+  if (writing_) context_->TryCancel();
+  Pump(lock);
+}
+
+void EpisodeReactor::RequestFinish(grpc::Status status,
+                                   EpisodeOutcome outcome) {
+  if (finish_.has_value()) return;
+  finish_ = std::move(status);
+  outcome_ = outcome;
+  input_done_ = true;
+}
+
+void EpisodeReactor::Pump(std::unique_lock<std::mutex>& lock) {
+  if (finished_) return;
+  const bool failing = finish_.has_value() && !finish_->ok();
+  if (finish_.has_value() && !writing_ && (queue_.empty() || failing)) {
+    finished_ = true;
+    queue_.clear();
+    // Under mu_: gRPC never runs a reaction inline in the call that starts
+    // an operation, so OnDone cannot run (and delete us) inside Finish.
+    Finish(*finish_);
+    return;
+  }
+  if (!reading_ && !input_done_ && queue_.size() <= kMaxQueuedResponses) {
+    reading_ = true;
+    StartRead(&request_);
+  }
+  if (!writing_ && !queue_.empty() && !failing) {
+    writing_ = true;
+    // Safe outside mu_: nothing finishes the stream while writing_, and
+    // deque references survive push_back.
+    const v1::EpisodeResponse* next = &queue_.front();
+    lock.unlock();
+    StartWrite(next);
+  }
+}
+
+void EpisodeReactor::OnDone() {
+  registry_->Remove(this);
+  EpisodeOutcome outcome;
+  int code;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    outcome = outcome_;
+    code = finish_.has_value() ? static_cast<int>(finish_->error_code())
+                               : static_cast<int>(grpc::StatusCode::CANCELLED);
+  }
+  core_->metrics().EpisodeEnded(outcome);
+  if (code != 0) core_->metrics().StreamError(code);
+  session_.reset();
+  slot_.Release();
+  Unref();
+}
+
+}  // namespace wentwrong::service

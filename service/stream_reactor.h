@@ -1,0 +1,122 @@
+// StreamEpisode: one reactor per stream, and the registry of live streams
+// that ends idle ones and lets a drain wait for running ones.
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <set>
+#include <thread>
+
+#include "absl/base/thread_annotations.h"
+#include "grpcpp/grpcpp.h"
+#include "service/metrics.h"
+#include "service/service_core.h"
+#include "service/session.h"
+#include "wentwrong/v1/service.grpc.pb.h"
+
+namespace wentwrong::service {
+
+class EpisodeReactor;
+
+// The live stream reactors. A reaper thread ends streams that made no
+// progress (no request read, no response written) for `idle_timeout_s`
+// seconds with DEADLINE_EXCEEDED. Thread-safe.
+class StreamRegistry {
+ public:
+  // idle_timeout_s <= 0: streams are never reaped (no thread runs).
+  explicit StreamRegistry(double idle_timeout_s);
+  StreamRegistry(const StreamRegistry&) = delete;
+  StreamRegistry& operator=(const StreamRegistry&) = delete;
+  // Stops the reaper. Every reactor must have been removed (the gRPC
+  // server shut down) before.
+  ~StreamRegistry();
+
+  void Add(EpisodeReactor* reactor);
+  void Remove(EpisodeReactor* reactor);
+  size_t size() const;
+  // Blocks until no stream is live or `timeout_s` passed; true when none.
+  bool WaitEmpty(double timeout_s);
+  double idle_timeout_s() const { return idle_timeout_s_; }
+
+ private:
+  void ReapLoop();
+
+  const double idle_timeout_s_;
+  mutable std::mutex mu_;
+  std::condition_variable changed_;
+  std::set<EpisodeReactor*> reactors_ ABSL_GUARDED_BY(mu_);
+  bool stop_ ABSL_GUARDED_BY(mu_) = false;
+  std::thread reaper_;
+};
+
+// One StreamEpisode call. Requests are read one at a time and handled in
+// order; answers are queued and written one at a time in order. Reading
+// pauses while more than kMaxQueuedResponses answers wait to be written, so
+// a client that does not read cannot grow the server's memory. Created by
+// the service, deleted by itself in OnDone.
+class EpisodeReactor final
+    : public grpc::ServerBidiReactor<v1::EpisodeRequest, v1::EpisodeResponse> {
+ public:
+  static constexpr size_t kMaxQueuedResponses = 8;
+
+  EpisodeReactor(grpc::CallbackServerContext* context, ServiceCore* core,
+                 StreamRegistry* registry);
+
+  void OnReadDone(bool ok) override;
+  void OnWriteDone(bool ok) override;
+  void OnCancel() override;
+  void OnDone() override;
+
+  // For the reaper: ends the stream with DEADLINE_EXCEEDED when it made no
+  // progress since `cutoff_ns` (steady clock).
+  void ExpireIfIdleSince(int64_t cutoff_ns);
+  // Keeps the reactor alive across OnDone (the reaper holds one).
+  void Ref() { refs_.fetch_add(1); }
+  void Unref();
+
+ private:
+  ~EpisodeReactor() override;
+  // Handles request_ (the first must be Start) and returns the answers;
+  // sets *finish when the stream is to end (OK after End).
+  std::vector<v1::EpisodeResponse> Handle(std::optional<grpc::Status>* finish);
+  // The client closed its side: answers as if End came.
+  std::vector<v1::EpisodeResponse> HandleHalfClose(
+      std::optional<grpc::Status>* finish);
+  // Asks for the stream to end with `status` once the queue is written (OK)
+  // or at once (errors drop the queue).
+  void RequestFinish(grpc::Status status, EpisodeOutcome outcome)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Starts what can start: the next write, the next read, or Finish.
+  void Pump(std::unique_lock<std::mutex>& lock)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void Touch();
+
+  grpc::CallbackServerContext* const context_;
+  ServiceCore* const core_;
+  StreamRegistry* const registry_;
+  const std::unique_ptr<SessionObserver> observer_;
+  std::atomic<int> refs_{1};
+  std::atomic<int64_t> last_progress_ns_;
+
+  // Touched only by the read path (one read at a time) and the destructor.
+  v1::EpisodeRequest request_;
+  std::unique_ptr<Session> session_;
+  ServiceCore::Slot slot_;
+  uint64_t last_seq_ = 0;
+
+  std::mutex mu_;
+  std::deque<v1::EpisodeResponse> queue_ ABSL_GUARDED_BY(mu_);
+  bool writing_ ABSL_GUARDED_BY(mu_) = false;  // queue_.front() in flight
+  bool reading_ ABSL_GUARDED_BY(mu_) = true;   // a read out or in handling
+  bool input_done_ ABSL_GUARDED_BY(mu_) = false;
+  std::optional<grpc::Status> finish_ ABSL_GUARDED_BY(mu_);
+  bool finished_ ABSL_GUARDED_BY(mu_) = false;  // Finish called
+  EpisodeOutcome outcome_ ABSL_GUARDED_BY(mu_) = EpisodeOutcome::kCancelled;
+};
+
+}  // namespace wentwrong::service
