@@ -14,3 +14,14 @@ ww_test(identify_test identify_test.cc LIBS wentwrong_test_models
         wentwrong_model wentwrong_engines)
 ww_test(serving_models_test serving_models_test.cc LIBS wentwrong_test_models
         wentwrong_model_files)
+
+# The server: gRPC through an in-process channel, HTTP on a free port, and
+# the real wentwrongd.
+add_library(wentwrong_server_test_util server_test_util.cc)
+target_link_libraries(wentwrong_server_test_util
+  PUBLIC wentwrong_server wentwrong_test_models GTest::gtest)
+foreach(name grpc_service stream_errors parallel_streams http server_metrics drain
+        wentwrongd)
+  ww_test(${name}_test ${name}_test.cc LIBS wentwrong_server_test_util)
+endforeach()
+add_dependencies(wentwrongd_test wentwrongd)

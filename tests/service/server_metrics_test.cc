@@ -1,0 +1,144 @@
+// What /metrics serves after some streams, and that promtool accepts it.
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_format.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "service/server.h"
+#include "tests/service/server_test_util.h"
+#include "tests/service/test_models.h"
+
+// Last: the <resolv.h> it includes defines _res, which Eigen uses.
+#include <httplib.h>
+
+namespace wentwrong::testing {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::Not;
+
+class MetricsTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    service::ServerOptions options = InProcessOptions();
+    options.http_address = "127.0.0.1:0";
+    server_ = std::make_unique<service::Server>(options);
+    absl::StatusOr<service::Server::Ports> ports = server_->Start();
+    ASSERT_TRUE(ports.ok()) << ports.status();
+    client_ = std::make_unique<httplib::Client>("127.0.0.1", ports->http);
+    stub_ = v1::AnomalyService::NewStub(server_->InProcessChannel());
+  }
+
+  std::string Scrape() {
+    httplib::Result res = client_->Get("/metrics");
+    EXPECT_TRUE(res);
+    if (!res) return "";
+    EXPECT_EQ(res->status, 200);
+    EXPECT_EQ(res->get_header_value("Content-Type"),
+              "text/plain; version=0.0.4");
+    return res->body;
+  }
+
+  // Streams one good episode and one refused Start.
+  size_t StreamSome() {
+    const Episode& episode = SampleEpisodes().episodes.at(0);
+    EXPECT_TRUE(RunStream(*stub_, EpisodeStream(episode)).status.ok());
+    std::vector<v1::EpisodeRequest> bad = EpisodeStream(episode);
+    bad.front().mutable_start()->set_model_set("no-such-set");
+    EXPECT_EQ(RunStream(*stub_, bad).status.error_code(),
+              grpc::StatusCode::NOT_FOUND);
+    // The episode counters move in OnDone, just after the client's Finish.
+    for (int i = 0; i < 500 && server_->open_streams() > 0; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return episode.steps.size();
+  }
+
+  std::unique_ptr<service::Server> server_;
+  std::unique_ptr<httplib::Client> client_;
+  std::unique_ptr<v1::AnomalyService::Stub> stub_;
+};
+
+TEST_F(MetricsTest, CountsWhatTheStreamsDid) {
+  const size_t steps = StreamSome();
+  const std::string text = Scrape();
+  EXPECT_THAT(text, HasSubstr(absl::StrFormat(
+                        "wentwrong_observations_total %d\n", steps)));
+  EXPECT_THAT(text,
+              HasSubstr("wentwrong_episodes_total{outcome=\"identified\"} 1"));
+  EXPECT_THAT(text, HasSubstr("wentwrong_episodes_total{outcome=\"error\"} 1"));
+  EXPECT_THAT(text, HasSubstr("wentwrong_active_sessions 0"));
+  EXPECT_THAT(text,
+              HasSubstr("wentwrong_stream_errors_total{code=\"NOT_FOUND\"} 1"));
+  EXPECT_THAT(text,
+              HasSubstr("wentwrong_model_reloads_total{result=\"ok\"} 1"));
+  for (const v1::EngineSummary& engine : TestModels()->summary.engines()) {
+    EXPECT_THAT(text, HasSubstr(absl::StrFormat(
+                          "wentwrong_model_info{engine=\"%s\",model_set="
+                          "\"default\",version=\"%s\"} 1",
+                          engine.engine(), TestModels()->summary.version())));
+    EXPECT_THAT(text,
+                HasSubstr(absl::StrFormat(
+                    "wentwrong_step_latency_seconds_count{engine=\"%s\"} %d",
+                    engine.engine(), steps)));
+    EXPECT_THAT(text, HasSubstr(absl::StrFormat(
+                          "wentwrong_identification_latency_seconds_count{"
+                          "engine=\"%s\"} ",
+                          engine.engine())));
+  }
+  EXPECT_THAT(text, HasSubstr("wentwrong_identifications_total{cause="));
+  EXPECT_THAT(text, HasSubstr("trigger=\"end\""));
+  // Bounded labels: no episode ids.
+  EXPECT_THAT(text, Not(HasSubstr(SampleEpisodes().episodes.at(0).info.id())));
+}
+
+TEST_F(MetricsTest, RefusedRequestsAreCountedByCode) {
+  std::vector<v1::EpisodeRequest> requests =
+      EpisodeStream(SampleEpisodes().episodes.at(0));
+  requests.resize(3);
+  requests.push_back(requests[1]);  // time repeated
+  requests.back().set_seq(4);
+  ASSERT_TRUE(RunStream(*stub_, requests).status.ok());
+  EXPECT_THAT(
+      Scrape(),
+      HasSubstr(
+          "wentwrong_requests_refused_total{code=\"INVALID_ARGUMENT\"} 1"));
+}
+
+TEST_F(MetricsTest, PromtoolAcceptsTheText) {
+  const char* promtool = "/usr/bin/promtool";
+  if (!std::filesystem::exists(promtool)) {
+    GTEST_SKIP() << "no " << promtool << " (Debian package prometheus)";
+  }
+  StreamSome();
+  const std::filesystem::path file =
+      std::filesystem::temp_directory_path() /
+      absl::StrFormat("wentwrong-metrics-%d.txt", getpid());
+  {
+    std::ofstream out(file);
+    out << Scrape();
+  }
+  const std::string command =
+      absl::StrFormat("%s check metrics < '%s' 2>&1", promtool, file.string());
+  FILE* pipe = popen(command.c_str(), "r");
+  ASSERT_NE(pipe, nullptr);
+  std::string output;
+  char buffer[512];
+  while (fgets(buffer, sizeof buffer, pipe) != nullptr) output += buffer;
+  const int status = pclose(pipe);
+  std::filesystem::remove(file);
+  EXPECT_EQ(status, 0) << output;
+  EXPECT_EQ(output, "") << output;
+}
+
+}  // namespace
+}  // namespace wentwrong::testing
