@@ -125,6 +125,8 @@ struct Session::State {
               std::vector<v1::EpisodeResponse>* out);
   void Observe(uint64_t seq, const v1::Observation& observation,
                std::vector<v1::EpisodeResponse>* out);
+  // Steps every engine with x, adding their probabilities to `result`.
+  void StepEngines(v1::StepResult* result);
   void Plan(uint64_t seq, const v1::PlanEvent& event,
             std::vector<v1::EpisodeResponse>* out);
   // The first detection at this step, if any source fires.
@@ -181,6 +183,19 @@ void Session::State::Observe(uint64_t seq, const v1::Observation& observation,
   v1::StepResult* result = response.mutable_step();
   result->set_step(step);
   result->set_t(t);
+  StepEngines(result);
+  const double score =
+      detector != nullptr ? detector->Step(x.data(), running.type()) : 0.0;
+  result->set_detector_score(score);
+  recorder.Observe(step, observation, x.data(), running);
+  std::optional<v1::Detection> fired =
+      Detect(step, t, running.type(), score, observation, running);
+  result->set_detected(detection.has_value() || fired.has_value());
+  if (observer != nullptr) observer->OnStep(engine_names, seconds);
+  if (fired.has_value()) OnFirstDetection(seq, *fired, score, out);
+}
+
+void Session::State::StepEngines(v1::StepResult* result) {
   const int num_classes = static_cast<int>(info.classes_size());
   for (size_t i = 0; i < engine_states.size(); ++i) {
     const auto start_time = std::chrono::steady_clock::now();
@@ -193,15 +208,6 @@ void Session::State::Observe(uint64_t seq, const v1::Observation& observation,
     engine_step->mutable_probabilities()->Add(probs.begin(),
                                               probs.begin() + num_classes);
   }
-  const double score =
-      detector != nullptr ? detector->Step(x.data(), running.type()) : 0.0;
-  result->set_detector_score(score);
-  recorder.Observe(step, observation, x.data(), running);
-  std::optional<v1::Detection> fired =
-      Detect(step, t, running.type(), score, observation, running);
-  result->set_detected(detection.has_value() || fired.has_value());
-  if (observer != nullptr) observer->OnStep(engine_names, seconds);
-  if (fired.has_value()) OnFirstDetection(seq, *fired, score, out);
 }
 
 std::optional<v1::Detection> Session::State::Detect(

@@ -115,6 +115,32 @@ std::pair<std::string, int> Consensus(
   return {*best, best_tally->confident_onset};
 }
 
+// The identification's cause and the onset its evidence is explained at:
+// the consensus of the verdicts; after a detection, that of the engines
+// confident of an anomaly cause, or UNKNOWN at the detection's step when
+// there are none.
+std::pair<std::string, int> Decide(const v1::Identification& id,
+                                   const IdentifyContext& context) {
+  const std::string& safe = (*context.classes)[kSafeClass];
+  auto consensus = Consensus(id.verdicts(), safe,
+                             [](const v1::EngineVerdict&) { return true; });
+  const std::optional<v1::Detection>& detection = *context.detection;
+  if (!detection.has_value()) return consensus;
+  // Something went wrong: only an engine confident of a known anomaly cause
+  // may name it.
+  const double threshold = context.options->unknown_confidence;
+  auto confident = [&](const v1::EngineVerdict& v) {
+    return v.cause() != safe && v.confidence() >= threshold;
+  };
+  bool any = false;
+  for (const v1::EngineVerdict& v : id.verdicts()) any = any || confident(v);
+  if (!any) return {kUnknownCause, static_cast<int>(detection->step())};
+  if (consensus.first == safe) {
+    return Consensus(id.verdicts(), safe, confident);
+  }
+  return consensus;
+}
+
 }  // namespace
 
 void ActionHistory::Record(uint32_t step, const v1::ActionState& action) {
@@ -162,27 +188,10 @@ v1::Identification Identify(v1::Identification::Trigger trigger,
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
             .count();
   }
-  const std::string& safe = (*context.classes)[kSafeClass];
-  auto [cause, onset] = Consensus(
-      id.verdicts(), safe, [](const v1::EngineVerdict&) { return true; });
-  const std::optional<v1::Detection>& detection = *context.detection;
-  if (detection.has_value()) {
-    // Something went wrong: only an engine confident of a known anomaly
-    // cause may name it.
-    const double threshold = context.options->unknown_confidence;
-    auto confident = [&](const v1::EngineVerdict& v) {
-      return v.cause() != safe && v.confidence() >= threshold;
-    };
-    bool any = false;
-    for (const v1::EngineVerdict& v : id.verdicts()) any = any || confident(v);
-    if (!any) {
-      cause = kUnknownCause;
-      onset = static_cast<int>(detection->step());
-      id.set_unknown(true);
-    } else if (cause == safe) {
-      std::tie(cause, onset) = Consensus(id.verdicts(), safe, confident);
-    }
-    *id.mutable_detection() = *detection;
+  auto [cause, onset] = Decide(id, context);
+  if (cause == kUnknownCause) id.set_unknown(true);
+  if (context.detection->has_value()) {
+    *id.mutable_detection() = **context.detection;
   }
   id.set_cause(cause);
   for (v1::Evidence& e : context.recorder->Explain(cause, onset)) {
