@@ -68,8 +68,10 @@ struct DetectorTrainOptions {
     const Dataset& dataset, const std::vector<int>& train_episodes,
     const DetectorTrainOptions& options);
 
-// The per-episode state: each action's filter and the recent window. Not
-// thread-safe; one per episode.
+// The per-episode state: the running action's filter and the recent
+// window. When the action changes, the filter restarts from the new
+// action's initial state distribution; the window keeps running across the
+// change. Not thread-safe; one per episode.
 class DetectorState {
  public:
   virtual ~DetectorState() = default;
@@ -95,6 +97,8 @@ class NominalDetector {
 
   virtual int num_features() const = 0;
   virtual int window() const = 0;
+  // A fresh episode state. It refers to this detector, which must outlive
+  // it.
   virtual std::unique_ptr<DetectorState> NewState() const = 0;
 
  protected:
