@@ -26,7 +26,7 @@ namespace {
 using ::testing::HasSubstr;
 using ::testing::Not;
 
-class MetricsTest : public ::testing::Test {
+class ServerMetricsTest : public ::testing::Test {
  protected:
   void SetUp() override {
     service::ServerOptions options = InProcessOptions();
@@ -68,7 +68,7 @@ class MetricsTest : public ::testing::Test {
   std::unique_ptr<v1::AnomalyService::Stub> stub_;
 };
 
-TEST_F(MetricsTest, CountsWhatTheStreamsDid) {
+TEST_F(ServerMetricsTest, CountsWhatTheStreamsDid) {
   const size_t steps = StreamSome();
   const std::string text = Scrape();
   EXPECT_THAT(text, HasSubstr(absl::StrFormat(
@@ -101,7 +101,7 @@ TEST_F(MetricsTest, CountsWhatTheStreamsDid) {
   EXPECT_THAT(text, Not(HasSubstr(SampleEpisodes().episodes.at(0).info.id())));
 }
 
-TEST_F(MetricsTest, RefusedRequestsAreCountedByCode) {
+TEST_F(ServerMetricsTest, RefusedRequestsAreCountedByCode) {
   std::vector<v1::EpisodeRequest> requests =
       EpisodeStream(SampleEpisodes().episodes.at(0));
   requests.resize(3);
@@ -114,7 +114,7 @@ TEST_F(MetricsTest, RefusedRequestsAreCountedByCode) {
           "wentwrong_requests_refused_total{code=\"INVALID_ARGUMENT\"} 1"));
 }
 
-TEST_F(MetricsTest, PromtoolAcceptsTheText) {
+TEST_F(ServerMetricsTest, PromtoolAcceptsTheText) {
   const char* promtool = "/usr/bin/promtool";
   if (!std::filesystem::exists(promtool)) {
     GTEST_SKIP() << "no " << promtool << " (Debian package prometheus)";
