@@ -136,16 +136,21 @@ absl::Status TrainOne(const Dataset& dataset, const std::string& engine,
   return absl::OkStatus();
 }
 
-// Trains the detector on every episode and adds detector.pb.
-absl::Status TrainDetectorInto(const Dataset& dataset, const TrainFlags& f,
-                               model::VersionWriter& writer) {
-  std::vector<int> all(dataset.episodes.size());
-  std::iota(all.begin(), all.end(), 0);
+detect::DetectorTrainOptions DetectorOptions(const TrainFlags& f) {
   detect::DetectorTrainOptions options;
   options.seed = static_cast<uint64_t>(f.seed);
   options.window = static_cast<int>(f.detector_window);
   options.states = static_cast<int>(f.detector_states);
   options.false_alarm_rate = f.detector_rate;
+  return options;
+}
+
+// Trains the detector on every episode and adds detector.pb.
+absl::Status TrainDetectorInto(const Dataset& dataset, const TrainFlags& f,
+                               model::VersionWriter& writer) {
+  std::vector<int> all(dataset.episodes.size());
+  std::iota(all.begin(), all.end(), 0);
+  const detect::DetectorTrainOptions options = DetectorOptions(f);
   absl::StatusOr<v1::ModelBundle> bundle =
       detect::TrainDetector(dataset, all, options);
   if (!bundle.ok()) return bundle.status();
@@ -221,6 +226,10 @@ absl::Status TrainAll(const TrainFlags& f) {
       return absl::InvalidArgumentError(
           absl::StrCat("--engine: ", engines[i], " is named twice"));
     }
+  }
+  if (f.detector) {
+    WW_RETURN_IF_ERROR(
+        detect::ValidateDetectorTrainOptions(DetectorOptions(f)));
   }
   WW_ASSIGN_OR_RETURN(auto params, train::ResolveParams(f.params, engines));
   WW_RETURN_IF_ERROR(ApplyEpochs(f.epochs, &params));

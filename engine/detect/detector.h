@@ -59,6 +59,10 @@ struct DetectorTrainOptions {
   int calibration_folds = 5;
 };
 
+// InvalidArgument naming the first option out of its documented range.
+[[nodiscard]] absl::Status ValidateDetectorTrainOptions(
+    const DetectorTrainOptions& options);
+
 // Trains the detector on the SAFE-labelled steps of dataset.episodes[i] for
 // every i in `train_episodes`, with the feature schema fitted on those
 // episodes (the same schema train::TrainEngine fits, so the bundle can join

@@ -18,11 +18,8 @@
 #include "engine/train/train.h"
 
 namespace wentwrong::detect {
-namespace {
 
-using internal::DetectorModel;
-
-absl::Status CheckOptions(const DetectorTrainOptions& o) {
+absl::Status ValidateDetectorTrainOptions(const DetectorTrainOptions& o) {
   auto bad = [](const std::string& what) {
     return absl::InvalidArgumentError(absl::StrCat("detector: ", what));
   };
@@ -55,6 +52,10 @@ absl::Status CheckOptions(const DetectorTrainOptions& o) {
   }
   return absl::OkStatus();
 }
+
+namespace {
+
+using internal::DetectorModel;
 
 absl::Status CheckIndices(const Dataset& dataset,
                           const std::vector<int>& episodes) {
@@ -312,7 +313,7 @@ absl::StatusOr<v1::ModelBundle> TrainDetector(
     const Dataset& dataset, const std::vector<int>& train_episodes,
     const DetectorTrainOptions& options) {
   const auto start = std::chrono::steady_clock::now();
-  WW_RETURN_IF_ERROR(CheckOptions(options));
+  WW_RETURN_IF_ERROR(ValidateDetectorTrainOptions(options));
   WW_RETURN_IF_ERROR(CheckIndices(dataset, train_episodes));
   if (dataset.info.classes_size() < 2) {
     return absl::InvalidArgumentError(
