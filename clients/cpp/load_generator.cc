@@ -47,8 +47,8 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
         start_(std::move(start)),
         measuring_(measuring),
         max_queued_(static_cast<size_t>(max_queued)) {
-    AddHold();
-    stub->async()->StreamEpisode(&context_, this);
+    stub->async()->StreamEpisode(&context_, this);  // binds the stream
+    AddHold();                                      // (needs the bound stream)
     StartRead(&response_);
     StartCall();
   }
