@@ -470,7 +470,7 @@ std::vector<v1::EpisodeResponse> RunFlagged(const Episode& e, size_t flag_at,
 
 TEST(SessionTest, TheRobotsFlagDetectsOnceRightAfterItsStep) {
   const Episode& e = Sample("ep004-dis-pick");
-  constexpr size_t kFlagAt = 40;
+  constexpr size_t kFlagAt = 12;
   CountingObserver observer;
   const auto out = RunFlagged(e, kFlagAt, {}, &observer);
   // Every step, then the detection's identification right after step 40,
@@ -512,22 +512,22 @@ TEST(SessionTest, IdentifyAtEndOnlyAndIgnoringTheRobot) {
   const Episode& e = Sample("ep004-dis-pick");
   v1::StartOptions at_end;
   at_end.set_identify_at_end_only(true);
-  auto out = RunFlagged(e, 40, at_end, nullptr);
+  auto out = RunFlagged(e, 12, at_end, nullptr);
   ASSERT_EQ(out.size(), e.steps.size() + 1);
-  EXPECT_TRUE(out[40].step().detected());
+  EXPECT_TRUE(out[12].step().detected());
   ASSERT_TRUE(out.back().identification().has_detection());
-  EXPECT_EQ(out.back().identification().detection().step(), 40u);
+  EXPECT_EQ(out.back().identification().detection().step(), 12u);
 
   v1::StartOptions ignore;
   ignore.set_ignore_robot_detection(true);
   ignore.set_identify_at_end_only(true);
-  out = RunFlagged(e, 40, ignore, nullptr);
+  out = RunFlagged(e, 12, ignore, nullptr);
   ASSERT_EQ(out.size(), e.steps.size() + 1);
   // Another source may still fire; the robot's flag does not count.
   EXPECT_FALSE(out.back().identification().has_detection() &&
                out.back().identification().detection().source() ==
                    v1::Detection::SOURCE_ROBOT);
-  EXPECT_FALSE(out[40].step().detected() &&
+  EXPECT_FALSE(out[12].step().detected() &&
                !out.back().identification().has_detection());
 }
 
