@@ -56,6 +56,7 @@ absl::StatusOr<std::vector<EpisodeDetection>> DetectOnTest(
     }
     EpisodeDetection& d = out.emplace_back();
     d.id = e.info.id();
+    d.cause = e.info.cause();
     d.onset_t = OnsetTime(e, safe);
     std::unique_ptr<detect::DetectorState> state = detector->NewState();
     detect::ExpectationMonitor rules(options.rules);

@@ -1,6 +1,11 @@
 #include "engine/eval/detection_summary.h"
 
 #include <algorithm>
+#include <map>
+#include <string>
+#include <tuple>
+#include <utility>
+#include <vector>
 
 namespace wentwrong::eval {
 
@@ -16,6 +21,24 @@ const char* DetectionMethodName(DetectionMethod method) {
   return "unknown";
 }
 
+namespace {
+
+// Mean and median of `values` (0 and 0 when empty).
+std::pair<double, double> MeanMedian(std::vector<double> values) {
+  if (values.empty()) return {0, 0};
+  double sum = 0;
+  for (double v : values) sum += v;
+  std::sort(values.begin(), values.end());
+  const size_t n = values.size();
+  const double median =
+      n % 2 == 1 ? values[n / 2] : (values[n / 2 - 1] + values[n / 2]) / 2;
+  return {sum / static_cast<double>(n), median};
+}
+
+double Rate(int n, int d) { return d > 0 ? static_cast<double>(n) / d : 0.0; }
+
+}  // namespace
+
 DetectionFigures SummariseMethod(
     DetectionMethod method,
     const std::vector<std::vector<EpisodeDetection>>& splits,
@@ -23,6 +46,7 @@ DetectionFigures SummariseMethod(
   DetectionFigures f;
   f.method = DetectionMethodName(method);
   std::vector<double> delays;
+  std::map<std::string, std::pair<CauseFigures, std::vector<double>>> causes;
   for (const auto& split : splits) {
     for (const EpisodeDetection& e : split) {
       const MethodDetection& m = e.methods[static_cast<int>(method)];
@@ -32,6 +56,12 @@ DetectionFigures SummariseMethod(
         continue;
       }
       ++f.anomalous_episodes;
+      auto& [cause, cause_delays] = causes[e.cause];
+      ++cause.episodes;
+      if (m.after_onset_t.has_value()) {
+        ++cause.detected;
+        cause_delays.push_back(*m.after_onset_t - *e.onset_t);
+      }
       if (m.first_t.has_value() &&
           *m.first_t < *e.onset_t - early_tolerance_s) {
         ++f.early;
@@ -42,20 +72,16 @@ DetectionFigures SummariseMethod(
       }
     }
   }
-  auto rate = [](int n, int d) {
-    return d > 0 ? static_cast<double>(n) / d : 0.0;
-  };
-  f.detection_rate = rate(f.detected, f.anomalous_episodes);
-  f.safe_false_alarm_rate = rate(f.safe_alarmed, f.safe_episodes);
-  f.early_false_alarm_rate = rate(f.early, f.anomalous_episodes);
-  if (!delays.empty()) {
-    double sum = 0;
-    for (double d : delays) sum += d;
-    f.delay_mean_s = sum / static_cast<double>(delays.size());
-    std::sort(delays.begin(), delays.end());
-    const size_t n = delays.size();
-    f.delay_median_s =
-        n % 2 == 1 ? delays[n / 2] : (delays[n / 2 - 1] + delays[n / 2]) / 2;
+  f.detection_rate = Rate(f.detected, f.anomalous_episodes);
+  f.safe_false_alarm_rate = Rate(f.safe_alarmed, f.safe_episodes);
+  f.early_false_alarm_rate = Rate(f.early, f.anomalous_episodes);
+  std::tie(f.delay_mean_s, f.delay_median_s) = MeanMedian(std::move(delays));
+  for (auto& [name, entry] : causes) {
+    CauseFigures& c = entry.first;
+    c.cause = name;
+    c.detection_rate = Rate(c.detected, c.episodes);
+    std::tie(c.delay_mean_s, c.delay_median_s) = MeanMedian(entry.second);
+    f.by_cause.push_back(c);
   }
   return f;
 }

@@ -27,10 +27,21 @@ struct MethodDetection {
 // What the detectors did on one test episode.
 struct EpisodeDetection {
   std::string id;
+  std::string cause;  // the manifest's cause
   // Set for anomalous episodes: the manifest's onset_t, else the time of
   // the first step not labelled safe.
   std::optional<double> onset_t;
   std::array<MethodDetection, kNumDetectionMethods> methods;
+};
+
+// One detector on the anomalous episodes of one cause.
+struct CauseFigures {
+  std::string cause;
+  int episodes = 0;
+  int detected = 0;           // at or after the onset
+  double detection_rate = 0;  // detected / episodes
+  double delay_mean_s = 0;    // over the detected episodes (0 when none)
+  double delay_median_s = 0;
 };
 
 // One detector's figures, pooled over the splits.
@@ -52,6 +63,8 @@ struct DetectionFigures {
   // the onset.
   int early = 0;
   double early_false_alarm_rate = 0;  // early / anomalous_episodes
+  // The anomalous episodes by cause, causes in name order.
+  std::vector<CauseFigures> by_cause;
 };
 
 struct DetectionSummary {

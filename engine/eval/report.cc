@@ -174,6 +174,15 @@ Json DetectionJson(const DetectionSummary& d) {
              {"safe_false_alarm_rate", f.safe_false_alarm_rate},
              {"early", f.early},
              {"early_false_alarm_rate", f.early_false_alarm_rate}};
+    Json by_cause = Json::object();
+    for (const CauseFigures& c : f.by_cause) {
+      by_cause[c.cause] = Json{{"episodes", c.episodes},
+                               {"detected", c.detected},
+                               {"detection_rate", c.detection_rate},
+                               {"delay_mean_s", c.delay_mean_s},
+                               {"delay_median_s", c.delay_median_s}};
+    }
+    methods[f.method]["by_cause"] = by_cause;
   }
   return Json{{"early_tolerance_s", d.early_tolerance_s},
               {"window", d.window},
@@ -207,6 +216,20 @@ void AppendDetectionTable(const DetectionSummary& d, std::string* out) {
         " | ",
         Fraction(f.early_false_alarm_rate, f.early, f.anomalous_episodes),
         " |\n");
+  }
+  out->append(
+      "\nBy cause: detected, and mean and median delay in seconds.\n\n"
+      "| method | cause | detected | delay mean s | delay median s |\n"
+      "|---|---|---|---|---|\n");
+  for (const DetectionFigures& f : d.methods) {
+    for (const CauseFigures& c : f.by_cause) {
+      const bool any = c.detected > 0;
+      absl::StrAppend(
+          out, "| ", f.method, " | ", c.cause, " | ",
+          Fraction(c.detection_rate, c.detected, c.episodes), " | ",
+          any ? absl::StrFormat("%.2f", c.delay_mean_s) : "-", " | ",
+          any ? absl::StrFormat("%.2f", c.delay_median_s) : "-", " |\n");
+    }
   }
 }
 

@@ -14,8 +14,10 @@ constexpr int kNominal = static_cast<int>(DetectionMethod::kNominal);
 
 EpisodeDetection Episode(std::optional<double> onset,
                          std::optional<double> first,
-                         std::optional<double> after) {
+                         std::optional<double> after,
+                         const std::string& cause = "LOC") {
   EpisodeDetection e;
+  e.cause = onset.has_value() ? cause : "SAFE";
   e.onset_t = onset;
   e.methods[kNominal].first_t = first;
   e.methods[kNominal].after_onset_t = after;
@@ -25,13 +27,13 @@ EpisodeDetection Episode(std::optional<double> onset,
 TEST(SummariseMethodTest, CountsDetectionsDelaysAndFalseAlarms) {
   const std::vector<std::vector<EpisodeDetection>> splits = {
       {
-          Episode(10.0, 10.5, 10.5),  // detected after 0.5 s
-          Episode(10.0, 7.0, 12.0),   // early alarm, detected after 2 s
-          Episode(10.0, 9.5, 11.0),   // 0.5 s early: tolerated; 1 s delay
+          Episode(10.0, 10.5, 10.5),        // detected after 0.5 s
+          Episode(10.0, 7.0, 12.0),         // early alarm, detected after 2 s
+          Episode(10.0, 9.5, 11.0, "DIS"),  // 0.5 s early: tolerated
           Episode(std::nullopt, 3.0, std::nullopt),  // safe, alarmed
       },
       {
-          Episode(5.0, std::nullopt, std::nullopt),           // missed
+          Episode(5.0, std::nullopt, std::nullopt, "DIS"),    // missed
           Episode(std::nullopt, std::nullopt, std::nullopt),  // safe, quiet
       }};
   const DetectionFigures f =
@@ -47,6 +49,17 @@ TEST(SummariseMethodTest, CountsDetectionsDelaysAndFalseAlarms) {
   EXPECT_DOUBLE_EQ(f.safe_false_alarm_rate, 0.5);
   EXPECT_EQ(f.early, 1);
   EXPECT_DOUBLE_EQ(f.early_false_alarm_rate, 0.25);
+  // By cause, in name order: DIS (1 s delay, one missed), LOC (0.5, 2 s).
+  ASSERT_EQ(f.by_cause.size(), 2u);
+  EXPECT_EQ(f.by_cause[0].cause, "DIS");
+  EXPECT_EQ(f.by_cause[0].episodes, 2);
+  EXPECT_EQ(f.by_cause[0].detected, 1);
+  EXPECT_DOUBLE_EQ(f.by_cause[0].detection_rate, 0.5);
+  EXPECT_DOUBLE_EQ(f.by_cause[0].delay_mean_s, 1.0);
+  EXPECT_EQ(f.by_cause[1].cause, "LOC");
+  EXPECT_EQ(f.by_cause[1].detected, 2);
+  EXPECT_DOUBLE_EQ(f.by_cause[1].delay_mean_s, 1.25);
+  EXPECT_DOUBLE_EQ(f.by_cause[1].delay_median_s, 1.25);
   // The other methods saw nothing.
   const DetectionFigures rules =
       SummariseMethod(DetectionMethod::kRules, splits, 1.0);
@@ -80,6 +93,7 @@ TEST(DetectOnSplitTest, FindsThePlantedAnomalyAfterItsOnset) {
   for (size_t i = 0; i < r->size(); ++i) {
     const EpisodeDetection& e = (*r)[i];
     EXPECT_EQ(e.id, d.episodes[test[i]].info.id());
+    EXPECT_EQ(e.cause, d.episodes[test[i]].info.cause());
     EXPECT_EQ(e.onset_t.has_value(),
               d.episodes[test[i]].info.cause() != "SAFE");
     // Generic observations: no rule applies.

@@ -141,6 +141,7 @@ EvalReport WithDetection() {
     f.safe_false_alarm_rate = 0.5;
     f.early = 1;
     f.early_false_alarm_rate = 0.25;
+    f.by_cause.push_back({"LOC", 4, 3, 0.75, 1.25, 0.5});
     d.methods.push_back(f);
   }
   r.detection = d;
@@ -170,6 +171,9 @@ TEST(ReportTest, DetectionAppearsInEveryOutputWhenScored) {
     EXPECT_DOUBLE_EQ(m["delay_median_s"].get<double>(), 0.5);
     EXPECT_DOUBLE_EQ(m["safe_false_alarm_rate"].get<double>(), 0.5);
     EXPECT_DOUBLE_EQ(m["early_false_alarm_rate"].get<double>(), 0.25);
+    EXPECT_EQ(m["by_cause"]["LOC"]["episodes"], 4);
+    EXPECT_EQ(m["by_cause"]["LOC"]["detected"], 3);
+    EXPECT_DOUBLE_EQ(m["by_cause"]["LOC"]["delay_mean_s"].get<double>(), 1.25);
   }
   // The engines keep their shape.
   EXPECT_EQ(j["engines"].size(), 2u);
@@ -182,6 +186,7 @@ TEST(ReportTest, DetectionAppearsInEveryOutputWhenScored) {
   EXPECT_THAT(md, HasSubstr("## Detection"));
   EXPECT_THAT(md, HasSubstr("| combined | 0.75 (3/4) | 1.25 | 0.50 | "
                             "0.50 (1/2) | 0.25 (1/4) |"));
+  EXPECT_THAT(md, HasSubstr("| rules | LOC | 0.75 (3/4) | 1.25 | 0.50 |"));
 }
 
 TEST(HeatmapTest, RefusesMismatchedLabels) {
