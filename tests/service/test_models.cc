@@ -1,5 +1,7 @@
 #include "tests/service/test_models.h"
 
+#include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -32,18 +34,11 @@ namespace fs = std::filesystem;
 
 struct Fixture {
   fs::path root;
-  Dataset training;
   std::shared_ptr<const service::ServingModelSet> models;
 };
 
 Fixture* fixture = nullptr;
 std::once_flag once;
-
-void RemoveRoot() {
-  if (fixture == nullptr) return;
-  std::error_code ignored;
-  fs::remove_all(fixture->root, ignored);
-}
 
 Dataset Simulate() {
   sim::SimulationPlan plan;
@@ -67,20 +62,13 @@ ParamMap BriefParams(const std::string& engine) {
   return {};
 }
 
-void Build() {
-  auto* f = new Fixture;
-  f->root = fs::temp_directory_path() /
-            ("wentwrong_test_models_" + std::to_string(::getpid()));
-  std::error_code ignored;
-  fs::remove_all(f->root, ignored);
-  fixture = f;
-  std::atexit(RemoveRoot);
-  f->training = Simulate();
-  std::vector<int> all(f->training.episodes.size());
+// Trains the engines and the detector on `training` and writes them as a
+// version of root/default.
+void Train(const Dataset& training, const fs::path& root) {
+  std::vector<int> all(training.episodes.size());
   std::iota(all.begin(), all.end(), 0);
-
   absl::StatusOr<model::VersionWriter> writer =
-      model::VersionWriter::Begin(f->root, "default");
+      model::VersionWriter::Begin(root, "default");
   if (!writer.ok()) Die("begin version", writer.status());
   for (const std::string engine : {"lstm", "hmm", "crf-lbfgs", "crf-arow"}) {
     TrainOptions options;
@@ -88,7 +76,7 @@ void Build() {
     options.threads = 2;
     options.params = BriefParams(engine);
     absl::StatusOr<TrainResult> trained =
-        train::TrainEngine(f->training, all, engine, options);
+        train::TrainEngine(training, all, engine, options);
     if (!trained.ok()) Die("train " + engine, trained.status());
     const absl::Status added = writer->Add(trained->bundle);
     if (!added.ok()) Die("add " + engine, added);
@@ -97,20 +85,70 @@ void Build() {
   detect::DetectorTrainOptions detector_options;
   detector_options.seed = 7;
   absl::StatusOr<v1::ModelBundle> detector =
-      detect::TrainDetector(f->training, all, detector_options);
+      detect::TrainDetector(training, all, detector_options);
   if (!detector.ok()) Die("train detector", detector.status());
   const absl::Status added = writer->Add(*detector);
   if (!added.ok()) Die("add detector", added);
   const absl::Status committed = writer->Commit();
   if (!committed.ok()) Die("commit", committed);
+}
 
+// The folder the models of this test binary live in: keyed by the
+// binary's path, size and modification time, so that every test process
+// of one build shares them (ctest runs each test in a process of its own)
+// and a rebuild trains afresh.
+fs::path CacheRoot() {
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  const std::string key =
+      exe.string() + ":" + std::to_string(fs::file_size(exe, ec)) + ":" +
+      std::to_string(fs::last_write_time(exe, ec).time_since_epoch().count());
+  uint64_t hash = 14695981039346656037ull;  // FNV-1a
+  for (unsigned char c : key) hash = (hash ^ c) * 1099511628211ull;
+  char hex[17];
+  std::snprintf(hex, sizeof(hex), "%016llx",
+                static_cast<unsigned long long>(hash));
+  return fs::temp_directory_path() /
+         (std::string("wentwrong_test_models_") + hex);
+}
+
+// The cached model set, trained under an exclusive lock by the first
+// process that needs it: written beside the cache and renamed into place,
+// so that a reader never sees half of it.
+std::shared_ptr<const service::ServingModelSet> LoadOrTrain(
+    const fs::path& root) {
+  const std::string lock_path = root.string() + ".lock";
+  const int lock = ::open(lock_path.c_str(), O_CREAT | O_RDWR, 0644);
+  if (lock >= 0) ::flock(lock, LOCK_EX);
   absl::StatusOr<model::LoadedModelSet> loaded =
-      model::LoadModelSet(f->root, "default");
+      model::LoadModelSet(root, "default");
+  if (!loaded.ok()) {
+    std::error_code ignored;
+    fs::remove_all(root, ignored);
+    const fs::path building =
+        root.string() + ".building." + std::to_string(::getpid());
+    fs::remove_all(building, ignored);
+    Train(TrainingEpisodes(), building);
+    fs::rename(building, root, ignored);
+    if (ignored) Die("rename " + building.string(), absl::InternalError(""));
+    loaded = model::LoadModelSet(root, "default");
+  }
+  if (lock >= 0) {
+    ::flock(lock, LOCK_UN);
+    ::close(lock);
+  }
   if (!loaded.ok()) Die("load", loaded.status());
   absl::StatusOr<std::shared_ptr<const service::ServingModelSet>> models =
       service::ServingModelSet::Create(*std::move(loaded));
   if (!models.ok()) Die("serve", models.status());
-  f->models = *std::move(models);
+  return *std::move(models);
+}
+
+void Build() {
+  auto* f = new Fixture;
+  f->root = CacheRoot();
+  f->models = LoadOrTrain(f->root);
+  fixture = f;
 }
 
 const Fixture& Get() {
@@ -126,7 +164,10 @@ std::shared_ptr<const service::ServingModelSet> TestModels() {
   return Get().models;
 }
 
-const Dataset& TrainingEpisodes() { return Get().training; }
+const Dataset& TrainingEpisodes() {
+  static const Dataset* training = new Dataset(Simulate());
+  return *training;
+}
 
 v1::IdentifyRequest IdentifyRequestFor(const Episode& episode) {
   v1::IdentifyRequest request;

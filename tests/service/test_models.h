@@ -1,5 +1,5 @@
-// The model set that service tests run against: trained once per test
-// process on a small simulated data set, written as a real model set
+// The model set that service tests run against: trained once per build of
+// a test binary on a small simulated data set, written as a real model set
 // version and loaded the way wentwrongd loads it.
 #pragma once
 
@@ -12,11 +12,15 @@
 
 namespace wentwrong::testing {
 
-// A temporary folder holding default/<version>/ (MANIFEST, lstm.pb, hmm.pb,
-// crf-lbfgs.pb, crf-arow.pb and detector.pb, the nominal detector),
-// made on first use and removed when the process exits. The engines are
-// trained briefly (seconds in all) on TrainingEpisodes(): good enough to
-// tell causes apart on most episodes, not to reproduce the paper's scores.
+// A folder in the temporary directory holding default/<version>/
+// (MANIFEST, lstm.pb, hmm.pb, crf-lbfgs.pb, crf-arow.pb and detector.pb, the
+// nominal detector). The engines are trained briefly (well under a second
+// in all) on TrainingEpisodes(): good enough to tell the causes of the
+// sample episodes apart, not to reproduce the paper's scores. The first
+// test process of a test binary trains them; the others of the same build
+// (ctest runs every test in a process of its own) load them, so the folder
+// stays after the process exits and is shared: copy it before changing
+// anything in it.
 const std::filesystem::path& TestModelRoot();
 
 // The version under TestModelRoot(), loaded with model::LoadModelSet and
