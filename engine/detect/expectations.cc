@@ -55,17 +55,6 @@ const v1::ObjectBelief* FindObject(const v1::ManipulationObservation& obs,
 
 }  // namespace
 
-struct ExpectationMonitor::State {
-  // hold_after_pick_up: set from pick-up's lift phase until a release.
-  bool holding = false;
-  std::string held;
-  Counter hold;
-  // on_support_after_put_down_on: every placement made so far.
-  std::vector<Placement> placements;
-  // untouched_moved: per object id.
-  absl::flat_hash_map<std::string, ObjectTrack> objects;
-};
-
 namespace {
 
 // Whether the arm may be moving object `id` at this step: the target of a
@@ -92,29 +81,42 @@ bool Handled(const std::string& id, const v1::ActionState& action, bool holding,
   return holding && id == held;
 }
 
+// What a rule reports when it fires.
+struct Firing {
+  const char* rule;
+  std::string object;
+  std::string reason;
+};
+
 }  // namespace
 
-ExpectationMonitor::ExpectationMonitor(const ExpectationOptions& options)
-    : options_(options), state_(std::make_unique<State>()) {}
-ExpectationMonitor::~ExpectationMonitor() = default;
-ExpectationMonitor::ExpectationMonitor(ExpectationMonitor&&) noexcept = default;
-ExpectationMonitor& ExpectationMonitor::operator=(
-    ExpectationMonitor&&) noexcept = default;
+struct ExpectationMonitor::State {
+  // hold_after_pick_up: set from pick-up's lift phase until a release.
+  bool holding = false;
+  std::string held;
+  Counter hold;
+  // on_support_after_put_down_on: every placement made so far.
+  std::vector<Placement> placements;
+  // untouched_moved: per object id.
+  absl::flat_hash_map<std::string, ObjectTrack> objects;
 
-std::optional<Violation> ExpectationMonitor::Step(
-    uint32_t step, const v1::ManipulationObservation& obs, double t,
-    const v1::ActionState& action) {
-  State& s = *state_;
-  const int persistence = std::max(options_.persistence, 1);
-  std::optional<Violation> out;
-  auto fire = [&](const char* rule, const std::string& object,
-                  std::string reason) {
-    if (out.has_value()) return;
-    out = Violation{step, t, rule, object, std::move(reason)};
-  };
+  // Each rule's step; appends to `fired` when the rule fires.
+  void Hold(const v1::ManipulationObservation& obs,
+            const v1::ActionState& action, const ExpectationOptions& options,
+            std::vector<Firing>* fired);
+  void Support(const v1::ManipulationObservation& obs,
+               const v1::ActionState& action, int persistence,
+               std::vector<Firing>* fired);
+  void Motion(const v1::ManipulationObservation& obs,
+              const v1::ActionState& action, const ExpectationOptions& options,
+              std::vector<Firing>* fired);
+};
+
+void ExpectationMonitor::State::Hold(const v1::ManipulationObservation& obs,
+                                     const v1::ActionState& action,
+                                     const ExpectationOptions& options,
+                                     std::vector<Firing>* fired) {
   const v1::ActionType type = action.type();
-
-  // Which hold is expected.
   const bool releasing = (type == v1::ACTION_TYPE_PUT_DOWN ||
                           type == v1::ACTION_TYPE_PUT_DOWN_ON) &&
                          action.phase() >= 4;
@@ -123,47 +125,45 @@ std::optional<Violation> ExpectationMonitor::Step(
       type == v1::ACTION_TYPE_MOVE_TOWARDS_OBJECT ||
       (type == v1::ACTION_TYPE_PICK_UP && action.phase() < 5);
   if (type == v1::ACTION_TYPE_PICK_UP && action.phase() >= 5 &&
-      (!s.holding || s.held != action.target())) {
-    s.holding = true;
-    s.held = action.target();
-    s.hold = Counter{};
+      (!holding || held != action.target())) {
+    holding = true;
+    held = action.target();
+    hold = Counter{};
   } else if (releasing || other_work) {
-    s.holding = false;
+    holding = false;
   }
-  if (s.holding) {
-    const bool closed = obs.gripper() == v1::GRIPPER_STATE_CLOSED;
-    const bool violated =
-        !closed || obs.gripper_force() < options_.min_hold_force;
-    if (s.hold.Update(violated, persistence)) {
-      fire("hold_after_pick_up", s.held,
-           absl::StrFormat("%s: gripper %s, force %.1f after pick-up", s.held,
-                           closed ? "closed" : "open", obs.gripper_force()));
-    }
+  if (!holding) return;
+  const bool closed = obs.gripper() == v1::GRIPPER_STATE_CLOSED;
+  const bool violated = !closed || obs.gripper_force() < options.min_hold_force;
+  if (hold.Update(violated, std::max(options.persistence, 1))) {
+    fired->push_back(
+        {"hold_after_pick_up", held,
+         absl::StrFormat("%s: gripper %s, force %.1f after pick-up", held,
+                         closed ? "closed" : "open", obs.gripper_force())});
   }
+}
 
+void ExpectationMonitor::State::Support(const v1::ManipulationObservation& obs,
+                                        const v1::ActionState& action,
+                                        int persistence,
+                                        std::vector<Firing>* fired) {
+  const bool put_down_on = action.type() == v1::ACTION_TYPE_PUT_DOWN_ON;
   // A put-down-on that has released its object adds a placement.
-  if (type == v1::ACTION_TYPE_PUT_DOWN_ON && action.phase() >= 5 &&
-      !action.target().empty() && !action.support().empty()) {
+  if (put_down_on && action.phase() >= 5 && !action.target().empty() &&
+      !action.support().empty()) {
     bool known = false;
-    for (const Placement& p : s.placements) {
+    for (const Placement& p : placements) {
       known = known ||
               (p.object == action.target() && p.support == action.support());
     }
-    if (!known) s.placements.push_back({action.target(), action.support(), {}});
+    if (!known) placements.push_back({action.target(), action.support(), {}});
   }
   // An action that takes up a placed object ends its placement.
-  for (size_t i = 0; i < s.placements.size();) {
-    const Placement& p = s.placements[i];
-    const bool retaken =
-        p.object == action.target() &&
-        !(type == v1::ACTION_TYPE_PUT_DOWN_ON && p.support == action.support());
-    if (retaken) {
-      s.placements.erase(s.placements.begin() + i);
-    } else {
-      ++i;
-    }
-  }
-  for (Placement& p : s.placements) {
+  std::erase_if(placements, [&](const Placement& p) {
+    return p.object == action.target() &&
+           !(put_down_on && p.support == action.support());
+  });
+  for (Placement& p : placements) {
     // Evidence needs the object seen and its support believed present (a
     // world model relates an object only to a support it believes in).
     const v1::ObjectBelief* o = FindObject(obs, p.object);
@@ -172,19 +172,24 @@ std::optional<Violation> ExpectationMonitor::Step(
     if (support == nullptr || support->existence() == v1::EXISTENCE_NO) {
       continue;
     }
-    const bool violated = o->on() != p.support;
-    if (p.counter.Update(violated, persistence)) {
-      fire("on_support_after_put_down_on", p.object,
+    if (p.counter.Update(o->on() != p.support, persistence)) {
+      fired->push_back(
+          {"on_support_after_put_down_on", p.object,
            absl::StrFormat("%s: rests on %s, not on %s after put-down-on",
                            p.object, o->on().empty() ? "the table" : o->on(),
-                           p.support));
+                           p.support)});
     }
   }
+}
 
+void ExpectationMonitor::State::Motion(const v1::ManipulationObservation& obs,
+                                       const v1::ActionState& action,
+                                       const ExpectationOptions& options,
+                                       std::vector<Firing>* fired) {
   // Objects the arm is not handling stay where they came to rest.
   for (const v1::ObjectBelief& o : obs.objects()) {
-    ObjectTrack& track = s.objects[o.id()];
-    if (Handled(o.id(), action, s.holding, s.held)) {
+    ObjectTrack& track = objects[o.id()];
+    if (Handled(o.id(), action, holding, held)) {
       track.resting = false;
       track.moved.run = 0;
       continue;
@@ -196,13 +201,34 @@ std::optional<Violation> ExpectationMonitor::Step(
       continue;
     }
     const double d = Distance(o.position(), track.rest);
-    if (track.moved.Update(d > options_.max_untouched_motion_m, persistence)) {
-      fire("untouched_moved", o.id(),
+    if (track.moved.Update(d > options.max_untouched_motion_m,
+                           std::max(options.persistence, 1))) {
+      fired->push_back(
+          {"untouched_moved", o.id(),
            absl::StrFormat("%s: moved %.3f m while the arm was not handling it",
-                           o.id(), d));
+                           o.id(), d)});
     }
   }
-  return out;
+}
+
+ExpectationMonitor::ExpectationMonitor(const ExpectationOptions& options)
+    : options_(options), state_(std::make_unique<State>()) {}
+ExpectationMonitor::~ExpectationMonitor() = default;
+ExpectationMonitor::ExpectationMonitor(ExpectationMonitor&&) noexcept = default;
+ExpectationMonitor& ExpectationMonitor::operator=(
+    ExpectationMonitor&&) noexcept = default;
+
+std::optional<Violation> ExpectationMonitor::Step(
+    uint32_t step, const v1::ManipulationObservation& obs, double t,
+    const v1::ActionState& action) {
+  std::vector<Firing> fired;
+  state_->Hold(obs, action, options_, &fired);
+  state_->Support(obs, action, std::max(options_.persistence, 1), &fired);
+  state_->Motion(obs, action, options_, &fired);
+  if (fired.empty()) return std::nullopt;
+  Firing& first = fired.front();
+  return Violation{step, t, first.rule, std::move(first.object),
+                   std::move(first.reason)};
 }
 
 }  // namespace wentwrong::detect
