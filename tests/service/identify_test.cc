@@ -96,7 +96,10 @@ TEST(IdentifyTest, ConsensusIsTheMostCommonVerdict) {
     SCOPED_TRACE(e.info.id());
     const v1::Identification id = Final(IdentifyRequestFor(e));
     std::map<std::string, int> count;
-    for (const auto& v : id.verdicts()) ++count[v.cause()];
+    for (const auto& v : id.verdicts()) {
+      ++count[v.cause()];
+      EXPECT_EQ(v.labels_size(), 0);  // only with include_labels
+    }
     int best = 0;
     for (const auto& [cause, n] : count) best = std::max(best, n);
     if (id.has_detection()) continue;  // UNKNOWN rules apply
