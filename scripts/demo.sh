@@ -1,24 +1,76 @@
 #!/usr/bin/env bash
-# make demo: simulate the paper's data set, train every engine briefly on it,
-# run the evaluation protocol and print the comparison table.
-# Usage: scripts/demo.sh [BUILD_DIR]   (environment: DEMO_SPLITS, DEMO_EPOCHS)
+# make demo: starts wentwrongd on the shipped model set (models/), replays
+# the sample episodes (data/sample) to it with `wentwrong replay`, which
+# prints each episode's truth beside every engine's cause, onset and the
+# evidence, then stops the server with SIGTERM and checks that it exited 0.
+# The server is stopped whatever step fails. (`make eval-demo` is the
+# offline demo: simulate, train, evaluate.)
+# Usage: scripts/demo.sh [BUILD_DIR]   (environment: DEMO_MODELS, DEMO_DATA)
 set -euo pipefail
 build=${1:-build}
-bin=$build/bin/wentwrong
-out=$build/demo
-splits=${DEMO_SPLITS:-3}
-epochs=${DEMO_EPOCHS:-60}
-mkdir -p "$out"
+bin=$build/bin
+models=${DEMO_MODELS:-models}
+data=${DEMO_DATA:-data/sample}
+work=$(mktemp -d "${TMPDIR:-/tmp}/wentwrong-demo.XXXXXX")
+ready=$work/ready.json
+log=$work/wentwrongd.log
+server_pid=""
 
-echo "== simulating the default data set (120 episodes, seed 1) into $out/data"
-"$bin" simulate --out "$out/data" --seed 1
+# Stops the server first (before anything that may fail, such as writing
+# to a closed pipe), then says so.
+cleanup() {
+  local status=$?
+  trap - EXIT INT TERM HUP PIPE
+  if [[ -n "$server_pid" ]] && kill -0 "$server_pid" 2>/dev/null; then
+    kill -TERM "$server_pid" 2>/dev/null || true
+    wait "$server_pid" 2>/dev/null || true
+    {
+      echo "== a step failed: stopped wentwrongd (pid $server_pid); its log:"
+      cat "$log"
+    } 2>/dev/null || true
+  fi
+  rm -rf "$work"
+  exit "$status"
+}
+trap cleanup EXIT
+trap 'exit 130' INT TERM HUP PIPE
 
-echo "== training every engine on it (LSTM for $epochs epochs) into $out/models"
-"$bin" train --data "$out/data" --engine all --out "$out/models" --seed 1 \
-  --param lstm.epochs="$epochs"
+echo "== starting wentwrongd on $models/ (ports chosen by the system)"
+"$bin/wentwrongd" --models "$models" --grpc-address 127.0.0.1:0 \
+  --http-address 127.0.0.1:0 --ready-file "$ready" >"$log" 2>&1 &
+server_pid=$!
 
-echo "== evaluating: $splits random 80/20 splits, every engine"
-"$bin" eval --data "$out/data" --engines all --splits "$splits" \
-  --train-fraction 0.8 --seed 1 --out "$out/report" --param lstm.epochs="$epochs"
+echo "== waiting for it to be ready (it writes $ready when it serves)"
+for _ in $(seq 600); do
+  grep -q '"http_port"' "$ready" 2>/dev/null && break
+  if ! kill -0 "$server_pid" 2>/dev/null; then
+    echo "wentwrongd exited before it was ready; its log:"
+    cat "$log"
+    server_pid=""
+    exit 1
+  fi
+  sleep 0.1
+done
+if ! grep -q '"http_port"' "$ready" 2>/dev/null; then
+  echo "wentwrongd was not ready after 60 s"
+  exit 1
+fi
+grpc_port=$(sed -n 's/.*"grpc_port": *\([0-9][0-9]*\).*/\1/p' "$ready")
+http_port=$(sed -n 's/.*"http_port": *\([0-9][0-9]*\).*/\1/p' "$ready")
+echo "== wentwrongd (pid $server_pid) serves gRPC on 127.0.0.1:$grpc_port" \
+  "and HTTP on http://127.0.0.1:$http_port (/healthz, /metrics)"
 
-echo "== report: $out/report/report.md (results.json, heatmaps beside it)"
+echo "== replaying the episodes of $data: truth beside every engine's verdict"
+"$bin/wentwrong" replay --server "127.0.0.1:$grpc_port" "$data"
+
+echo "== stopping wentwrongd with SIGTERM"
+kill -TERM "$server_pid"
+status=0
+wait "$server_pid" || status=$?
+server_pid=""
+if [[ $status -ne 0 ]]; then
+  echo "wentwrongd exited with status $status; its log:"
+  cat "$log"
+  exit 1
+fi
+echo "== wentwrongd drained and exited 0"
