@@ -14,3 +14,6 @@ endif()
 ww_test(shipped_models_test shipped_models_test.cc
   LIBS wentwrong_session wentwrong_engines wentwrong_model)
 target_compile_options(shipped_models_test PRIVATE -Wno-maybe-uninitialized)
+ww_test(load_generator_test load_generator_test.cc
+  LIBS wentwrong_client wentwrong_server wentwrong_test_models)
+target_compile_options(load_generator_test PRIVATE -Wno-maybe-uninitialized)
