@@ -275,15 +275,17 @@ void EpisodeReactor::Pump(std::unique_lock<std::mutex>& lock) {
 }
 
 void EpisodeReactor::OnDone() {
-  registry_->Remove(this);
   EpisodeOutcome outcome;
   int code;
   {
+    // First: orders this thread after every reaction and the constructor
+    // (gRPC hands the reactor between threads; mu_ makes that visible).
     std::lock_guard<std::mutex> lock(mu_);
     outcome = outcome_;
     code = finish_.has_value() ? static_cast<int>(finish_->error_code())
                                : static_cast<int>(grpc::StatusCode::CANCELLED);
   }
+  registry_->Remove(this);
   core_->metrics().EpisodeEnded(outcome);
   if (code != 0) core_->metrics().StreamError(code);
   session_.reset();
