@@ -8,7 +8,6 @@
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_format.h"
-#include "google/protobuf/struct.pb.h"
 #include "google/protobuf/util/json_util.h"
 #include "service/status_codes.h"
 
@@ -17,15 +16,26 @@ namespace {
 
 constexpr char kJson[] = "application/json";
 
+// A JSON string literal of `text` (quotes, backslashes and control
+// characters escaped; UTF-8 passes through).
+std::string JsonString(const std::string& text) {
+  std::string out = "\"";
+  for (const char c : text) {
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += c;
+    } else if (static_cast<unsigned char>(c) < 0x20) {
+      out += absl::StrFormat("\\u%04x", static_cast<int>(c));
+    } else {
+      out += c;
+    }
+  }
+  return out + "\"";
+}
+
 std::string ErrorJson(const std::string& code, const std::string& message) {
-  google::protobuf::Struct body;
-  google::protobuf::Struct* error =
-      (*body.mutable_fields())["error"].mutable_struct_value();
-  (*error->mutable_fields())["code"].set_string_value(code);
-  (*error->mutable_fields())["message"].set_string_value(message);
-  std::string json;
-  (void)google::protobuf::util::MessageToJsonString(body, &json);
-  return json;
+  return absl::StrFormat("{\"error\":{\"code\":%s,\"message\":%s}}",
+                         JsonString(code), JsonString(message));
 }
 
 void SetError(const absl::Status& status, httplib::Response& res) {
