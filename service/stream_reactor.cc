@@ -125,9 +125,11 @@ void EpisodeReactor::Unref() {
 void EpisodeReactor::Touch() { last_progress_ns_.store(NowNs()); }
 
 void EpisodeReactor::OnReadDone(bool ok) {
-  if (ok) Touch();
   {
+    // Every reaction locks mu_ first: gRPC hands the reactor between its
+    // threads, and mu_ is what orders them (for people and for TSAN).
     std::unique_lock<std::mutex> lock(mu_);
+    if (ok) Touch();
     if (finish_.has_value()) {  // ending already (idle, cancelled)
       reading_ = false;
       Pump(lock);
@@ -208,8 +210,8 @@ std::vector<v1::EpisodeResponse> EpisodeReactor::HandleHalfClose(
 }
 
 void EpisodeReactor::OnWriteDone(bool ok) {
-  if (ok) Touch();
   std::unique_lock<std::mutex> lock(mu_);
+  if (ok) Touch();
   writing_ = false;
   if (!queue_.empty()) queue_.pop_front();
   if (!ok && (!finish_.has_value() || finish_->ok())) {
@@ -278,8 +280,7 @@ void EpisodeReactor::OnDone() {
   EpisodeOutcome outcome;
   int code;
   {
-    // First: orders this thread after every reaction and the constructor
-    // (gRPC hands the reactor between threads; mu_ makes that visible).
+    // First, as in every reaction: orders this thread after the others.
     std::lock_guard<std::mutex> lock(mu_);
     outcome = outcome_;
     code = finish_.has_value() ? static_cast<int>(finish_->error_code())
