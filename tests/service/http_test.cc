@@ -3,7 +3,6 @@
 #include <string>
 
 #include "gmock/gmock.h"
-#include "google/protobuf/struct.pb.h"
 #include "google/protobuf/util/json_util.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "gtest/gtest.h"
@@ -96,17 +95,10 @@ TEST_F(HttpTest, BadJsonIs400WithACode) {
   ASSERT_TRUE(res);
   EXPECT_EQ(res->status, 400);
   EXPECT_THAT(res->body, HasSubstr("\"code\":\"INVALID_ARGUMENT\""));
-  google::protobuf::Struct error;  // the body is JSON, the message escaped
-  ASSERT_TRUE(
-      google::protobuf::util::JsonStringToMessage(res->body, &error).ok())
-      << res->body;
-  EXPECT_THAT(error.fields()
-                  .at("error")
-                  .struct_value()
-                  .fields()
-                  .at("message")
-                  .string_value(),
-              HasSubstr("not an IdentifyRequest"));
+  EXPECT_THAT(res->body, StartsWith("{\"error\":{\"code\":\"INVALID_ARGUMENT\","
+                                    "\"message\":\"the body is not an "
+                                    "IdentifyRequest"));
+  EXPECT_THAT(res->body, ::testing::EndsWith("\"}}"));
   res = client_->Post("/v1/identify", "{\"no_such_field\": 1}",
                       "application/json");
   ASSERT_TRUE(res);
