@@ -38,6 +38,7 @@ struct Flags {
   double reload_every;
   double unknown_confidence;
   int64_t threads;
+  bool require_detection;
 };
 
 void Register(wentwrong::cli::FlagSet& set, Flags& f) {
@@ -67,6 +68,9 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
   set.AddDouble("unknown-confidence", &f.unknown_confidence,
                 "an anomaly is UNKNOWN below this engine confidence");
   set.AddInt("threads", &f.threads, "HTTP worker threads (0: one per CPU)");
+  set.AddBool("require-detection", &f.require_detection,
+              "with a nominal detector, an episode nothing was detected in "
+              "is safe whatever the engines voted");
 }
 
 absl::Status ToOptions(const Flags& f, ServerOptions* options) {
@@ -108,6 +112,7 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   options->session.max_objects = static_cast<uint32_t>(f.max_objects);
   options->session.max_plan_events = static_cast<uint32_t>(f.max_plan_events);
   options->session.unknown_confidence = f.unknown_confidence;
+  options->session.require_detection = f.require_detection;
   return absl::OkStatus();
 }
 
@@ -147,7 +152,8 @@ int main(int argc, char** argv) {
           defaults.drain_timeout_s,
           defaults.reload_every_s,
           defaults.session.unknown_confidence,
-          defaults.threads};
+          defaults.threads,
+          defaults.session.require_detection};
   wentwrong::cli::FlagSet flags("wentwrongd [--flag value]...");
   Register(flags, f);
   ServerOptions options;

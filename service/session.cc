@@ -318,6 +318,7 @@ v1::Identification Session::State::Identification(
   context.options = &options;
   context.include_labels = start.include_labels();
   context.detection = &detection;
+  context.nominal_detector = info.nominal_detector();
   context.recorder = &recorder;
   std::vector<double> label_seconds;
   v1::Identification id =

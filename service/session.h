@@ -42,6 +42,12 @@ struct SessionOptions {
   // A detected anomaly is UNKNOWN when no engine's confidence in its
   // (known) cause reaches this (--unknown-confidence).
   double unknown_confidence = 0.5;
+  // With a nominal detector in the model set, an episode in which nothing
+  // was detected (no detector, rule or robot flag fired) is safe: as in the
+  // paper, identification follows detection. Each engine's verdict is
+  // still reported as it voted (--require-detection; false: the consensus
+  // of the verdicts whether or not anything was detected).
+  bool require_detection = true;
   detect::ExpectationOptions expectations;
   evidence::EvidenceOptions evidence;
   VoteOptions vote;

@@ -116,16 +116,23 @@ std::pair<std::string, int> Consensus(
 }
 
 // The identification's cause and the onset its evidence is explained at:
-// the consensus of the verdicts; after a detection, that of the engines
-// confident of an anomaly cause, or UNKNOWN at the detection's step when
-// there are none.
+// without a detection, safe when a nominal detector watched the session
+// and options.require_detection, else the consensus of the verdicts; after
+// a detection, that consensus, or that of the engines confident of an
+// anomaly cause when it is safe, or UNKNOWN at the detection's step when no
+// engine is confident of one.
 std::pair<std::string, int> Decide(const v1::Identification& id,
                                    const IdentifyContext& context) {
   const std::string& safe = (*context.classes)[kSafeClass];
   auto consensus = Consensus(id.verdicts(), safe,
                              [](const v1::EngineVerdict&) { return true; });
   const std::optional<v1::Detection>& detection = *context.detection;
-  if (!detection.has_value()) return consensus;
+  if (!detection.has_value()) {
+    if (context.nominal_detector && context.options->require_detection) {
+      return {safe, -1};
+    }
+    return consensus;
+  }
   // Something went wrong: only an engine confident of a known anomaly cause
   // may name it.
   const double threshold = context.options->unknown_confidence;

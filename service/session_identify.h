@@ -48,6 +48,8 @@ struct IdentifyContext {
   const SessionOptions* options = nullptr;
   bool include_labels = false;
   const std::optional<v1::Detection>* detection = nullptr;
+  // A nominal detector watches the session (SessionInfo.nominal_detector).
+  bool nominal_detector = false;
   const evidence::EvidenceRecorder* recorder = nullptr;
 };
 
