@@ -12,9 +12,12 @@ bin=$build/bin/wentwrong
 data=$build/models-data
 staging=$build/models-staging
 
-echo "== simulating the default data set (120 episodes, seed 1) into $data"
+# The paper's 120 episodes hold safe steps before every anomaly but no
+# fully safe push or pick episode; a served robot mostly succeeds, so the
+# shipped models also learn from 10 purely safe episodes per scenario.
+echo "== simulating the default data set (120 episodes) plus 10 safe episodes per scenario, seed 1, into $data"
 rm -rf "$data"
-"$bin" simulate --out "$data" --seed 1
+"$bin" simulate --out "$data" --seed 1 --safe 10
 
 echo "== training every engine (full epochs) and the detector into $staging"
 rm -rf "$staging"
