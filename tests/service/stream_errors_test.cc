@@ -196,7 +196,11 @@ TEST_F(StreamErrorsTest, TooManySessionsIsResourceExhausted) {
     }
     EXPECT_TRUE(open->stream->Finish().ok());
   }
-  // The slots are free again.
+  // The slots are free again once the server has finished with both
+  // streams (it releases them after the client has seen their status).
+  for (int i = 0; i < 500 && server_->core().open_sessions() > 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
   OpenStream d(*stub_, start);
   EXPECT_TRUE(d.answered);
   d.stream->WritesDone();
