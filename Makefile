@@ -5,7 +5,7 @@ CMAKE_FLAGS ?=
 JOBS ?= $(shell nproc)
 SOURCES := $(shell git ls-files '*.cc' '*.h' 2>/dev/null)
 
-.PHONY: all deps configure build test test-asan demo eval-demo models format check-format bench clean
+.PHONY: all deps configure build test test-asan test-tsan demo format check-format bench clean
 
 all: build
 
@@ -36,17 +36,25 @@ test-asan: deps
 	@UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
 	  ctest --test-dir build-asan --output-on-failure -j $(JOBS)
 
-# Starts wentwrongd on models/, replays data/sample to it and stops it.
+# The server tests under ThreadSanitizer, in build-tsan/ (RelWithDebInfo;
+# -Werror off as for test-asan). Only the service's tests: the engines are
+# single-threaded per session.
+TSAN_TESTS := grpc_service_test stream_errors_test parallel_streams_test \
+  http_test server_metrics_test drain_test wentwrongd_test generic_stream_test
+TSAN_SUITES := GrpcServiceTest|StreamErrorsTest|ParallelStreamsTest|HttpTest|ServerMetricsTest|DrainTest|WentwrongdTest|GenericStreamTest
+test-tsan: deps
+	@echo "== building the server tests into build-tsan/ with ThreadSanitizer"
+	@cmake -S . -B build-tsan -G Ninja -DCMAKE_CXX_COMPILER_LAUNCHER=ccache \
+	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DWENTWRONG_TSAN=ON \
+	  -DWENTWRONG_WERROR=OFF $(CMAKE_FLAGS) >/dev/null
+	@cmake --build build-tsan -j $(JOBS) --target wentwrongd $(TSAN_TESTS)
+	@echo "== running the server tests under ThreadSanitizer"
+	@TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 suppressions=$(CURDIR)/tests/service/tsan.supp" \
+	  ctest --test-dir build-tsan --output-on-failure -j $(JOBS) \
+	  -R '^($(TSAN_SUITES))\.'
+
 demo: build
 	@scripts/demo.sh $(BUILD)
-
-# The offline demo: simulate, train briefly, evaluate, print the table.
-eval-demo: build
-	@scripts/eval_demo.sh $(BUILD)
-
-# Remakes models/default/<version>/ (about a minute); commit the result.
-models: build
-	@scripts/make_models.sh $(BUILD)
 
 bench: build
 	@scripts/bench.sh $(BUILD)
