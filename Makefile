@@ -5,7 +5,7 @@ CMAKE_FLAGS ?=
 JOBS ?= $(shell nproc)
 SOURCES := $(shell git ls-files '*.cc' '*.h' 2>/dev/null)
 
-.PHONY: all deps configure build test test-asan test-tsan demo format check-format bench clean
+.PHONY: all deps configure build test test-asan test-tsan demo eval-demo models format check-format bench clean
 
 all: build
 
@@ -53,8 +53,17 @@ test-tsan: deps
 	  ctest --test-dir build-tsan --output-on-failure -j $(JOBS) \
 	  -R '^($(TSAN_SUITES))\.'
 
+# Starts wentwrongd on models/, replays data/sample to it and stops it.
 demo: build
 	@scripts/demo.sh $(BUILD)
+
+# The offline demo: simulate, train briefly, evaluate, print the table.
+eval-demo: build
+	@scripts/eval_demo.sh $(BUILD)
+
+# Remakes models/default/<version>/ (about a minute); commit the result.
+models: build
+	@scripts/make_models.sh $(BUILD)
 
 bench: build
 	@scripts/bench.sh $(BUILD)
