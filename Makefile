@@ -36,20 +36,23 @@ test-asan: deps
 	@UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
 	  ctest --test-dir build-asan --output-on-failure -j $(JOBS)
 
-# The server tests under ThreadSanitizer, in build-tsan/ (RelWithDebInfo;
-# -Werror off as for test-asan). Only the service's tests: the engines are
-# single-threaded per session.
-TSAN_TESTS := grpc_service_test stream_errors_test parallel_streams_test \
-  http_test server_metrics_test drain_test wentwrongd_test generic_stream_test
-TSAN_SUITES := GrpcServiceTest|StreamErrorsTest|ParallelStreamsTest|HttpTest|ServerMetricsTest|DrainTest|WentwrongdTest|GenericStreamTest
+# The concurrency of sessions, the model registry and the metrics under
+# ThreadSanitizer, in build-tsan/ (RelWithDebInfo; -Werror off as for
+# test-asan): threads sharing one model set, reloads while sessions start,
+# scrapes while they run. The gRPC server tests are left out: Debian's gRPC
+# is not built with ThreadSanitizer, which then cannot see how gRPC orders a
+# reactor's reactions and reports races that are not there
+# (docs/service.md, "Threads").
+TSAN_TESTS := concurrency_test session_test identify_test serving_models_test
+TSAN_SUITES := ConcurrencyTest|SessionTest|SessionCreateTest|GenericSessionTest|IdentifyTest|RunIdentifyTest|ExpandIdentifyRequestTest|ServingModelSetTest|ModelRegistryTest|Each/ObservationRefusalTest
 test-tsan: deps
-	@echo "== building the server tests into build-tsan/ with ThreadSanitizer"
+	@echo "== building the concurrency tests into build-tsan/ with ThreadSanitizer"
 	@cmake -S . -B build-tsan -G Ninja -DCMAKE_CXX_COMPILER_LAUNCHER=ccache \
 	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DWENTWRONG_TSAN=ON \
 	  -DWENTWRONG_WERROR=OFF $(CMAKE_FLAGS) >/dev/null
-	@cmake --build build-tsan -j $(JOBS) --target wentwrongd $(TSAN_TESTS)
-	@echo "== running the server tests under ThreadSanitizer"
-	@TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 suppressions=$(CURDIR)/tests/service/tsan.supp" \
+	@cmake --build build-tsan -j $(JOBS) --target $(TSAN_TESTS)
+	@echo "== running them under ThreadSanitizer"
+	@TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1" \
 	  ctest --test-dir build-tsan --output-on-failure -j $(JOBS) \
 	  -R '^($(TSAN_SUITES))\.'
 

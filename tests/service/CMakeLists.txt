@@ -16,6 +16,11 @@ ww_test(identify_test identify_test.cc LIBS wentwrong_test_models
 ww_test(serving_models_test serving_models_test.cc LIBS wentwrong_test_models
         wentwrong_model_files)
 
+# Sessions, the registry and the metrics shared by threads (no gRPC in
+# between, so that ThreadSanitizer sees every synchronisation).
+ww_test(concurrency_test concurrency_test.cc LIBS wentwrong_test_models
+        wentwrong_server wentwrong_model_files)
+
 # The server: gRPC through an in-process channel, HTTP on a free port, and
 # the real wentwrongd.
 add_library(wentwrong_server_test_util server_test_util.cc)
