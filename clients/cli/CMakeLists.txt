@@ -7,6 +7,7 @@ add_executable(wentwrong
   import_csv_command.cc
   train_command.cc
   eval_command.cc
+  detector_flags.cc
   replay_command.cc
   load_command.cc)
 target_link_libraries(wentwrong PRIVATE

@@ -7,6 +7,7 @@
 
 #include "absl/strings/str_format.h"
 #include "clients/cli/commands.h"
+#include "clients/cli/detector_flags.h"
 #include "clients/cli/flags.h"
 #include "engine/core/status_macros.h"
 #include "engine/data/dataset.h"
@@ -47,9 +48,7 @@ struct EvalFlags {
   bool quiet = false;
   std::map<std::string, std::string> params;
   bool detection = true;
-  int64_t detector_window = detect::DetectorTrainOptions{}.window;
-  int64_t detector_states = detect::DetectorTrainOptions{}.states;
-  double detector_rate = detect::DetectorTrainOptions{}.false_alarm_rate;
+  DetectorFlags detector_flags;
   int64_t rule_persistence = detect::ExpectationOptions{}.persistence;
 };
 
@@ -76,12 +75,7 @@ void AddFlags(FlagSet& flags, EvalFlags* f) {
   flags.AddBool("detection", &f->detection,
                 "also train the anomaly detector on every split and report "
                 "detection rate, delay and false alarms");
-  flags.AddInt("detector-window", &f->detector_window,
-               "steps in the detector's windowed log-likelihood");
-  flags.AddInt("detector-states", &f->detector_states,
-               "hidden states of each action's nominal HMM (1..4)");
-  flags.AddDouble("detector-false-alarm-rate", &f->detector_rate,
-                  "target fraction of safe training steps that fire");
+  f->detector_flags.Add(flags);
   flags.AddInt("rule-persistence", &f->rule_persistence,
                "consecutive violating steps before an expectation rule "
                "fires");
@@ -102,9 +96,7 @@ absl::StatusOr<eval::EvalOptions> MakeOptions(const EvalFlags& f) {
   options.threads = static_cast<int>(f.threads);
   options.vote.min_anomaly_steps = static_cast<int>(f.min_steps);
   options.detection.enabled = f.detection;
-  options.detection.detector.window = static_cast<int>(f.detector_window);
-  options.detection.detector.states = static_cast<int>(f.detector_states);
-  options.detection.detector.false_alarm_rate = f.detector_rate;
+  f.detector_flags.ApplyTo(&options.detection.detector);
   options.detection.rules.persistence = static_cast<int>(f.rule_persistence);
   if (!f.quiet) options.progress = PrintProgress;
   return options;

@@ -14,6 +14,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "clients/cli/commands.h"
+#include "clients/cli/detector_flags.h"
 #include "clients/cli/flags.h"
 #include "engine/core/status_macros.h"
 #include "engine/data/dataset.h"
@@ -38,9 +39,7 @@ struct TrainFlags {
   int64_t progress_every = 0;
   std::map<std::string, std::string> params;
   bool detector = false;
-  int64_t detector_window = detect::DetectorTrainOptions{}.window;
-  int64_t detector_states = detect::DetectorTrainOptions{}.states;
-  double detector_rate = detect::DetectorTrainOptions{}.false_alarm_rate;
+  DetectorFlags detector_flags;
 };
 
 // Progress on stderr: a line rewritten in place on a terminal, else one
@@ -139,9 +138,7 @@ absl::Status TrainOne(const Dataset& dataset, const std::string& engine,
 detect::DetectorTrainOptions DetectorOptions(const TrainFlags& f) {
   detect::DetectorTrainOptions options;
   options.seed = static_cast<uint64_t>(f.seed);
-  options.window = static_cast<int>(f.detector_window);
-  options.states = static_cast<int>(f.detector_states);
-  options.false_alarm_rate = f.detector_rate;
+  f.detector_flags.ApplyTo(&options);
   return options;
 }
 
@@ -191,13 +188,7 @@ void AddFlags(FlagSet& flags, TrainFlags* f) {
   flags.AddBool("detector", &f->detector,
                 "also train the anomaly detector (detector.pb) on the same "
                 "episodes");
-  flags.AddInt("detector-window", &f->detector_window,
-               "steps in the detector's windowed log-likelihood");
-  flags.AddInt("detector-states", &f->detector_states,
-               "hidden states of each action's nominal HMM (1..4)");
-  flags.AddDouble("detector-false-alarm-rate", &f->detector_rate,
-                  "target fraction of safe training steps that fire; sets "
-                  "the thresholds");
+  f->detector_flags.Add(flags);
   flags.Require("data");
   flags.Require("out");
 }
