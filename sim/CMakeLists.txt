@@ -7,7 +7,9 @@ add_library(wentwrong_sim
   sensors.cc
   scenario.cc
   episode.cc
-  simulator.cc)
+  simulator.cc
+  audio_synth.cc
+  raw_streams.cc)
 target_link_libraries(wentwrong_sim
   PUBLIC wentwrong_core wentwrong_proto absl::status absl::statusor
   PRIVATE absl::strings absl::str_format Threads::Threads)

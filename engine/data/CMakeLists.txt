@@ -5,7 +5,8 @@ add_library(wentwrong_data
   validate.cc
   json_lines.cc
   fast_json.cc
-  csv_import.cc)
+  csv_import.cc
+  raw_stream.cc)
 target_link_libraries(wentwrong_data
   PUBLIC wentwrong_proto wentwrong_core absl::status absl::statusor Threads::Threads
   PRIVATE absl::strings absl::str_format absl::flat_hash_map absl::flat_hash_set)

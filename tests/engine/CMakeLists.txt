@@ -1,6 +1,7 @@
 add_subdirectory(core)
 add_subdirectory(data)
 add_subdirectory(features)
+add_subdirectory(fusion)
 add_subdirectory(identify)
 add_subdirectory(detect)
 add_subdirectory(evidence)

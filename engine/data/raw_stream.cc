@@ -1,0 +1,1 @@
+#include "engine/data/raw_stream.h"

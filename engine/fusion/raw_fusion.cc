@@ -1,0 +1,1 @@
+#include "engine/fusion/raw_fusion.h"

@@ -1,0 +1,1 @@
+#include "sim/audio_synth.h"

@@ -1,0 +1,1 @@
+#include "sim/raw_streams.h"
