@@ -94,6 +94,7 @@ struct Session::State {
   const std::shared_ptr<const ServingModelSet> models;
   const SessionOptions options;
   SessionObserver* const observer;
+  const std::atomic<bool>* watched = nullptr;  // observer->WatchFlag(info)
   const bool manipulation;  // manipulation/v1, else generic/v1
   const int width;          // features per step
   v1::SessionInfo info;
@@ -192,6 +193,9 @@ void Session::State::Observe(uint64_t seq, const v1::Observation& observation,
       Detect(step, t, running.type(), score, observation, running);
   result->set_detected(detection.has_value() || fired.has_value());
   if (observer != nullptr) observer->OnStep(engine_names, seconds);
+  if (watched != nullptr && watched->load(std::memory_order_relaxed)) {
+    observer->OnWatchedStep(info, observation, *result);
+  }
   if (fired.has_value()) OnFirstDetection(seq, *fired, score, out);
 }
 
@@ -323,7 +327,10 @@ v1::Identification Session::State::Identification(
   std::vector<double> label_seconds;
   v1::Identification id =
       session_internal::Identify(trigger, view, context, &label_seconds);
-  if (observer != nullptr) observer->OnIdentification(id, label_seconds);
+  if (observer != nullptr) {
+    observer->OnIdentification(id, label_seconds);
+    observer->OnSessionIdentification(info, id);
+  }
   return id;
 }
 
@@ -362,11 +369,15 @@ absl::StatusOr<std::unique_ptr<Session>> Session::Create(
   state->x.assign(state->width, 0.0f);
   state->probs.assign(models->set.classes.size(), 0.0f);
   state->seconds.assign(state->engines.size(), 0.0);
+  if (observer != nullptr) state->watched = observer->WatchFlag(info);
   return std::unique_ptr<Session>(new Session(std::move(state)));
 }
 
 Session::Session(std::unique_ptr<State> state) : state_(std::move(state)) {}
-Session::~Session() = default;
+Session::~Session() {
+  if (state_->observer != nullptr)
+    state_->observer->OnSessionClosed(state_->info);
+}
 
 const v1::SessionInfo& Session::info() const { return state_->info; }
 bool Session::ended() const { return state_->ended; }

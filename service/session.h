@@ -11,6 +11,7 @@
 // Identification.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -69,6 +70,30 @@ class SessionObserver {
   // An Identification was made; seconds[i] is engine i's labelling time.
   virtual void OnIdentification(const v1::Identification& identification,
                                 const std::vector<double>& seconds) = 0;
+
+  // Live watching (the dashboard). A session asks once, when it is
+  // created, for the flag that says whether anyone watches it (null: never
+  // watched), and calls OnWatchedStep only while the flag is set: one
+  // relaxed atomic load per step when nobody watches. The flag must stay
+  // valid until OnSessionClosed.
+  virtual const std::atomic<bool>* WatchFlag(const v1::SessionInfo& info) {
+    (void)info;
+    return nullptr;
+  }
+  // An accepted step of a watched session: the observation as stepped
+  // (fused on the server for raw samples) and its answer.
+  virtual void OnWatchedStep(const v1::SessionInfo& info,
+                             const v1::Observation& observation,
+                             const v1::StepResult& step) {
+    (void)info, (void)observation, (void)step;
+  }
+  // An Identification of a session (a session's own, with its info).
+  virtual void OnSessionIdentification(const v1::SessionInfo& info,
+                                       const v1::Identification& id) {
+    (void)info, (void)id;
+  }
+  // The session is being destroyed; its watch flag is no longer read.
+  virtual void OnSessionClosed(const v1::SessionInfo& info) { (void)info; }
 };
 
 class Session {
