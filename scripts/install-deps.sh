@@ -14,6 +14,9 @@ packages=(
   liblbfgs-dev libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev
   # test tools: promtool checks what /metrics serves
   prometheus
+  # the Python client (clients/python): gRPC and Protobuf for Debian's
+  # python3; its stubs come from grpc_python_plugin (protobuf-compiler-grpc)
+  python3 python3-grpcio python3-protobuf python3-setuptools python3-venv
 )
 
 missing=()
