@@ -1,9 +1,34 @@
 #!/usr/bin/env bash
 # Installs the Debian packages wentwrong needs to build, test and run its
 # demo, and only those that are missing. Safe to run again: with everything in
-# place it checks and exits. Usage: scripts/install-deps.sh [--check]
+# place it checks and exits.
+# Usage: scripts/install-deps.sh [--runtime] [--check | --list]
+#   --runtime only what wentwrongd needs to run (the container's runtime
+#             stage, Dockerfile); after installing, apt's lists are removed.
 #   --check   list what is missing and exit 1 if anything is, install nothing.
+#   --list    print the package names, one a line, and exit.
 set -euo pipefail
+
+runtime=false
+action=install
+for arg in "$@"; do
+  case "$arg" in
+    --runtime) runtime=true ;;
+    --check) action=check ;;
+    --list) action=list ;;
+    *) echo "install-deps: unknown argument $arg (want --runtime, --check, --list)" >&2; exit 2 ;;
+  esac
+done
+
+# The shared libraries wentwrongd links, and the container's health check
+# (curl). tests/deploy checks that every library ldd lists for wentwrongd
+# belongs to one of these.
+runtime_packages=(
+  libc6 libgcc-s1 libstdc++6 zlib1g libssl3 libbrotli1 libc-ares2 libre2-9
+  libabsl20220623 libprotobuf32 libgrpc29 libgrpc++1.51
+  libprometheus-cpp-core1.0 libcpp-httplib0.11 liblbfgs0
+  curl
+)
 
 packages=(
   # toolchain
@@ -17,7 +42,18 @@ packages=(
   # the Python client (clients/python): gRPC and Protobuf for Debian's
   # python3; its stubs come from grpc_python_plugin (protobuf-compiler-grpc)
   python3 python3-grpcio python3-protobuf python3-setuptools python3-venv
+  # deploy/ checks (tests/deploy): nginx in front of two servers, envsubst
+  # for its template, YAML lint and parsing
+  nginx gettext-base yamllint python3-yaml
 )
+# kubectl renders deploy/k8s (kubectl kustomize): Debian's kubernetes-client,
+# unless a kubectl is installed already (the two would conflict).
+command -v kubectl >/dev/null || packages+=(kubernetes-client)
+if $runtime; then packages=("${runtime_packages[@]}"); fi
+if [[ $action == list ]]; then
+  printf '%s\n' "${packages[@]}"
+  exit 0
+fi
 
 missing=()
 for p in "${packages[@]}"; do
@@ -29,7 +65,7 @@ if [[ ${#missing[@]} -eq 0 ]]; then
   echo "install-deps: all ${#packages[@]} Debian packages are installed"
   exit 0
 fi
-if [[ "${1:-}" == "--check" ]]; then
+if [[ $action == check ]]; then
   echo "install-deps: missing: ${missing[*]}"
   exit 1
 fi
@@ -43,4 +79,5 @@ fi
 export DEBIAN_FRONTEND=noninteractive
 $sudo apt-get update -q
 $sudo apt-get install -y -q --no-install-recommends "${missing[@]}"
+if $runtime; then $sudo rm -rf /var/lib/apt/lists/*; fi
 echo "install-deps: done"
