@@ -30,6 +30,7 @@ class EpisodeRunner {
                 uint64_t seed)
       : spec_(spec),
         options_(options),
+        seed_(seed),
         rng_(seed),
         world_(spec.world),
         executor_(spec.plan, options.arm, spec.world),
@@ -48,10 +49,12 @@ class EpisodeRunner {
   void StartCollapse(int step);
   void AdvanceFalls(int step);
   void Record(int step, const ArmEvents& events, SimulatedEpisode& out);
+  void RecordRawTruth(const ArmEvents& events, SimulatedEpisode& out) const;
   absl::Status Finish(const std::string& id, SimulatedEpisode& out);
 
   const EpisodeSpec& spec_;
   const SimulatorOptions& options_;
+  const uint64_t seed_;
   Rng rng_;
   World world_;
   Executor executor_;
@@ -300,6 +303,23 @@ void EpisodeRunner::Record(int step, const ArmEvents& events,
     present.push_back(world_.objects[i].present);
     occluded.push_back(vision_.Occluded(world_, static_cast<int>(i)));
   }
+  RecordRawTruth(events, out);
+}
+
+// After the sensors have read the step: only reads what they drew.
+void EpisodeRunner::RecordRawTruth(const ArmEvents& events,
+                                   SimulatedEpisode& out) const {
+  RawStepTruth& r = out.raw_truth.emplace_back();
+  r.gripper = world_.gripper;
+  r.finger = world_.finger;
+  r.force_n = world_.grip_force_n;
+  r.laser_m = LaserDistance(world_);
+  r.ego_effort =
+      EgoEffort(options_.sensors.sound, events.moved_m, events.fingers_moving);
+  r.drop_impacts = sound_.last_impacts();
+  r.clutter = world_.clutter;
+  r.clutter_center = world_.clutter_center;
+  r.detections = vision_.detections();
 }
 
 absl::Status EpisodeRunner::Finish(const std::string& id,
@@ -337,6 +357,7 @@ absl::StatusOr<SimulatedEpisode> EpisodeRunner::Run(const std::string& id) {
                    options_.world.home_z};
   idle_steps_ = rng_.UniformInt(e.idle_min_steps, e.idle_max_steps);
   SimulatedEpisode out;
+  out.seed = seed_;
   for (int step = 0; step < e.max_steps; ++step) {
     for (ObjectState& o : world_.objects) {
       if (o.hidden_steps > 0) --o.hidden_steps;

@@ -32,6 +32,22 @@ double DistanceToSegment(Vec3d p, Vec3d a, Vec3d b) {
   return Norm(p - (a + u * ab));
 }
 
+void SetRaw(Vec3d v, v1::Vec3* out) {
+  out->set_x(v.x);
+  out->set_y(v.y);
+  out->set_z(v.z);
+}
+
+// Appends object `o`'s template detection at `pos`.
+void AddDetection(const ObjectState& o, Vec3d pos, v1::ObjectDetections* out) {
+  v1::ObjectDetection* d = out->add_detections();
+  d->set_source(v1::ObjectDetection::SOURCE_TEMPLATE);
+  d->set_id(o.spec.id);
+  d->set_type(o.spec.type);
+  SetRaw(pos, d->mutable_position());
+  SetRaw(o.spec.size, d->mutable_size());
+}
+
 }  // namespace
 
 VisionModel::VisionModel(const VisionOptions& options,
@@ -106,6 +122,7 @@ void VisionModel::Update(const World& world, int i, Rng& rng) {
   t.existence = v1::EXISTENCE_YES;
   t.misses = 0;
   t.detected = visible;
+  AddDetection(o, t.pos, &detections_);
 }
 
 // The world model extracts `on` when it sees the object: the support it
@@ -125,6 +142,10 @@ void VisionModel::UpdateRelation(const World& world, int i) {
 void VisionModel::Observe(const World& world, Rng& rng,
                           v1::ManipulationObservation* out) {
   const int n = static_cast<int>(world.objects.size());
+  detections_.Clear();
+  SetRaw({world_options_.camera_x, world_options_.camera_y,
+          world_options_.camera_z},
+         detections_.mutable_camera_position());
   for (int i = 0; i < n; ++i) Update(world, i, rng);
   for (int i = 0; i < n; ++i) UpdateRelation(world, i);
   out->clear_objects();
@@ -144,8 +165,19 @@ void VisionModel::Observe(const World& world, Rng& rng,
   }
 }
 
+double EgoEffort(const SoundOptions& options, double gripper_moved_m,
+                 bool fingers_moving) {
+  if (!(gripper_moved_m > options.ego_motion_m) && !fingers_moving) return 0.0;
+  constexpr double kFullEffortM = 0.02;  // per step: 0.2 m/s
+  return std::clamp(0.5 + 0.5 * gripper_moved_m / kFullEffortM, 0.5, 1.0);
+}
+
 void SoundModel::AddDrop(int steps) {
   drop_steps_left_ = std::max(drop_steps_left_, steps);
+  if (steps > 0 && impacts_ahead_.size() < static_cast<size_t>(steps)) {
+    impacts_ahead_.resize(steps, 0);
+  }
+  for (int j = 0; j < steps; ++j) ++impacts_ahead_[j];
 }
 
 v1::SoundClass SoundModel::Classify(double gripper_moved_m, bool fingers_moving,
@@ -153,6 +185,11 @@ v1::SoundClass SoundModel::Classify(double gripper_moved_m, bool fingers_moving,
   const bool ego = gripper_moved_m > options_.ego_motion_m || fingers_moving;
   const bool drop = drop_steps_left_ > 0;
   if (drop) --drop_steps_left_;
+  last_impacts_ = 0;
+  if (!impacts_ahead_.empty()) {
+    last_impacts_ = impacts_ahead_.front();
+    impacts_ahead_.pop_front();
+  }
   double p_drop = options_.quiet_as_drop;
   double p_ego = options_.quiet_as_ego;
   if (drop && ego) {

@@ -3,11 +3,13 @@
 // sound classifier, the gripper laser and the gripper's own state.
 #pragma once
 
+#include <deque>
 #include <vector>
 
 #include "sim/random.h"
 #include "sim/world.h"
 #include "wentwrong/v1/observation.pb.h"
+#include "wentwrong/v1/raw.pb.h"
 
 namespace wentwrong::sim {
 
@@ -109,6 +111,15 @@ class VisionModel {
   // suspended: existence unknown).
   bool Occluded(const World& world, int i) const;
 
+  // The template recogniser's detections behind the last Observe: one
+  // SOURCE_TEMPLATE detection per object detected that step (a false
+  // detection too, at the believed place), in the world's order, with the
+  // noisy position as drawn (unrounded) and the object's size; confidence
+  // is left 0 for the raw streams to fill. Occluded and missed objects are
+  // absent. The camera position is WorldOptions'. Observing draws nothing
+  // extra for them.
+  const v1::ObjectDetections& detections() const { return detections_; }
+
  private:
   struct Track {
     v1::Existence existence = v1::EXISTENCE_YES;
@@ -124,21 +135,35 @@ class VisionModel {
   const VisionOptions options_;
   const WorldOptions world_options_;
   std::vector<Track> tracks_;
+  v1::ObjectDetections detections_;
 };
+
+// How hard the arm's motors work in a step, 0 (still) .. 1: 0 unless the
+// arm makes ego noise (the gripper moved more than ego_motion_m or the
+// fingers moved); then 0.5 (fingers alone) rising with the gripper's
+// travel to 1 at 2 cm per step (0.2 m/s, the free-space speed).
+double EgoEffort(const SoundOptions& options, double gripper_moved_m,
+                 bool fingers_moving);
 
 // The microphone's classified sound, one verdict per step.
 class SoundModel {
  public:
   explicit SoundModel(const SoundOptions& options) : options_(options) {}
-  // A drop sound lasting `steps` steps starts this step.
+  // A drop sound lasting `steps` steps starts this step. For the raw
+  // audio it is `steps` impacts, one in each of those steps.
   void AddDrop(int steps);
   // The classifier's verdict for this step given how much the arm moved.
   v1::SoundClass Classify(double gripper_moved_m, bool fingers_moving,
                           Rng& rng);
+  // Impacts in the step the last Classify judged (drop sounds overlapping
+  // add up). Draws nothing.
+  int last_impacts() const { return last_impacts_; }
 
  private:
   const SoundOptions options_;
   int drop_steps_left_ = 0;
+  std::deque<int> impacts_ahead_;  // [0]: impacts of the coming step
+  int last_impacts_ = 0;
 };
 
 // Fills the laser, gripper state, finger position and force of `out` from

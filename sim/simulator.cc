@@ -107,6 +107,13 @@ v1::DatasetInfo SimulatedDatasetInfo(const std::string& name,
 absl::StatusOr<Dataset> SimulateDataset(const SimulationPlan& plan,
                                         const SimulatorOptions& options,
                                         uint64_t seed) {
+  return SimulateDataset(plan, options, seed, nullptr);
+}
+
+absl::StatusOr<Dataset> SimulateDataset(const SimulationPlan& plan,
+                                        const SimulatorOptions& options,
+                                        uint64_t seed,
+                                        const EpisodeSink& sink) {
   if (plan.dis < 0 || plan.loc < 0 || plan.tower < 0 ||
       plan.safe_per_scenario < 0) {
     return absl::InvalidArgumentError(
@@ -141,6 +148,15 @@ absl::StatusOr<Dataset> SimulateDataset(const SimulationPlan& plan,
           ScenarioName(job.scenario));
       results[i] =
           SimulateEpisode(*spec, options, MixSeed(MixSeed(seed, i + 1), 1), id);
+      if (results[i].ok()) {
+        if (sink) {
+          absl::Status handed = sink(*results[i]);
+          if (!handed.ok()) results[i] = std::move(handed);
+        }
+        // Only the episode is kept: the ground truth would hold memory
+        // for the whole run.
+        if (results[i].ok()) results[i]->raw_truth = {};
+      }
     }
   };
   const int threads =

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -12,6 +13,7 @@
 #include "absl/status/statusor.h"
 #include "engine/data/dataset.h"
 #include "sim/actions.h"
+#include "sim/raw_streams.h"
 #include "sim/scenario.h"
 #include "sim/sensors.h"
 #include "sim/world.h"
@@ -81,6 +83,12 @@ struct SimulatedEpisode {
   std::vector<std::vector<bool>> occluded;
   std::string intervened_object;  // LOC/DIS: the object the hand moved
   int collapse_step = -1;         // UNB: first step of the collapse
+  // Per step, what the raw sensor streams are made from (MakeRawStreams).
+  // Recording it draws nothing from the episode's random stream.
+  std::vector<RawStepTruth> raw_truth;
+  // The random stream the episode was simulated with (SimulateEpisode's
+  // `seed`); MakeRawStreams takes it for the raw streams' own streams.
+  uint64_t seed = 0;
 };
 
 // Runs `spec` with its own random stream `seed`. The episode's info has id
@@ -102,5 +110,19 @@ v1::DatasetInfo SimulatedDatasetInfo(const std::string& name,
 // or an invalid option.
 [[nodiscard]] absl::StatusOr<Dataset> SimulateDataset(
     const SimulationPlan& plan, const SimulatorOptions& options, uint64_t seed);
+
+// Called with every episode of a data set as soon as it is simulated, on
+// the thread that simulated it (several at once when options.threads > 1,
+// in no set order): it must be thread-safe.
+using EpisodeSink = std::function<absl::Status(const SimulatedEpisode&)>;
+
+// As above, also handing every episode, with its ground truth, to `sink`
+// (e.g. to write its raw streams). The data set is the same as without a
+// sink. Returns the error of the first episode (in the set's order) whose
+// simulation or sink failed; the other episodes are still simulated and
+// handed over.
+[[nodiscard]] absl::StatusOr<Dataset> SimulateDataset(
+    const SimulationPlan& plan, const SimulatorOptions& options, uint64_t seed,
+    const EpisodeSink& sink);
 
 }  // namespace wentwrong::sim
