@@ -1,6 +1,7 @@
 // The gripper's own sensors as the paper's fused modalities: the gripper
 // state from the finger position, the force normalised to 0..100, and the
-// laser distance clipped to the sensor's range.
+// laser distance clipped to the sensor's range. docs/fusion.md gives the
+// rules. Pure functions: thread-safe.
 #pragma once
 
 #include "wentwrong/v1/observation.pb.h"
@@ -17,18 +18,32 @@ struct ProprioceptionOptions {
   // closed_below, unchanged between (finger position 0..100).
   double open_above = 60.0;
   double closed_below = 40.0;
+  // The fingers hold something when they press with at least hold_force_n
+  // while open at least hold_min_finger (not shut on nothing, as in a
+  // push): the gripper is then closed whatever the finger position (an
+  // object keeps the fingers apart), and the world model takes the object
+  // between them as held.
+  double hold_force_n = 3.0;
+  double hold_min_finger = 5.0;
   // The laser's maximum range, m (no return).
   double laser_max_m = 0.80;
 };
 
-// Writes the gripper state, finger position and normalised force of
-// `reading` into `out`; `previous` is the state the tick before
-// (UNSPECIFIED at first) for the hysteresis.
+// Whether `reading` shows the fingers holding an object (see
+// ProprioceptionOptions::hold_force_n).
+bool Holding(const ProprioceptionOptions& options,
+             const v1::GripperReading& reading);
+
+// Writes the gripper state, finger position (0..100, 0.1 units) and
+// normalised force (0..100, 0.1 units) of `reading` into `out`; `previous`
+// is the state the tick before (UNSPECIFIED at first) for the hysteresis:
+// CLOSED when holding or below closed_below, OPEN above open_above, else
+// `previous` (CLOSED when that is UNSPECIFIED, as a gripper at rest is).
 void FuseGripper(const ProprioceptionOptions& options,
                  const v1::GripperReading& reading, v1::GripperState previous,
                  v1::ManipulationObservation* out);
 
-// The laser distance clipped to [0, laser_max_m].
+// The laser distance clipped to [0, laser_max_m] and rounded to 1 mm.
 double FuseLaser(const ProprioceptionOptions& options,
                  const v1::LaserReading& reading);
 

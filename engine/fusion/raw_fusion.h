@@ -58,6 +58,13 @@ struct RawFusionOptions {
   // (--raw-max-time-jump): one bad timestamp must not close thousands of
   // empty ticks.
   double max_time_jump_seconds = 5.0;
+  // Most detection frames waiting for their tick to close; a frame beyond
+  // is refused (RESOURCE_EXHAUSTED). 10 Hz frames and the default wait keep
+  // 4 or 5 waiting.
+  uint32_t max_pending_frames = 256;
+  // Most gripper (and, apart, laser) readings kept for the open ticks; the
+  // oldest is forgotten beyond. 50 Hz readings keep about 20.
+  uint32_t max_pending_readings = 4096;
   ProprioceptionOptions proprio;
   WorldModelOptions world;
   SoundOptions sound;
@@ -86,6 +93,7 @@ struct RawFusionStats {
   uint64_t late[kNumRawSensors] = {};     // arrived after their tick closed
   uint64_t missing[kNumRawSensors] = {};  // ticks that held the last value
   uint64_t ticks = 0;                     // observations produced
+  uint64_t refused_no_kind = 0;           // samples with no kind set
 };
 
 class RawFusion {

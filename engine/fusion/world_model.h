@@ -1,8 +1,10 @@
 // The vision world model: detection frames (template recogniser and depth
 // segmentation, raw.proto) become object beliefs as the paper's fused
 // observation carries them: existence yes, no or unknown (unknown while
-// the arm occludes the object), a smoothed position, the `on` relation and
-// its offset. docs/fusion.md gives the rules.
+// the arm occludes the object or the gripper holds it), a position, the
+// `on` relation and its offset. It mirrors the simulator's VisionModel
+// (sim/sensors.h), whose fused observations the models were trained on.
+// docs/fusion.md gives the rules. Not thread-safe: one per session.
 #pragma once
 
 #include <cstdint>
@@ -24,7 +26,8 @@ struct WorldModelOptions {
   // Detections below this confidence are ignored.
   double min_confidence = 0.3;
   // Position smoothing: new = old + gain * (detected - old); a jump larger
-  // than jump_m is taken at once (the object was moved).
+  // than jump_m is taken at once (the object was moved), as is the first
+  // sighting after the object was not believed present.
   double smoothing_gain = 0.6;
   double jump_m = 0.03;
   // The arm occludes an object when the gripper is within this horizontal
@@ -34,52 +37,90 @@ struct WorldModelOptions {
   double occlusion_radius_m = 0.07;
   double occlusion_height_m = 0.25;
   double line_of_sight_radius_m = 0.05;
+  // Believed positions are a few mm off the truth: an object the frame
+  // does not list is taken as occluded (not missed) within this much more
+  // of each occlusion distance, m. A listed object is seen whatever the
+  // geometry says.
+  double occlusion_margin_m = 0.01;
+  // When the fingers start holding something, the object believed present
+  // whose centre is nearest the gripper horizontally, within this, is the
+  // one held, m (the arm grasps within 2.5 cm of the centre).
+  double hold_match_m = 0.04;
   // A is on B when A's bottom is within this of B's top and their
   // footprints overlap, m.
   double on_tolerance_m = 0.015;
   // Unknown segments within this of a believed object are taken as that
   // object; others are kept as segments of their own, m.
   double segment_match_m = 0.04;
-  // Most objects and segments tracked (--max-objects applies to the
-  // observation).
+  // Most objects and segments tracked together; detections of new ones
+  // beyond it are dropped (counted by dropped()). --max-objects applies to
+  // the observation.
   int max_tracks = 64;
-  // Reported positions and offsets are rounded to this, m.
+  // Reported positions and offsets are rounded to this (a power of ten), m.
   double quantum_m = 0.001;
+};
+
+// Where the gripper is and whether its fingers hold something
+// (proprioception.h Holding), at a frame's time.
+struct GripperPose {
+  v1::Vec3 position;
+  bool holding = false;
 };
 
 class WorldModel {
  public:
   explicit WorldModel(const WorldModelOptions& options);
 
-  // One camera frame, with the gripper where it was (for occlusion).
-  // Frames come in time order; validation is the caller's.
-  void Update(const v1::ObjectDetections& frame, const v1::Vec3& gripper);
-  // Only the gripper moved (no frame this tick): occlusion is re-judged.
-  void MoveGripper(const v1::Vec3& gripper);
+  // One camera frame, with the gripper where it was (for occlusion and
+  // holding). Frames come in time order; validation is the caller's
+  // (raw_validate.h): ids unique, finite values, sizes >= 0.
+  void Update(const v1::ObjectDetections& frame, const GripperPose& gripper);
+  // No frame this tick: only the gripper moved. Occlusion and holding are
+  // re-judged; no object counts a miss.
+  void MoveGripper(const GripperPose& gripper);
 
   // One belief per known object, in the order first seen, written to
   // out->objects (replacing them). Unknown segments are not objects of the
   // observation; segments() lists them.
   void Beliefs(v1::ManipulationObservation* out) const;
-  // Unknown segments currently believed in the scene: their positions.
+  // Unknown segments currently believed in the scene: their positions
+  // (rounded to quantum_m).
   std::vector<v1::Vec3> segments() const;
+  // The id of the object believed held, or empty.
+  std::string held() const;
+  // Detections of new objects or segments dropped because max_tracks were
+  // tracked.
+  uint64_t dropped() const { return dropped_; }
 
  private:
+  struct P {
+    double x = 0, y = 0, z = 0;
+  };
   struct Track {
     std::string id;
     std::string type;
-    v1::Vec3 size;
+    P size;
     v1::Existence existence = v1::EXISTENCE_YES;
-    double x = 0, y = 0, z = 0;
+    P pos;        // believed (reported) centre
+    P occlusion;  // where it is taken to be for occlusion (follows a grip)
     int misses = 0;
     int sightings = 0;
-    bool seen_this_frame = false;
-    int on = -1;  // index of the support track, -1: the table
+    bool seen = false;  // detected in the current frame
+    int on = -1;        // index of the support track, -1: the table
   };
+  bool Occluded(const Track& t, const P& gripper) const;
+  void Hold(const GripperPose& gripper);
+  void Smooth(const v1::ObjectDetection& d, bool take, Track* t) const;
+  void UpdateRelation(int i);
+  void UpdateSegments(const v1::ObjectDetections& frame, const P& gripper);
+
   WorldModelOptions options_;
-  v1::Vec3 camera_;
+  P camera_;
   std::vector<Track> objects_;
   std::vector<Track> segments_;
+  int held_ = -1;  // index into objects_
+  P grip_offset_;  // held object's centre minus the gripper at the grasp
+  uint64_t dropped_ = 0;
 };
 
 }  // namespace wentwrong::fusion
