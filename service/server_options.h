@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <string>
 
+#include "service/episode_feed.h"
 #include "service/session.h"
 
 namespace wentwrong::service {
@@ -38,6 +39,14 @@ struct ServerOptions {
   // Worker threads of the HTTP server, and the most threads gRPC may use
   // for its callbacks (--threads; 0: the number of CPUs).
   uint32_t threads = 0;
+  // The live dashboard's limits: --dashboard-max-watchers (default 16),
+  // --dashboard-queue (1024 step events per watcher), --dashboard-recent
+  // (100 identifications); docs/dashboard.md.
+  EpisodeFeedOptions dashboard;
+  // The dashboard page's folder, served at / (--dashboard-dir; wentwrongd's
+  // default is <its bin/>/../dashboard when that exists). Empty: no page
+  // (the /v1/episodes endpoints are served either way).
+  std::filesystem::path dashboard_dir;
   // Per-session limits and thresholds: --max-steps (default 100000),
   // --max-objects (64), --unknown-confidence (0.5).
   SessionOptions session;
