@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -38,17 +39,27 @@ struct SoundOptions {
   int min_fragment_frames = 2;
 };
 
-// MFCC of one frame: the log mel energies' DCT-II (orthonormal). Not
-// thread-safe (keeps buffers); cheap to make.
+// InvalidArgument naming the field when `options` cannot make features:
+// frame and hop lengths must be positive and finite (hop <= frame),
+// 1 <= coefficients <= mel_bands <= 128, 0 <= min_hz < max_hz, a finite
+// threshold and min_fragment_frames >= 1.
+[[nodiscard]] absl::Status ValidateSoundOptions(const SoundOptions& options);
+
+// MFCC of one frame: Hann window, DFT (cv::dft, zero-padded to a power of
+// two), power spectrum, triangular filters evenly spaced on the HTK mel
+// scale between min_hz and max_hz (clipped to Nyquist), natural log
+// (energies floored at 1e-10), DCT-II (orthonormal). `options` should pass
+// ValidateSoundOptions; out-of-range values are clamped. Not thread-safe
+// (keeps buffers); cheap to make.
 class MfccExtractor {
  public:
   MfccExtractor(const SoundOptions& options, uint32_t sample_rate_hz);
   ~MfccExtractor();
   int frame_samples() const;
   int hop_samples() const;
-  // `frame` has frame_samples() values in [-1, 1]; writes
-  // options.coefficients values to `mfcc` and returns the frame's RMS level
-  // in dBFS.
+  // `frame` has frame_samples() values in [-1, 1] (fewer are padded with
+  // zeros); writes options.coefficients values to `mfcc` (or as many as it
+  // holds) and returns the frame's RMS level in dBFS (-200 for silence).
   double Compute(std::span<const float> frame, std::span<float> mfcc);
 
  private:
@@ -57,7 +68,8 @@ class MfccExtractor {
 };
 
 // One fragment's description: the mean and standard deviation of each MFCC
-// over its frames, and its mean level (dBFS): 2 * coefficients + 1 values.
+// over its frames, and its mean level (dBFS): 2 * coefficients + 1 values
+// (means first, then deviations, then the level). Empty for no frames.
 std::vector<float> FragmentFeatures(
     const std::vector<std::vector<float>>& mfccs,
     const std::vector<double>& levels);
@@ -76,21 +88,33 @@ struct SoundTrainOptions {
 };
 
 // The trained SVM with the feature scaling it was fitted with. Immutable
-// after construction, so one classifier serves every session's thread.
+// once shared (set_metric is for the trainer, before), so one classifier
+// serves every session's thread.
 class SoundClassifier {
  public:
-  // InvalidArgument for no examples, a single class, or features of
-  // differing lengths.
+  // InvalidArgument for no examples, a label other than DROP or EGO_NOISE,
+  // a single class, features of differing lengths or not finite, or
+  // options that fail ValidateSoundOptions. Features are standardised with
+  // the examples' mean and deviation (floored at 1e-6) before the SVM.
   [[nodiscard]] static absl::StatusOr<std::unique_ptr<SoundClassifier>> Train(
       const std::vector<SoundExample>& examples, const SoundOptions& options,
       const SoundTrainOptions& train_options);
-  // From a bundle of engine kSoundBundleEngine; InvalidArgument naming what
-  // is wrong with it.
+  // From a bundle of engine kSoundBundleEngine; InvalidArgument naming the
+  // field that is missing or wrong (options out of range, mean or scale of
+  // the wrong length or not finite, an SVM blob that does not parse or does
+  // not fit the features).
   [[nodiscard]] static absl::StatusOr<std::unique_ptr<SoundClassifier>>
   FromBundle(const v1::ModelBundle& bundle);
   ~SoundClassifier();
 
+  // The bundle: engine kSoundBundleEngine, blobs["svm"] the SVM written by
+  // cv::FileStorage (YAML), parameters "feature_mean" and "feature_scale",
+  // the SoundOptions as hyperparameters, provenance.metrics as given to
+  // set_metric. classes and schema are left empty: a model set's bundles
+  // share them, so the caller copies the set's in before writing.
   v1::ModelBundle ToBundle() const;
+  // Training figures kept for ToBundle's provenance (e.g. "accuracy").
+  void set_metric(const std::string& name, double value);
   const SoundOptions& options() const;
   // DROP or EGO_NOISE for a fragment's features. Thread-safe.
   v1::SoundClass Classify(std::span<const float> features) const;
@@ -101,23 +125,47 @@ class SoundClassifier {
   std::unique_ptr<Impl> impl_;
 };
 
-// One session's audio: mono samples in, a sound class per tick out. Not
+struct SoundStreamOptions {
+  // Loud frames kept at most, seconds of audio (default 10 s): older ones
+  // are forgotten even if no Classify asked for them.
+  double max_buffer_seconds = 10.0;
+};
+
+// One session's audio: mono samples in, a sound class per tick out. Frames
+// start every hop from the first sample pushed; each frame's MFCC and level
+// is computed once, and only frames whose level passes the energy
+// threshold are kept (silent frames can never join a fragment). Not
 // thread-safe.
 class SoundStream {
  public:
-  // `classifier` may be null (every tick NO_SOUND); it must outlive this.
-  SoundStream(const SoundClassifier* classifier, uint32_t sample_rate_hz);
+  // `classifier` may be null (every tick NO_SOUND, default SoundOptions);
+  // it must outlive this. The features follow the classifier's options.
+  SoundStream(const SoundClassifier* classifier, uint32_t sample_rate_hz,
+              const SoundStreamOptions& stream_options = {});
+  // Features only (Classify gives NO_SOUND): frames and fragments as a
+  // classifier with `options` would see them, for making training data.
+  SoundStream(const SoundOptions& options, uint32_t sample_rate_hz,
+              const SoundStreamOptions& stream_options = {});
   ~SoundStream();
   // Appends samples in [-1, 1] that start at robot time `t` (s). A gap
-  // since the previous samples is filled with silence; the caller has
-  // refused overlaps.
+  // since the previous samples is silence (frames wholly inside it are
+  // skipped, so a long gap costs nothing); the caller has refused
+  // overlaps: samples that start earlier than end_t() are taken as
+  // continuing at end_t(). Non-finite t is ignored.
   void Push(double t, std::span<const float> samples);
+  // The features of the fragment in [from_t, to_t): the kept frames
+  // centred in it, if there are at least min_fragment_frames of them.
+  // Frames centred before from_t are then forgotten: calls come with
+  // increasing windows.
+  std::optional<std::vector<float>> Fragment(double from_t, double to_t);
   // The class of the frames centred in [from_t, to_t): NO_SOUND without a
-  // fragment, else the classifier's verdict for it. Frames before from_t
-  // may then be forgotten: calls come with increasing windows.
+  // fragment (or without a classifier), else the classifier's verdict for
+  // it. Forgets like Fragment.
   v1::SoundClass Classify(double from_t, double to_t);
-  // Time just after the last sample pushed.
+  // Time just after the last sample pushed (0 before any).
   double end_t() const;
+  // Loud frames currently kept (for tests of the memory bound).
+  size_t kept_frames() const;
 
  private:
   struct Impl;
