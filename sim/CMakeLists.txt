@@ -13,3 +13,10 @@ add_library(wentwrong_sim
 target_link_libraries(wentwrong_sim
   PUBLIC wentwrong_core wentwrong_proto absl::status absl::statusor
   PRIVATE absl::strings absl::str_format Threads::Threads)
+
+# Labelled windows of synthesised audio for the sound classifier (links the
+# fusion library and OpenCV, so apart from wentwrong_sim).
+add_library(wentwrong_sim_sound sound_scenes.cc)
+target_link_libraries(wentwrong_sim_sound
+  PUBLIC wentwrong_sim wentwrong_fusion
+  PRIVATE absl::str_format)
