@@ -14,9 +14,26 @@
 
 namespace wentwrong::testing {
 
+// Folders removed when the test process exits (each test runs in a process
+// of its own under ctest).
+class RemovedAtExit {
+ public:
+  static void Add(const std::filesystem::path& dir) {
+    static RemovedAtExit dirs;
+    dirs.dirs_.push_back(dir);
+  }
+  ~RemovedAtExit() {
+    std::error_code ignored;
+    for (const auto& dir : dirs_) std::filesystem::remove_all(dir, ignored);
+  }
+
+ private:
+  std::vector<std::filesystem::path> dirs_;
+};
+
 // A fresh, empty folder under the test temporary directory, named after the
 // running test and the process (several builds may run the same test at
-// once).
+// once), removed when the process exits.
 inline std::filesystem::path FreshDir(const std::string& suffix = "") {
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
   std::filesystem::path dir =
@@ -24,6 +41,7 @@ inline std::filesystem::path FreshDir(const std::string& suffix = "") {
       (std::string("ww_") + info->test_suite_name() + "_" + info->name() + "_" +
        std::to_string(::getpid()) + suffix);
   std::filesystem::remove_all(dir);
+  RemovedAtExit::Add(dir);
   return dir;
 }
 

@@ -6,6 +6,7 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "tests/engine/data/test_episodes.h"
 
 namespace wentwrong::model {
 namespace {
@@ -35,7 +36,9 @@ v1::ModelBundle SampleBundle() {
 std::filesystem::path TempPath(const std::string& name) {
   const auto dir = std::filesystem::temp_directory_path() /
                    ("ww_bundle_test_" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
+  if (std::filesystem::create_directories(dir)) {
+    wentwrong::testing::RemovedAtExit::Add(dir);
+  }
   return dir / name;
 }
 
