@@ -9,16 +9,19 @@
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
 #include "engine/data/dataset.h"
+#include "engine/data/raw_stream.h"
+#include "sim/raw_streams.h"
 #include "sim/simulator.h"
 
 namespace wentwrong::cli {
 namespace {
 
 // The command line that remakes the set, without the flags that do not
-// change it (the output folder, the thread count).
+// change it (the output folder, the thread count, --raw).
 std::string Source(const Args& args) {
   std::vector<std::string> kept;
   for (size_t i = 0; i < args.size(); ++i) {
+    if (args[i] == "--raw" || args[i].rfind("--raw=", 0) == 0) continue;
     if (args[i] == "--out" || args[i] == "--threads") {
       ++i;
       continue;
@@ -93,6 +96,10 @@ int RunSimulate(const Args& args) {
   flags.AddInt("max-steps", &max_steps, "longest episode, steps (10 Hz)");
   flags.AddInt("threads", &threads,
                "threads simulating in parallel (same result for any count)");
+  bool raw = false;
+  flags.AddBool("raw", &raw,
+                "also write every episode's raw sensor streams to "
+                "raw/<id>.rawpb (the data set itself is the same)");
   flags.Require("out");
   const absl::Status parsed = flags.Parse(args);
   if (flags.help_requested()) {
@@ -120,8 +127,18 @@ int RunSimulate(const Args& args) {
   options.threads = static_cast<int>(threads);
   options.episode.max_steps = static_cast<int>(max_steps);
 
-  absl::StatusOr<Dataset> dataset =
-      sim::SimulateDataset(plan, options, static_cast<uint64_t>(seed));
+  // Each episode's raw streams are written as soon as it is simulated, so
+  // that they are never all in memory at once.
+  sim::EpisodeSink write_raw = nullptr;
+  if (raw) {
+    write_raw = [&out](const sim::SimulatedEpisode& e) {
+      return WriteRawStream(
+          RawStreamPath(out, e.episode.info.id()),
+          sim::MakeRawStreams(e.raw_truth, sim::RawStreamOptions(), e.seed));
+    };
+  }
+  absl::StatusOr<Dataset> dataset = sim::SimulateDataset(
+      plan, options, static_cast<uint64_t>(seed), write_raw);
   if (!dataset.ok()) {
     std::fprintf(stderr, "wentwrong simulate: %s\n",
                  std::string(dataset.status().message()).c_str());
@@ -133,7 +150,8 @@ int RunSimulate(const Args& args) {
                  std::string(written.message()).c_str());
     return 1;
   }
-  std::printf("wrote %s to %s\n", Summary(*dataset).c_str(), out.c_str());
+  std::printf("wrote %s to %s%s\n", Summary(*dataset).c_str(), out.c_str(),
+              raw ? ", raw streams in raw/" : "");
   return 0;
 }
 

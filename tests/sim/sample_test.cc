@@ -8,7 +8,11 @@
 #include <map>
 #include <string>
 
+#include <fstream>
+#include <mutex>
+
 #include "engine/data/dataset.h"
+#include "engine/data/raw_stream.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "gtest/gtest.h"
 #include "sim/simulator.h"
@@ -118,6 +122,74 @@ TEST(SimulateCommandTest, WritesADataSetThatReadsBack) {
   fs::remove_all(out);
   fs::remove(out.string() + ".txt");
   fs::remove(out.string() + ".err");
+}
+
+std::string FileBytes(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+// Every file under `dir` but raw/, by path relative to it.
+std::map<std::string, std::string> FusedFiles(const fs::path& dir) {
+  std::map<std::string, std::string> files;
+  for (const auto& f : fs::recursive_directory_iterator(dir)) {
+    const fs::path rel = fs::relative(f.path(), dir);
+    if (!f.is_regular_file() || *rel.begin() == "raw") continue;
+    files[rel.string()] = FileBytes(f.path());
+  }
+  return files;
+}
+
+// --raw adds raw/<id>.rawpb for every episode, what MakeRawStreams makes
+// of it, and leaves every other file byte for byte as without it.
+TEST(SimulateCommandTest, RawFlagAddsRawStreamsAndChangesNothingElse) {
+  const fs::path wentwrong = WentwrongBinary();
+  ASSERT_TRUE(fs::exists(wentwrong))
+      << wentwrong << " is missing: build the wentwrong binary first";
+  const fs::path base =
+      fs::temp_directory_path() / ("ww_sim_raw_" + std::to_string(::getpid()));
+  fs::remove_all(base);
+  const std::string flags =
+      " --seed 5 --episodes-dis 1 --episodes-loc 1 --episodes-tower 1"
+      " --unb-fraction 1 --safe 0 --threads 2 > " +
+      (base.string() + ".txt");
+  const std::string plain = wentwrong.string() + " simulate --out " +
+                            (base / "plain").string() + flags;
+  const std::string raw = wentwrong.string() + " simulate --raw --out " +
+                          (base / "raw").string() + flags;
+  ASSERT_EQ(std::system(plain.c_str()), 0) << plain;
+  ASSERT_EQ(std::system(raw.c_str()), 0) << raw;
+  EXPECT_FALSE(fs::exists(base / "plain" / "raw"));
+  const std::map<std::string, std::string> a = FusedFiles(base / "plain");
+  const std::map<std::string, std::string> b = FusedFiles(base / "raw");
+  EXPECT_EQ(a.size(), 5u);  // dataset.json, manifest and three episodes
+  EXPECT_TRUE(a == b);
+
+  SimulationPlan plan;
+  plan.dis = plan.loc = plan.tower = 1;
+  plan.unb_fraction = 1.0;
+  std::mutex mu;
+  std::map<std::string, std::vector<v1::RawSample>> expected;
+  auto d = SimulateDataset(
+      plan, SimulatorOptions(), 5, [&](const SimulatedEpisode& e) {
+        auto samples = MakeRawStreams(e.raw_truth, RawStreamOptions(), e.seed);
+        std::lock_guard<std::mutex> lock(mu);
+        expected[e.episode.info.id()] = std::move(samples);
+        return absl::OkStatus();
+      });
+  ASSERT_TRUE(d.ok()) << d.status();
+  ASSERT_EQ(expected.size(), 3u);
+  for (const auto& [id, samples] : expected) {
+    auto read = ReadRawStream(RawStreamPath(base / "raw", id));
+    ASSERT_TRUE(read.ok()) << read.status();
+    ASSERT_EQ(read->size(), samples.size()) << id;
+    for (size_t i = 0; i < samples.size(); ++i) {
+      ASSERT_TRUE(MessageDifferencer::Equals((*read)[i], samples[i]))
+          << id << " sample " << i;
+    }
+  }
+  fs::remove_all(base);
+  fs::remove(base.string() + ".txt");
 }
 
 }  // namespace
