@@ -21,7 +21,9 @@ target_compile_options(wentwrong_session PRIVATE -Wno-maybe-uninitialized)
 # pkg-config file carries the feature macros its header must see.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+find_package(nlohmann_json 3 REQUIRED)
 add_library(wentwrong_server
+  episode_feed.cc
   grpc_service.cc
   http_server.cc
   metrics.cc
@@ -33,7 +35,7 @@ target_link_libraries(wentwrong_server
   PUBLIC wentwrong_session wentwrong_service_proto gRPC::grpc++
          prometheus-cpp::core PkgConfig::HTTPLIB
   PRIVATE gRPC::grpc++_reflection absl::strings absl::str_format
-          Threads::Threads)
+          nlohmann_json::nlohmann_json Threads::Threads)
 
 add_executable(wentwrongd main.cc)
 target_link_libraries(wentwrongd PRIVATE wentwrong_server wentwrong_cli_flags)
