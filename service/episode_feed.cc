@@ -443,6 +443,7 @@ void EpisodeFeed::Shutdown() {
     for (const std::shared_ptr<Queue>& queue : entry->queues) {
       queue->Push(Event("end", Json{{"reason", "shutdown"}}), /*last=*/true);
     }
+    entry->watched.store(false, std::memory_order_relaxed);
   }
 }
 

@@ -45,7 +45,9 @@ std::string Describe(const std::vector<v1::ModelSetSummary>& sets) {
 Server::Server(ServerOptions options)
     : options_(std::move(options)),
       models_(RegistryOptions(options_)),
-      core_(&models_, &metrics_, options_.max_sessions, options_.session),
+      feed_(options_.dashboard),
+      core_(&models_, &metrics_, options_.max_sessions, options_.session,
+            &feed_),
       streams_(options_.idle_timeout_s),
       service_(&core_, &streams_) {}
 
@@ -63,10 +65,14 @@ absl::StatusOr<Server::Ports> Server::Start() {
   if (!options_.http_address.empty()) {
     HttpServerOptions http;
     http.address = options_.http_address;
-    http.threads = options_.threads > 0
-                       ? options_.threads
-                       : std::max(2u, std::thread::hardware_concurrency());
+    // Each open event stream holds a worker: the dashboard's watchers get
+    // workers of their own beyond --threads.
+    http.threads = (options_.threads > 0
+                        ? options_.threads
+                        : std::max(2u, std::thread::hardware_concurrency())) +
+                   options_.dashboard.max_watchers;
     http.max_body_bytes = options_.max_message_bytes;
+    http.dashboard_dir = options_.dashboard_dir;
     http_ = std::make_unique<HttpServer>(&core_, http);
     absl::StatusOr<int> port = http_->Start();
     if (!port.ok()) return port.status();
@@ -168,6 +174,7 @@ void Server::Shutdown() {
     grpc_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
     grpc_->Wait();
   }
+  feed_.Shutdown();  // ends the event streams, which hold HTTP workers
   if (http_ != nullptr) http_->Stop();
   Log("stopped");
 }

@@ -1,6 +1,6 @@
 // wentwrongd's server: the model registry, the gRPC service (with health
-// checking and reflection), the HTTP endpoints and the metrics, started,
-// reloaded and drained together.
+// checking and reflection), the HTTP endpoints, the metrics and the live
+// dashboard's episode feed, started, reloaded and drained together.
 #pragma once
 
 #include <condition_variable>
@@ -12,6 +12,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "grpcpp/grpcpp.h"
+#include "service/episode_feed.h"
 #include "service/grpc_service.h"
 #include "service/http_server.h"
 #include "service/metrics.h"
@@ -62,6 +63,7 @@ class Server {
   Metrics& metrics() { return metrics_; }
   ModelRegistry& models() { return models_; }
   ServiceCore& core() { return core_; }
+  EpisodeFeed& feed() { return feed_; }
   size_t open_streams() const { return streams_.size(); }
 
  private:
@@ -71,6 +73,7 @@ class Server {
   const ServerOptions options_;
   Metrics metrics_;
   ModelRegistry models_;
+  EpisodeFeed feed_;
   ServiceCore core_;
   StreamRegistry streams_;
   AnomalyServiceImpl service_;

@@ -7,9 +7,11 @@
 namespace wentwrong::service {
 
 ServiceCore::ServiceCore(ModelRegistry* models, Metrics* metrics,
-                         uint32_t max_sessions, SessionOptions session_options)
+                         uint32_t max_sessions, SessionOptions session_options,
+                         EpisodeFeed* feed)
     : models_(models),
       metrics_(metrics),
+      feed_(feed),
       max_sessions_(max_sessions),
       session_options_(std::move(session_options)) {}
 
@@ -71,12 +73,18 @@ absl::StatusOr<v1::IdentifyResponse> ServiceCore::Identify(
     metrics_->EpisodeEnded(EpisodeOutcome::kError);
     return models.status();
   }
-  std::unique_ptr<SessionObserver> observer = metrics_->NewSessionObserver();
+  std::unique_ptr<SessionObserver> observer = NewSessionObserver();
   absl::StatusOr<v1::IdentifyResponse> response = RunIdentify(
       request, *std::move(models), session_options_, observer.get());
   metrics_->EpisodeEnded(response.ok() ? EpisodeOutcome::kIdentified
                                        : EpisodeOutcome::kError);
   return response;
+}
+
+std::unique_ptr<SessionObserver> ServiceCore::NewSessionObserver() const {
+  std::unique_ptr<SessionObserver> metrics = metrics_->NewSessionObserver();
+  if (feed_ == nullptr) return metrics;
+  return feed_->NewObserver(std::move(metrics));
 }
 
 v1::ListModelsResponse ServiceCore::ListModels() const {

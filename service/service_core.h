@@ -1,6 +1,7 @@
 // What the gRPC service and the HTTP endpoints share: the model registry,
-// the metrics, the session limits, the count of open sessions and the
-// draining flag. Owned by Server; every method is thread-safe.
+// the metrics, the dashboard's episode feed, the session limits, the count
+// of open sessions and the draining flag. Owned by Server; every method is
+// thread-safe.
 #pragma once
 
 #include <atomic>
@@ -9,6 +10,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "service/episode_feed.h"
 #include "service/metrics.h"
 #include "service/serving_models.h"
 #include "service/session.h"
@@ -18,10 +20,10 @@ namespace wentwrong::service {
 
 class ServiceCore {
  public:
-  // `models` and `metrics` must outlive the core. `max_sessions` is
-  // --max-sessions.
+  // `models`, `metrics` and `feed` must outlive the core; `feed` may be
+  // null (no dashboard). `max_sessions` is --max-sessions.
   ServiceCore(ModelRegistry* models, Metrics* metrics, uint32_t max_sessions,
-              SessionOptions session_options);
+              SessionOptions session_options, EpisodeFeed* feed = nullptr);
   ServiceCore(const ServiceCore&) = delete;
   ServiceCore& operator=(const ServiceCore&) = delete;
 
@@ -59,6 +61,10 @@ class ServiceCore {
 
   v1::ListModelsResponse ListModels() const;
 
+  // The observer of one session: the metrics' one, wrapped by the episode
+  // feed's when there is a feed. Serves one session at a time.
+  std::unique_ptr<SessionObserver> NewSessionObserver() const;
+
   // From now on Admit refuses with Unavailable.
   void StartDraining() { draining_.store(true); }
   bool draining() const { return draining_.load(); }
@@ -66,11 +72,13 @@ class ServiceCore {
 
   ModelRegistry& models() const { return *models_; }
   Metrics& metrics() const { return *metrics_; }
+  EpisodeFeed* feed() const { return feed_; }  // null: no dashboard
   const SessionOptions& session_options() const { return session_options_; }
 
  private:
   ModelRegistry* const models_;
   Metrics* const metrics_;
+  EpisodeFeed* const feed_;
   const uint32_t max_sessions_;
   const SessionOptions session_options_;
   std::atomic<uint32_t> open_{0};

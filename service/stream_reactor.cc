@@ -23,6 +23,8 @@ const char* KindName(const v1::EpisodeRequest& request) {
       return "start";
     case v1::EpisodeRequest::kObservation:
       return "observation";
+    case v1::EpisodeRequest::kRaw:
+      return "raw sample";
     case v1::EpisodeRequest::kPlan:
       return "plan";
     case v1::EpisodeRequest::kEnd:
@@ -109,7 +111,7 @@ EpisodeReactor::EpisodeReactor(grpc::CallbackServerContext* context,
     : context_(context),
       core_(core),
       registry_(registry),
-      observer_(core->metrics().NewSessionObserver()),
+      observer_(core->NewSessionObserver()),
       last_progress_ns_(NowNs()) {
   registry_->Add(this);
   std::lock_guard<std::mutex> lock(mu_);

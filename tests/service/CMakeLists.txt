@@ -33,3 +33,8 @@ endforeach()
 add_dependencies(wentwrongd_test wentwrongd)
 ww_test(generic_stream_test generic_stream_test.cc LIBS wentwrong_server_test_util
         wentwrong_data wentwrong_train wentwrong_model_files wentwrong_engines)
+
+# The dashboard's episode feed: real sessions, watchers on threads.
+find_package(nlohmann_json 3 REQUIRED)
+ww_test(episode_feed_test episode_feed_test.cc LIBS wentwrong_test_models
+        wentwrong_server nlohmann_json::nlohmann_json)
