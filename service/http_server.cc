@@ -90,6 +90,7 @@ HttpServer::HttpServer(ServiceCore* core, HttpServerOptions options)
   };
   server_->set_payload_max_length(options_.max_body_bytes);
   Route();
+  RouteDashboard();
 }
 
 HttpServer::~HttpServer() { Stop(); }
@@ -156,6 +157,63 @@ void HttpServer::Route() {
       });
 }
 
+void HttpServer::RouteDashboard() {
+  // The page: httplib's static file handler, which answers directories
+  // with their index.html and refuses paths that leave the folder. It runs
+  // before the handlers below and lets them answer when no file matches.
+  if (!options_.dashboard_dir.empty()) {
+    server_->set_mount_point("/", options_.dashboard_dir.string());
+    server_->set_file_extension_and_mimetype_mapping("map", kJson);
+  }
+  EpisodeFeed* const feed = core_->feed();
+  if (feed == nullptr) return;
+  server_->Get("/v1/episodes",
+               [feed](const httplib::Request&, httplib::Response& res) {
+                 res.set_content(feed->ActiveJson(), kJson);
+               });
+  server_->Get("/v1/identifications",
+               [feed](const httplib::Request&, httplib::Response& res) {
+                 res.set_content(feed->RecentJson(), kJson);
+               });
+  const auto keepalive = std::chrono::milliseconds(
+      std::max<uint32_t>(1, options_.event_keepalive_ms));
+  server_->Get(
+      R"(/v1/episodes/([^/]+)/events)",
+      [this, feed, keepalive](const httplib::Request& req,
+                              httplib::Response& res) {
+        absl::StatusOr<std::unique_ptr<FeedWatcher>> watched =
+            feed->Watch(req.matches[1]);
+        if (!watched.ok()) {
+          SetError(watched.status(), res);
+          return;
+        }
+        // Shared by the provider and the response: the watcher goes (and the
+        // session's watch flag with it) when httplib drops the response.
+        std::shared_ptr<FeedWatcher> watcher = *std::move(watched);
+        res.set_header("Cache-Control", "no-cache");
+        res.set_header("X-Accel-Buffering", "no");
+        res.set_chunked_content_provider(
+            "text/event-stream",
+            [this, watcher, keepalive](size_t, httplib::DataSink& sink) {
+              std::vector<FeedEvent> events;
+              const bool more =
+                  !stopping_.load() && watcher->Next(keepalive, &events);
+              std::string text;
+              for (const FeedEvent& event : events) {
+                text +=
+                    "event: " + event.type + "\ndata: " + *event.data + "\n\n";
+              }
+              if (text.empty() && more) text = ": keepalive\n\n";
+              // A failed write is a watcher that went away: end the response.
+              if (!text.empty() && !sink.write(text.data(), text.size())) {
+                return false;
+              }
+              if (!more) sink.done();
+              return true;
+            });
+      });
+}
+
 absl::StatusOr<int> HttpServer::Start() {
   absl::StatusOr<std::pair<std::string, int>> address =
       SplitAddress(options_.address);
@@ -176,6 +234,7 @@ absl::StatusOr<int> HttpServer::Start() {
 }
 
 void HttpServer::Stop() {
+  stopping_.store(true);
   if (!thread_.joinable()) return;
   // stop() does nothing before the loop runs; give it a moment to start.
   for (int i = 0; i < 1000 && !server_->is_running(); ++i) {

@@ -1,5 +1,6 @@
-// The HTTP endpoints (cpp-httplib): health, readiness, metrics and the JSON
-// API in protobuf's JSON mapping of the gRPC messages.
+// The HTTP endpoints (cpp-httplib): health, readiness, metrics, the JSON
+// API in protobuf's JSON mapping of the gRPC messages, and the live
+// dashboard (docs/dashboard.md).
 //
 //   GET  /healthz      200 "ok" while the process runs
 //   GET  /readyz       200 when the default model set is loaded and the
@@ -7,12 +8,21 @@
 //   GET  /metrics      Prometheus text format 0.0.4
 //   POST /v1/identify  IdentifyRequest JSON -> IdentifyResponse JSON
 //   GET  /v1/models    ListModelsResponse JSON
+//   GET  /v1/episodes  the running episodes (JSON)
+//   GET  /v1/episodes/{id}/events
+//                      text/event-stream of one running episode: snapshot,
+//                      step, identification, missed and end events
+//   GET  /v1/identifications
+//                      the fleet's recent identifications (JSON)
+//   GET  / and /<file> the dashboard page and its assets (dashboard_dir)
 //
 // Errors answer {"error":{"code":"INVALID_ARGUMENT","message":"..."}} with
 // the HTTP status of the code (status_codes.h); bad JSON is 400, a body
 // over the limit 413.
 #pragma once
 
+#include <atomic>
+#include <filesystem>
 #include <memory>
 #include <string>
 #include <thread>
@@ -33,11 +43,19 @@ struct HttpServerOptions {
   uint32_t threads = 4;
   // Largest request body; larger ones are answered 413.
   uint32_t max_body_bytes = 4 * 1024 * 1024;
+  // The dashboard's files, served at / (index.html) and /<path>; paths
+  // leaving the folder are refused (404). Empty: no page.
+  std::filesystem::path dashboard_dir;
+  // How often an idle event stream gets a comment line, which is how a
+  // watcher that went away is noticed (milliseconds).
+  uint32_t event_keepalive_ms = 1000;
 };
 
 class HttpServer {
  public:
-  // `core` must outlive the server.
+  // `core` (and its feed, if any) must outlive the server. Each open event
+  // stream holds one of the worker threads: the server should have
+  // --dashboard-max-watchers more than the other requests need.
   HttpServer(ServiceCore* core, HttpServerOptions options);
   HttpServer(const HttpServer&) = delete;
   HttpServer& operator=(const HttpServer&) = delete;
@@ -52,10 +70,12 @@ class HttpServer {
 
  private:
   void Route();
+  void RouteDashboard();
 
   ServiceCore* const core_;
   const HttpServerOptions options_;
   std::unique_ptr<httplib::Server> server_;
+  std::atomic<bool> stopping_{false};
   std::thread thread_;
 };
 
