@@ -172,6 +172,69 @@ TEST(SoundModelTest, DropsAndEgoNoiseFollowTheConfusions) {
   EXPECT_EQ(sound.Classify(0.0, false, rng), v1::SOUND_CLASS_NO_SOUND);
 }
 
+TEST(SoundModelTest, DropSoundsAreOneImpactPerStepAndOverlapsAddUp) {
+  SoundModel sound{SoundOptions()};
+  Rng rng(8);
+  sound.Classify(0.0, false, rng);
+  EXPECT_EQ(sound.last_impacts(), 0);
+  sound.AddDrop(3);
+  sound.Classify(0.0, false, rng);
+  EXPECT_EQ(sound.last_impacts(), 1);
+  sound.AddDrop(1);  // a second drop during the first
+  sound.Classify(0.0, false, rng);
+  EXPECT_EQ(sound.last_impacts(), 2);
+  sound.Classify(0.0, false, rng);
+  EXPECT_EQ(sound.last_impacts(), 1);
+  sound.Classify(0.0, false, rng);
+  EXPECT_EQ(sound.last_impacts(), 0);
+}
+
+TEST(SoundModelTest, CountingImpactsDrawsNothingExtra) {
+  SoundModel a{SoundOptions()};
+  Rng rng_a(9);
+  Rng rng_b(9);
+  // The verdicts and the generator's state match a model whose drops
+  // were counted the old way: one uniform per step.
+  for (int i = 0; i < 50; ++i) {
+    if (i % 7 == 0) a.AddDrop(1 + i % 3);
+    a.Classify(i % 2 == 0 ? 0.0 : 0.02, false, rng_a);
+    rng_b.Uniform();
+  }
+  EXPECT_EQ(rng_a.Uniform(), rng_b.Uniform());
+}
+
+TEST(EgoEffortTest, ZeroWhenQuietRisingWithTravel) {
+  const SoundOptions o;
+  EXPECT_EQ(EgoEffort(o, 0.0, false), 0.0);
+  EXPECT_EQ(EgoEffort(o, o.ego_motion_m, false), 0.0);
+  EXPECT_EQ(EgoEffort(o, 0.0, true), 0.5);
+  EXPECT_GT(EgoEffort(o, 0.006, false), 0.5);
+  EXPECT_LT(EgoEffort(o, 0.006, false), 1.0);
+  EXPECT_EQ(EgoEffort(o, 0.02, false), 1.0);
+  EXPECT_EQ(EgoEffort(o, 0.05, false), 1.0);
+}
+
+TEST(VisionModelTest, DetectionsAreWhatTheBeliefsWereUpdatedFrom) {
+  World w = OneBlock();
+  VisionModel vision(Clean(), WorldOptions(), w);
+  Rng rng(10);
+  v1::ManipulationObservation obs;
+  vision.Observe(w, rng, &obs);
+  ASSERT_EQ(vision.detections().detections_size(), 2);
+  const v1::ObjectDetection& d = vision.detections().detections(0);
+  EXPECT_EQ(d.source(), v1::ObjectDetection::SOURCE_TEMPLATE);
+  EXPECT_EQ(d.id(), "block_a");
+  EXPECT_EQ(d.type(), "block");
+  EXPECT_EQ(d.size().z(), 0.05);
+  EXPECT_NEAR(d.position().x(), obs.objects(0).position().x(), 0.0005);
+  EXPECT_EQ(vision.detections().camera_position().z(), WorldOptions().camera_z);
+  // An occluded object is not in the frame.
+  w.gripper = {0.65, 0.10, 0.15};
+  vision.Observe(w, rng, &obs);
+  ASSERT_EQ(vision.detections().detections_size(), 1);
+  EXPECT_EQ(vision.detections().detections(0).id(), "milk_bottle");
+}
+
 TEST(SoundModelTest, DefaultClassifierConfusesSometimes) {
   SoundModel sound{SoundOptions()};
   Rng rng(7);
