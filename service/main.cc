@@ -39,6 +39,10 @@ struct Flags {
   double unknown_confidence;
   int64_t threads;
   bool require_detection;
+  std::string dashboard_dir;
+  int64_t dashboard_max_watchers;
+  int64_t dashboard_queue;
+  int64_t dashboard_recent;
 };
 
 void Register(wentwrong::cli::FlagSet& set, Flags& f) {
@@ -71,6 +75,27 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
   set.AddBool("require-detection", &f.require_detection,
               "with a nominal detector, an episode nothing was detected in "
               "is safe whatever the engines voted");
+  set.AddString("dashboard-dir", &f.dashboard_dir,
+                "the dashboard page's folder, served at / (default: "
+                "<bin>/../dashboard when it exists; empty: no page)");
+  set.AddInt("dashboard-max-watchers", &f.dashboard_max_watchers,
+             "most dashboard event streams open at once");
+  set.AddInt("dashboard-queue", &f.dashboard_queue,
+             "step events queued per dashboard watcher before they are "
+             "counted as missed");
+  set.AddInt("dashboard-recent", &f.dashboard_recent,
+             "recent identifications the dashboard lists");
+}
+
+// <dir of this binary>/../dashboard when it exists, else empty.
+std::string DefaultDashboardDir() {
+  std::error_code error;
+  const std::filesystem::path self =
+      std::filesystem::read_symlink("/proc/self/exe", error);
+  if (error) return "";
+  const std::filesystem::path dir =
+      self.parent_path().parent_path() / "dashboard";
+  return std::filesystem::is_directory(dir, error) ? dir.string() : "";
 }
 
 absl::Status ToOptions(const Flags& f, ServerOptions* options) {
@@ -85,7 +110,9 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
            {f.max_steps, "max-steps"},
            {f.max_objects, "max-objects"},
            {f.max_plan_events, "max-plan-events"},
-           {f.max_message_bytes, "max-message-bytes"}}) {
+           {f.max_message_bytes, "max-message-bytes"},
+           {f.dashboard_queue, "dashboard-queue"},
+           {f.dashboard_recent, "dashboard-recent"}}) {
     if (absl::Status s = positive(value, name); !s.ok()) return s;
   }
   if (f.max_message_bytes > INT32_MAX) {
@@ -93,6 +120,10 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   }
   if (f.threads < 0 || f.threads > 1024) {
     return absl::InvalidArgumentError("--threads: want 0..1024");
+  }
+  if (f.dashboard_max_watchers < 0 || f.dashboard_max_watchers > 1024) {
+    return absl::InvalidArgumentError(
+        "--dashboard-max-watchers: want 0..1024 (each holds an HTTP thread)");
   }
   if (f.idle_timeout < 0 || f.drain_timeout < 0 || f.reload_every < 0) {
     return absl::InvalidArgumentError(
@@ -113,6 +144,12 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   options->session.max_plan_events = static_cast<uint32_t>(f.max_plan_events);
   options->session.unknown_confidence = f.unknown_confidence;
   options->session.require_detection = f.require_detection;
+  options->dashboard_dir = f.dashboard_dir;
+  options->dashboard.max_watchers =
+      static_cast<uint32_t>(f.dashboard_max_watchers);
+  options->dashboard.queue_length = static_cast<uint32_t>(f.dashboard_queue);
+  options->dashboard.recent_identifications =
+      static_cast<uint32_t>(f.dashboard_recent);
   return absl::OkStatus();
 }
 
@@ -153,7 +190,11 @@ int main(int argc, char** argv) {
           defaults.reload_every_s,
           defaults.session.unknown_confidence,
           defaults.threads,
-          defaults.session.require_detection};
+          defaults.session.require_detection,
+          DefaultDashboardDir(),
+          defaults.dashboard.max_watchers,
+          defaults.dashboard.queue_length,
+          defaults.dashboard.recent_identifications};
   wentwrong::cli::FlagSet flags("wentwrongd [--flag value]...");
   Register(flags, f);
   ServerOptions options;
