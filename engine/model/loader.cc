@@ -33,6 +33,10 @@ absl::StatusOr<LoadedModelSet> LoadEngines(const ModelSetVersion& set) {
       loaded.detector_bundle = bundle;
       continue;
     }
+    if (bundle.engine() == kSoundBundleEngine) {
+      loaded.sound_bundle = bundle;
+      continue;
+    }
     absl::StatusOr<std::unique_ptr<Engine>> engine = LoadEngine(bundle);
     if (!engine.ok()) {
       return absl::Status(

@@ -19,6 +19,10 @@ namespace wentwrong::model {
 // engine/detect). It is not an identification engine: LoadEngines keeps its
 // bundle aside for the detector code to build.
 inline constexpr char kDetectorBundleEngine[] = "detector";
+// The ModelBundle.engine of a model set's sound classifier (sound.pb,
+// engine/fusion; = fusion::kSoundBundleEngine). Kept aside like the
+// detector's for the raw fusion to build.
+inline constexpr char kSoundBundleEngine[] = "sound";
 
 // The engines of one complete version. Immutable; engines are shared so
 // that sessions may keep them alive across a reload.
@@ -29,19 +33,23 @@ struct LoadedModelSet {
   std::vector<std::string> classes;  // shared by every engine; 0 is safe
   v1::FeatureSchema schema;          // shared by every engine
   std::vector<v1::ModelBundle> bundles;
-  // The identification engines, in bundle order (the detector left out).
+  // The identification engines, in bundle order (the detector and the
+  // sound classifier left out).
   std::vector<std::shared_ptr<const Engine>> engines;
   // The detector's bundle, when the version has one.
   std::optional<v1::ModelBundle> detector_bundle;
+  // The sound classifier's bundle, when the version has one.
+  std::optional<v1::ModelBundle> sound_bundle;
 
   // The engine named `engine`, or nullptr.
   std::shared_ptr<const Engine> Find(const std::string& engine) const;
 };
 
 // Builds the engines of `set` with LoadEngine (engine/identify/registry.h)
-// and sets the detector bundle aside. Errors name the bundle file; an
-// engine this build does not know is NotFound; a set with a detector only
-// is InvalidArgument.
+// and sets the detector and sound bundles aside (unchecked: their own
+// code validates them). Errors name the bundle file; an engine this build
+// does not know is NotFound; a set without an identification engine
+// (say a detector or sound classifier only) is InvalidArgument.
 [[nodiscard]] absl::StatusOr<LoadedModelSet> LoadEngines(
     const ModelSetVersion& set);
 

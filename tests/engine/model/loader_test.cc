@@ -77,5 +77,28 @@ TEST_F(LoaderTest, VersionWithAnUnloadableBundleIsSkipped) {
   EXPECT_THAT(skipped[0].second, HasSubstr("crf-lbfgs.pb"));
 }
 
+// A sound classifier's bundle (sound.pb) is kept aside, not loaded as an
+// identification engine; alone it is not a servable set.
+TEST_F(LoaderTest, SoundBundleIsKeptAside) {
+  v1::ModelBundle sound = hmm_;
+  sound.set_engine(kSoundBundleEngine);
+  sound.mutable_parameters()->clear();
+  (*sound.mutable_blobs())["svm"] = "opaque to the loader";
+  Write({hmm_, sound});
+  absl::StatusOr<LoadedModelSet> set = LoadModelSet(root_, "m");
+  ASSERT_TRUE(set.ok()) << set.status();
+  ASSERT_EQ(set->engines.size(), 1u);
+  EXPECT_EQ(set->engines[0]->name(), "hmm");
+  ASSERT_TRUE(set->sound_bundle.has_value());
+  EXPECT_EQ(set->sound_bundle->blobs().at("svm"), "opaque to the loader");
+  EXPECT_FALSE(set->detector_bundle.has_value());
+
+  ModelSetVersion only;
+  only.dir = root_ / "m" / "x";
+  only.bundles = {sound};
+  absl::StatusOr<LoadedModelSet> alone = LoadEngines(only);
+  EXPECT_EQ(alone.status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 }  // namespace
 }  // namespace wentwrong::model
