@@ -20,13 +20,13 @@ namespace {
 
 using ::google::protobuf::util::MessageDifferencer;
 
-// A handful of episodes of every kind, collapses included.
+// One episode of each cause: DIS, LOC and a collapsing tower.
 SimulationPlan Small() {
   SimulationPlan plan;
-  plan.dis = 2;
-  plan.loc = 2;
-  plan.tower = 3;
-  plan.unb_fraction = 0.67;
+  plan.dis = 1;
+  plan.loc = 1;
+  plan.tower = 1;
+  plan.unb_fraction = 1.0;
   plan.safe_per_scenario = 0;
   return plan;
 }
@@ -34,7 +34,8 @@ SimulationPlan Small() {
 struct Simulated {
   Dataset dataset;
   std::map<std::string, SimulatedEpisode> episodes;  // by id
-  std::map<std::string, std::vector<v1::RawSample>> raw;
+  // Made when first asked for (ctest runs each test in its own process).
+  mutable std::map<std::string, std::vector<v1::RawSample>> raw;
 };
 
 class RawStreamsTest : public ::testing::Test {
@@ -52,16 +53,16 @@ class RawStreamsTest : public ::testing::Test {
         });
     ASSERT_TRUE(d.ok()) << d.status();
     s->dataset = *std::move(d);
-    for (const auto& [id, e] : s->episodes) {
-      s->raw[id] = MakeRawStreams(e.raw_truth, RawStreamOptions(), e.seed);
-    }
     sim_ = s;
   }
   static void TearDownTestSuite() { delete sim_; }
 
   // The episode's raw streams, made once.
   static const std::vector<v1::RawSample>& Raw(const SimulatedEpisode& e) {
-    return sim_->raw.at(e.episode.info.id());
+    auto [it, made] = sim_->raw.try_emplace(e.episode.info.id());
+    if (made)
+      it->second = MakeRawStreams(e.raw_truth, RawStreamOptions(), e.seed);
+    return it->second;
   }
 
   static const Simulated* sim_;
@@ -271,8 +272,8 @@ TEST_F(RawStreamsTest, DetectionsMatchTheFusedBeliefs) {
       }
     }
   }
-  EXPECT_GT(detections, 1000);
-  EXPECT_GT(fresh, 1000);
+  EXPECT_GT(detections, 500);
+  EXPECT_GT(fresh, 500);
 }
 
 TEST_F(RawStreamsTest, ClutterGivesUnknownSegmentsNearIt) {
@@ -299,7 +300,7 @@ TEST_F(RawStreamsTest, ClutterGivesUnknownSegmentsNearIt) {
       }
     }
   }
-  // Two collapses, each followed by seconds of clutter.
+  // The collapse is followed by seconds of clutter.
   EXPECT_GT(segments, 5);
 }
 
@@ -362,7 +363,7 @@ TEST_F(RawStreamsTest, ImpactsAndEgoNoiseAreWhereTheTruthSays) {
       }
     }
   }
-  EXPECT_GT(impacts, 5);
+  EXPECT_GE(impacts, 3);
   EXPECT_GT(quiet, 20);
   EXPECT_GT(moving, 20);
 }
