@@ -1,6 +1,7 @@
 // wentwrong train: trains engines on a whole data set and writes a new
 // version of a model set, with each engine's training curve beside it and,
-// with --detector, the anomaly detector (detector.pb).
+// with --detector, the anomaly detector (detector.pb) and, with --sound,
+// the sound classifier (sound.pb).
 #include <unistd.h>
 
 #include <algorithm>
@@ -16,6 +17,7 @@
 #include "clients/cli/commands.h"
 #include "clients/cli/detector_flags.h"
 #include "clients/cli/flags.h"
+#include "clients/cli/sound_training.h"
 #include "engine/core/status_macros.h"
 #include "engine/data/dataset.h"
 #include "engine/detect/detector.h"
@@ -40,6 +42,7 @@ struct TrainFlags {
   std::map<std::string, std::string> params;
   bool detector = false;
   DetectorFlags detector_flags;
+  SoundFlags sound;
 };
 
 // Progress on stderr: a line rewritten in place on a terminal, else one
@@ -98,9 +101,10 @@ absl::Status ApplyEpochs(int64_t epochs, std::map<std::string, ParamMap>* p) {
   return absl::OkStatus();
 }
 
+// Trains `engine` into `writer`; `trained` receives its bundle.
 absl::Status TrainOne(const Dataset& dataset, const std::string& engine,
                       const TrainFlags& f, const ParamMap& params,
-                      model::VersionWriter& writer) {
+                      model::VersionWriter& writer, v1::ModelBundle* trained) {
   std::vector<int> all(dataset.episodes.size());
   std::iota(all.begin(), all.end(), 0);
   TrainOptions options;
@@ -116,6 +120,7 @@ absl::Status TrainOne(const Dataset& dataset, const std::string& engine,
   }
   absl::Status added = writer.Add(result->bundle);
   if (!added.ok()) return added;
+  *trained = result->bundle;
   if (!result->curve.empty()) {
     const auto base = writer.dir() / (engine + ".curve");
     absl::Status csv =
@@ -168,6 +173,24 @@ absl::Status TrainDetectorInto(const Dataset& dataset, const TrainFlags& f,
   return absl::OkStatus();
 }
 
+// Trains the sound classifier and adds sound.pb with the schema and
+// classes of `engine_bundle` (the set's).
+absl::Status TrainSoundInto(const TrainFlags& f,
+                            const v1::ModelBundle& engine_bundle,
+                            model::VersionWriter& writer) {
+  WW_ASSIGN_OR_RETURN(
+      v1::ModelBundle bundle,
+      TrainSoundBundle(f.sound, static_cast<uint64_t>(f.seed), engine_bundle));
+  if (absl::Status added = writer.Add(bundle); !added.ok()) {
+    return absl::Status(added.code(), absl::StrCat("sound: ", added.message()));
+  }
+  std::printf("%-10s %6.1f s  held-out accuracy %.3f  %s\n", "sound",
+              bundle.provenance().train_seconds(),
+              bundle.provenance().metrics().at("holdout_accuracy"),
+              (writer.dir() / "sound.pb").string().c_str());
+  return absl::OkStatus();
+}
+
 void AddFlags(FlagSet& flags, TrainFlags* f) {
   flags.AddString("data", &f->data, "data set folder");
   flags.AddString("engine", &f->engine,
@@ -189,6 +212,7 @@ void AddFlags(FlagSet& flags, TrainFlags* f) {
                 "also train the anomaly detector (detector.pb) on the same "
                 "episodes");
   f->detector_flags.Add(flags);
+  f->sound.Add(flags);
   flags.Require("data");
   flags.Require("out");
 }
@@ -222,18 +246,25 @@ absl::Status TrainAll(const TrainFlags& f) {
     WW_RETURN_IF_ERROR(
         detect::ValidateDetectorTrainOptions(DetectorOptions(f)));
   }
+  if (f.sound.enabled) WW_RETURN_IF_ERROR(f.sound.Validate());
   WW_ASSIGN_OR_RETURN(auto params, train::ResolveParams(f.params, engines));
   WW_RETURN_IF_ERROR(ApplyEpochs(f.epochs, &params));
   WW_ASSIGN_OR_RETURN(Dataset dataset, ReadDataset(f.data));
   WW_ASSIGN_OR_RETURN(model::VersionWriter writer,
                       model::VersionWriter::Begin(f.out, f.name));
   absl::Status s = absl::OkStatus();
-  for (const std::string& engine : engines) {
-    s = TrainOne(dataset, engine, f, params[engine], writer);
+  v1::ModelBundle first;
+  for (size_t i = 0; i < engines.size(); ++i) {
+    v1::ModelBundle trained;
+    s = TrainOne(dataset, engines[i], f, params[engines[i]], writer, &trained);
     if (!s.ok()) break;
+    if (i == 0) first = std::move(trained);
   }
   if (s.ok() && f.detector) {
     s = TrainDetectorInto(dataset, f, writer);
+  }
+  if (s.ok() && f.sound.enabled) {
+    s = TrainSoundInto(f, first, writer);
   }
   if (s.ok()) s = writer.Commit();
   if (!s.ok()) {
@@ -253,7 +284,7 @@ int RunTrain(const Args& args) {
   TrainFlags f;
   FlagSet flags(
       "wentwrong train --data DIR --engine lstm|hmm|crf-lbfgs|crf-arow|all "
-      "--out MODELSET_DIR [--detector] [flags]");
+      "--out MODELSET_DIR [--detector] [--sound] [flags]");
   AddFlags(flags, &f);
   const absl::Status parsed = flags.Parse(args);
   if (flags.help_requested()) {
