@@ -176,10 +176,8 @@ void WorldModel::Update(const v1::ObjectDetections& frame,
       t.existence = v1::EXISTENCE_UNKNOWN;
       continue;
     }
-    if (t.existence == v1::EXISTENCE_NO) {
-      t.sightings = 0;
-      continue;
-    }
+    // As in the simulator, an object believed gone may be hidden too: it
+    // may have been missed while still there.
     if (Occluded(t, g)) {
       t.existence = v1::EXISTENCE_UNKNOWN;  // updates suspended
       continue;
@@ -199,8 +197,7 @@ void WorldModel::MoveGripper(const GripperPose& gripper) {
   const P g{gripper.position.x(), gripper.position.y(), gripper.position.z()};
   for (size_t i = 0; i < objects_.size(); ++i) {
     Track& t = objects_[i];
-    if (static_cast<int>(i) == held_ ||
-        (t.existence != v1::EXISTENCE_NO && Occluded(t, g))) {
+    if (static_cast<int>(i) == held_ || Occluded(t, g)) {
       t.existence = v1::EXISTENCE_UNKNOWN;
     }
   }

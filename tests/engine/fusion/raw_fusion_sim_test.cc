@@ -30,7 +30,11 @@ struct Agreement {
   int missing_objects = 0;  // fused beliefs the raw path lacks
   double position_error_m = 0.0;
   int positions = 0;
+  int confusion[4][4] = {};  // existence: fused x raw
   void Add(const Agreement& o) {
+    for (int i = 0; i < 4; ++i) {
+      for (int j = 0; j < 4; ++j) confusion[i][j] += o.confusion[i][j];
+    }
     steps += o.steps;
     gripper += o.gripper;
     force += o.force;
@@ -67,10 +71,12 @@ Agreement Compare(const sim::SimulatedEpisode& e,
         ++a.missing_objects;
         a.existence += b.existence() == v1::EXISTENCE_NO;
         a.on += b.on().empty();
+        ++a.confusion[b.existence()][0];
         continue;
       }
       const v1::ObjectBelief& c = *it->second;
       a.existence += b.existence() == c.existence();
+      ++a.confusion[b.existence()][c.existence()];
       a.on += b.on() == c.on();
       if (b.existence() == v1::EXISTENCE_YES &&
           c.existence() == v1::EXISTENCE_YES) {
@@ -151,6 +157,13 @@ TEST(RawFusionSimTest, RawPathAgreesWithFusedObservations) {
       total.positions > 0 ? 1000.0 * total.position_error_m / total.positions
                           : 0.0,
       total.positions);
+  std::printf("  existence, fused (rows) x raw (none, yes, no, unknown):\n");
+  const char* names[] = {"none", "yes", "no", "unknown"};
+  for (int i = 1; i < 4; ++i) {
+    std::printf("    %-8s %7d %7d %7d %7d\n", names[i], total.confusion[i][0],
+                total.confusion[i][1], total.confusion[i][2],
+                total.confusion[i][3]);
+  }
   EXPECT_EQ(tick_count_matches, episodes);
   EXPECT_EQ(late, 0u);
   EXPECT_GE(pct(total.gripper, total.steps), 95.0);

@@ -153,6 +153,18 @@ TEST(WorldModelTest, OccludedByTheGripperIsUnknownWithoutMisses) {
   EXPECT_EQ(Existence(w, "a"), v1::EXISTENCE_NO);
 }
 
+TEST(WorldModelTest, BelievedGoneCanBeOccludedToo) {
+  // As in the simulator: it may have been missed while still there.
+  WorldModel w{WorldModelOptions()};
+  w.Update(Frame().Template("a", 0.5, 0.0, 0.025).get(), Away());
+  for (int i = 0; i < 3; ++i) w.Update(Frame().get(), Away());
+  ASSERT_EQ(Existence(w, "a"), v1::EXISTENCE_NO);
+  w.Update(Frame().get(), At(0.5, 0.0, 0.15));
+  EXPECT_EQ(Existence(w, "a"), v1::EXISTENCE_UNKNOWN);
+  w.Update(Frame().get(), Away());  // still missed: gone again
+  EXPECT_EQ(Existence(w, "a"), v1::EXISTENCE_NO);
+}
+
 TEST(WorldModelTest, OccludedOnTheCamerasLineOfSight) {
   WorldModel w{WorldModelOptions()};
   w.Update(Frame().Template("a", 0.65, 0.0, 0.025).get(), Away());
