@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # make models: remakes the shipped model set models/default/<version>/ from
 # the default simulated data set (wentwrong simulate --seed 1): every engine
-# with its default parameters (the LSTM's full 500 epochs) and the anomaly
-# detector, seed 1. The new version is trained aside and replaces the old
+# with its default parameters (the LSTM's full 500 epochs), the anomaly
+# detector and the sound classifier (200 synthesised audio scenes), seed 1.
+# The new version is trained aside and replaces the old
 # one only when training succeeded, so models/default holds one version.
 # Usage: scripts/make_models.sh [BUILD_DIR] [MODELS_DIR]
 set -euo pipefail
@@ -19,10 +20,10 @@ echo "== simulating the default data set (120 episodes) plus 10 safe episodes pe
 rm -rf "$data"
 "$bin" simulate --out "$data" --seed 1 --safe 10
 
-echo "== training every engine (full epochs) and the detector into $staging"
+echo "== training every engine (full epochs), the detector and the sound classifier into $staging"
 rm -rf "$staging"
 start=$(date +%s)
-"$bin" train --data "$data" --engine all --detector --seed 1 \
+"$bin" train --data "$data" --engine all --detector --sound --seed 1 \
   --out "$staging" --name default
 echo "== trained in $(( $(date +%s) - start )) s"
 
