@@ -22,3 +22,8 @@ add_executable(engine_step_bench engine_step_bench.cc)
 target_link_libraries(engine_step_bench
   PRIVATE wentwrong_session wentwrong_engines wentwrong_data wentwrong_features)
 target_compile_options(engine_step_bench PRIVATE -Wno-maybe-uninitialized)
+
+# The sound path: seconds of 16 kHz audio per CPU second through SoundStream
+# and a trained SVM.
+add_executable(sound_bench sound_bench.cc)
+target_link_libraries(sound_bench PRIVATE wentwrong_fusion wentwrong_sim_sound)
