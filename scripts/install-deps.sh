@@ -27,6 +27,7 @@ runtime_packages=(
   libc6 libgcc-s1 libstdc++6 zlib1g libssl3 libbrotli1 libc-ares2 libre2-9
   libabsl20220623 libprotobuf32 libgrpc29 libgrpc++1.51
   libprometheus-cpp-core1.0 libcpp-httplib0.11 liblbfgs0
+  libopencv-core406 libopencv-ml406
   curl
 )
 
