@@ -90,21 +90,29 @@ class StreamTest(unittest.TestCase):
                     before = responses[responses.index(d) - 1]
                     self.assertTrue(before.step.detected)
                     self.assertEqual(d.seq, before.seq)
+                # The whole-episode call gives exactly the same answers.
+                identified = self.client.identify(episode)
+                self.assertEqual(identified.session, session)
+                self.assertEqual(identified.identifications[-1],
+                                 final.identification)
+                self.assertEqual(list(identified.identifications),
+                                 [r.identification for r in responses
+                                  if r.HasField("identification")])
 
-    def test_identify_equals_the_streams_final_answer(self):
-        for episode in SAMPLE.episodes:
-            for plan_events in (False, True):
-                with self.subTest(episode=episode.id, plan_events=plan_events):
-                    answers = self.client.run_episode(
-                        episode, plan_events=plan_events)
-                    response = self.client.identify(
-                        episode, plan_events=plan_events)
-                    self.assertEqual(response.session, answers.session)
-                    self.assertEqual(list(response.identifications),
-                                     answers.identifications)
-                    self.assertEqual(response.identifications[-1],
-                                     answers.final_identification)
-                    self.assertEqual(len(response.errors), 0)
+    def test_identify_equals_the_stream_with_plan_events(self):
+        for episode in (SAMPLE.episodes[1], SAMPLE.episodes[3]):
+            with self.subTest(episode=episode.id):
+                answers = self.client.run_episode(episode, plan_events=True)
+                response = self.client.identify(episode, plan_events=True)
+                self.assertEqual(len(answers.errors), 0)
+                self.assertEqual(len(response.errors), 0)
+                self.assertEqual(response.session, answers.session)
+                self.assertEqual(list(response.identifications),
+                                 answers.identifications)
+                self.assertEqual(response.identifications[-1],
+                                 answers.final_identification)
+                self.assertEqual(answers.final_identification.cause,
+                                 episode.info.cause)
 
     def test_identify_with_steps_and_from_requests(self):
         episode = SAMPLE.episodes[3]

@@ -182,6 +182,19 @@ class MalformedTest(unittest.TestCase):
         self.assertIn("longer than 64 bytes (max_line_bytes)",
                       str(caught.exception))
 
+    def test_one_episode_file_reads_only_that_episode(self):
+        self.data.replace_line("episodes/b.jsonl", 2, "not json")
+        dataset = ww.read_episodes(self.data.path("episodes/a.jsonl"))
+        self.assertEqual([e.id for e in dataset.episodes], ["a"])
+        with self.assertRaises(ww.DatasetError) as caught:
+            ww.read_episodes(self.data.path("episodes/b.jsonl"))
+        self.assertEqual(caught.exception.line, 2)
+        self.data.write("episodes/c.jsonl", [step_line(0.0)])
+        with self.assertRaises(ww.DatasetError) as caught:
+            ww.read_episodes(self.data.path("episodes/c.jsonl"))
+        self.assertIn('episode "c" is not in the manifest',
+                      str(caught.exception))
+
     def test_neither_a_folder_nor_an_episode_file(self):
         with self.assertRaises(ww.DatasetError) as caught:
             ww.read_episodes(self.data.path("manifest.jsonl"))

@@ -78,11 +78,45 @@ def read_dataset(path, *, max_line_bytes=DEFAULT_MAX_LINE_BYTES,
     episodes/ the manifest does not name are ignored.
     """
     limits = _Limits(max_line_bytes, max_episodes, max_steps_per_episode)
+    return _read(os.fspath(path), limits, None)
+
+
+def read_episodes(path, *, max_line_bytes=DEFAULT_MAX_LINE_BYTES,
+                  max_episodes=DEFAULT_MAX_EPISODES,
+                  max_steps_per_episode=DEFAULT_MAX_STEPS_PER_EPISODE):
+    """A data set folder, or one episodes/<id>.jsonl file inside one.
+
+    For a file, dataset.json and the manifest of its folder are read (the
+    manifest gives the truth) and only that episode's file; the Dataset
+    then holds that one episode. Raises DatasetError when `path` is
+    neither, when the episode is not in the manifest, or at the first
+    problem in what is read; the limits are read_dataset's.
+    """
+    limits = _Limits(max_line_bytes, max_episodes, max_steps_per_episode)
     path = os.fspath(path)
+    if os.path.isdir(path):
+        return _read(path, limits, None)
+    parent = os.path.dirname(os.path.abspath(path))
+    if (not os.path.isfile(path) or not path.endswith(".jsonl") or
+            os.path.basename(parent) != EPISODES_DIR):
+        raise DatasetError(path, None, "neither a data set folder nor an "
+                           "episodes/<id>.jsonl file")
+    wanted = os.path.basename(path)[:-len(".jsonl")]
+    dataset = _read(os.path.dirname(parent), limits, wanted)
+    if not dataset.episodes:
+        raise DatasetError(path, None,
+                           f'episode "{wanted}" is not in the manifest')
+    return dataset
+
+
+def _read(path, limits, only_id):
+    """The data set at `path`; with only_id, only that episode's file."""
     info = _read_info(os.path.join(path, INFO_FILE), limits)
     manifest = os.path.join(path, MANIFEST_FILE)
     episodes = []
     for line_number, entry in _read_manifest(manifest, info, limits):
+        if only_id is not None and entry.id != only_id:
+            continue
         file = os.path.join(path, EPISODES_DIR, entry.id + ".jsonl")
         if not os.path.isfile(file):
             raise DatasetError(manifest, line_number,
@@ -93,31 +127,6 @@ def read_dataset(path, *, max_line_bytes=DEFAULT_MAX_LINE_BYTES,
         _check_step_count(entry, len(steps), manifest, line_number, file)
         episodes.append(Episode(entry, steps))
     return Dataset(path, info, episodes)
-
-
-def read_episodes(path, **limits):
-    """A data set folder, or one episodes/<id>.jsonl file inside one.
-
-    For a file, the whole data set is read (its manifest gives the truth)
-    and only that episode kept. Raises DatasetError when `path` is neither,
-    or when the episode is not in the manifest; keyword arguments are
-    read_dataset's limits.
-    """
-    path = os.fspath(path)
-    if os.path.isdir(path):
-        return read_dataset(path, **limits)
-    parent = os.path.dirname(os.path.abspath(path))
-    if (not os.path.isfile(path) or not path.endswith(".jsonl") or
-            os.path.basename(parent) != EPISODES_DIR):
-        raise DatasetError(path, None, "neither a data set folder nor an "
-                           "episodes/<id>.jsonl file")
-    dataset = read_dataset(os.path.dirname(parent), **limits)
-    wanted = os.path.basename(path)[:-len(".jsonl")]
-    dataset.episodes = [e for e in dataset.episodes if e.id == wanted]
-    if not dataset.episodes:
-        raise DatasetError(path, None,
-                           f'episode "{wanted}" is not in the manifest')
-    return dataset
 
 
 @dataclasses.dataclass(frozen=True)
