@@ -22,6 +22,12 @@ bool Holding(const ProprioceptionOptions& options,
          reading.finger_position() >= options.hold_min_finger;
 }
 
+bool Pushing(const ProprioceptionOptions& options,
+             const v1::GripperReading& reading) {
+  return reading.force_n() >= options.hold_force_n &&
+         reading.finger_position() < options.hold_min_finger;
+}
+
 void FuseGripper(const ProprioceptionOptions& options,
                  const v1::GripperReading& reading, v1::GripperState previous,
                  v1::ManipulationObservation* out) {

@@ -34,6 +34,11 @@ struct ProprioceptionOptions {
 bool Holding(const ProprioceptionOptions& options,
              const v1::GripperReading& reading);
 
+// Whether `reading` shows shut fingers pressing on something with at least
+// hold_force_n (a push).
+bool Pushing(const ProprioceptionOptions& options,
+             const v1::GripperReading& reading);
+
 // Writes the gripper state, finger position (0..100, 0.1 units) and
 // normalised force (0..100, 0.1 units) of `reading` into `out`; `previous`
 // is the state the tick before (UNSPECIFIED at first) for the hysteresis:

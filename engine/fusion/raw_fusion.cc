@@ -111,6 +111,7 @@ struct RawFusion::State {
     }
     pose.position = g->value.position();
     pose.holding = Holding(options.proprio, g->value);
+    pose.pushing = Pushing(options.proprio, g->value);
     return pose;
   }
 

@@ -29,20 +29,25 @@ double Dist(const A& a, const B& b) {
 
 WorldModel::WorldModel(const WorldModelOptions& options) : options_(options) {}
 
-// Mirrors sim VisionModel::Occluded on the believed geometry, with the
-// margin for the belief being a few mm off.
-bool WorldModel::Occluded(const Track& t, const P& g) const {
+// The gripper within occlusion_radius_m (horizontally) of the object and
+// between its bottom and occlusion_height_m above its top, with the margin.
+bool WorldModel::InOcclusionBox(const Track& t, const P& g) const {
   const double m = options_.occlusion_margin_m;
   const P& p = t.occlusion;
   const double bottom = p.z - t.size.z / 2.0;
   const double top = p.z + t.size.z / 2.0;
-  if (DistXy(g, p) < options_.occlusion_radius_m + m && g.z >= bottom - m &&
-      g.z <= top + options_.occlusion_height_m + m) {
-    return true;
-  }
+  return DistXy(g, p) < options_.occlusion_radius_m + m && g.z >= bottom - m &&
+         g.z <= top + options_.occlusion_height_m + m;
+}
+
+// Mirrors sim VisionModel::Occluded on the believed geometry, with the
+// margin for the belief being a few mm off.
+bool WorldModel::Occluded(const Track& t, const P& g) const {
+  if (InOcclusionBox(t, g)) return true;
   // Distance from the gripper to the segment camera-top.
+  const P& p = t.occlusion;
   const P a = camera_;
-  const P b{p.x, p.y, top};
+  const P b{p.x, p.y, p.z + t.size.z / 2.0};
   const P ab{b.x - a.x, b.y - a.y, b.z - a.z};
   const double len2 = ab.x * ab.x + ab.y * ab.y + ab.z * ab.z;
   double u = 0.0;
@@ -52,13 +57,33 @@ bool WorldModel::Occluded(const Track& t, const P& g) const {
         0.0, 1.0);
   }
   const P closest{a.x + u * ab.x, a.y + u * ab.y, a.z + u * ab.z};
-  return Dist(g, closest) < options_.line_of_sight_radius_m + m;
+  return Dist(g, closest) <
+         options_.line_of_sight_radius_m + options_.occlusion_margin_m;
 }
 
-// Holding starts: the object nearest the gripper is the one held; holding
-// ends: it is released where the gripper put it.
-void WorldModel::Hold(const GripperPose& gripper) {
+// Holding starts: the object nearest the gripper is the one held, and
+// follows it; holding ends: it is released where the gripper put it.
+// Pushing: the objects in the gripper's box ahead of its motion move with
+// it.
+void WorldModel::FollowGripper(const GripperPose& gripper) {
   const P g{gripper.position.x(), gripper.position.y(), gripper.position.z()};
+  const P before = has_gripper_ ? gripper_ : g;
+  gripper_ = g;
+  has_gripper_ = true;
+  if (gripper.pushing) {
+    const double dx = g.x - before.x;
+    const double dy = g.y - before.y;
+    for (size_t i = 0; i < objects_.size(); ++i) {
+      Track& t = objects_[i];
+      if (static_cast<int>(i) == held_ || !InOcclusionBox(t, before)) continue;
+      if ((t.occlusion.x - before.x) * dx + (t.occlusion.y - before.y) * dy <=
+          0.0) {
+        continue;  // behind the fingers
+      }
+      t.occlusion.x += dx;
+      t.occlusion.y += dy;
+    }
+  }
   if (!gripper.holding) {
     held_ = -1;
     return;
@@ -73,7 +98,7 @@ void WorldModel::Hold(const GripperPose& gripper) {
   for (size_t i = 0; i < objects_.size(); ++i) {
     const Track& t = objects_[i];
     if (t.existence == v1::EXISTENCE_NO) continue;
-    const double d = DistXy(g, t.pos);
+    const double d = DistXy(g, t.occlusion);
     if (d < best) {
       best = d;
       held_ = static_cast<int>(i);
@@ -81,7 +106,8 @@ void WorldModel::Hold(const GripperPose& gripper) {
   }
   if (held_ >= 0) {
     const Track& t = objects_[held_];
-    grip_offset_ = {t.pos.x - g.x, t.pos.y - g.y, t.pos.z - g.z};
+    grip_offset_ = {t.occlusion.x - g.x, t.occlusion.y - g.y,
+                    t.occlusion.z - g.z};
   }
 }
 
@@ -135,7 +161,7 @@ void WorldModel::Update(const v1::ObjectDetections& frame,
                         const GripperPose& gripper) {
   camera_ = {frame.camera_position().x(), frame.camera_position().y(),
              frame.camera_position().z()};
-  Hold(gripper);
+  FollowGripper(gripper);
   const P g{gripper.position.x(), gripper.position.y(), gripper.position.z()};
   for (Track& t : objects_) t.seen = false;
   for (const v1::ObjectDetection& d : frame.detections()) {
@@ -193,7 +219,7 @@ void WorldModel::Update(const v1::ObjectDetections& frame,
 }
 
 void WorldModel::MoveGripper(const GripperPose& gripper) {
-  Hold(gripper);
+  FollowGripper(gripper);
   const P g{gripper.position.x(), gripper.position.y(), gripper.position.z()};
   for (size_t i = 0; i < objects_.size(); ++i) {
     Track& t = objects_[i];

@@ -44,7 +44,12 @@ struct WorldModelOptions {
   double occlusion_margin_m = 0.01;
   // When the fingers start holding something, the object believed present
   // whose centre is nearest the gripper horizontally, within this, is the
-  // one held, m (the arm grasps within 2.5 cm of the centre).
+  // one held, m (the arm grasps within 2.5 cm of the centre). A held
+  // object is taken to follow the gripper; while the fingers push, the
+  // objects in the gripper's occlusion box ahead of its motion are taken
+  // to move with it. Either way the reported position stays the last one
+  // seen, as the simulator keeps it; only occlusion is judged at the
+  // moved place.
   double hold_match_m = 0.04;
   // A is on B when A's bottom is within this of B's top and their
   // footprints overlap, m.
@@ -60,11 +65,12 @@ struct WorldModelOptions {
   double quantum_m = 0.001;
 };
 
-// Where the gripper is and whether its fingers hold something
-// (proprioception.h Holding), at a frame's time.
+// Where the gripper is and whether its fingers hold something or push
+// something (proprioception.h Holding and Pushing), at a frame's time.
 struct GripperPose {
   v1::Vec3 position;
   bool holding = false;
+  bool pushing = false;
 };
 
 class WorldModel {
@@ -109,7 +115,8 @@ class WorldModel {
     int on = -1;        // index of the support track, -1: the table
   };
   bool Occluded(const Track& t, const P& gripper) const;
-  void Hold(const GripperPose& gripper);
+  bool InOcclusionBox(const Track& t, const P& gripper) const;
+  void FollowGripper(const GripperPose& gripper);
   void Smooth(const v1::ObjectDetection& d, bool take, Track* t) const;
   void UpdateRelation(int i);
   void UpdateSegments(const v1::ObjectDetections& frame, const P& gripper);
@@ -120,6 +127,8 @@ class WorldModel {
   std::vector<Track> segments_;
   int held_ = -1;  // index into objects_
   P grip_offset_;  // held object's centre minus the gripper at the grasp
+  bool has_gripper_ = false;
+  P gripper_;  // where the gripper was at the last update
   uint64_t dropped_ = 0;
 };
 

@@ -65,6 +65,9 @@ TEST(ProprioceptionTest, HoldingIsClosedWhateverTheFingers) {
   // Shut fingers pushing something do not hold it.
   EXPECT_FALSE(Holding(ProprioceptionOptions(), Reading(0.5, 6.0)));
   EXPECT_FALSE(Holding(ProprioceptionOptions(), Reading(62.5, 2.9)));
+  EXPECT_TRUE(Pushing(ProprioceptionOptions(), Reading(0.5, 6.0)));
+  EXPECT_FALSE(Pushing(ProprioceptionOptions(), Reading(0.5, 0.2)));
+  EXPECT_FALSE(Pushing(ProprioceptionOptions(), Reading(62.5, 13.8)));
 }
 
 TEST(ProprioceptionTest, LaserClippedToRangeAndRounded) {

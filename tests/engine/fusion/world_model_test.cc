@@ -236,6 +236,34 @@ TEST(WorldModelTest, HeldObjectsDetectionsIgnored) {
   EXPECT_DOUBLE_EQ(Belief(w, "a").position().z(), 0.025);
 }
 
+TEST(WorldModelTest, PushedObjectHiddenWhereTheFingersTookIt) {
+  WorldModel w{WorldModelOptions()};
+  w.Update(Frame().Template("a", 0.5, 0.0, 0.025).get(), Away());
+  // Shut fingers pressing on a from behind (-x), pushing it 12 cm along +x:
+  // it stays hidden in front of them, never missed.
+  GripperPose push = At(0.44, 0.0, 0.065);
+  push.pushing = true;
+  for (int i = 0; i <= 12; ++i) {
+    push.position.set_x(0.44 + 0.01 * i);
+    w.Update(Frame().get(), push);
+    EXPECT_EQ(Existence(w, "a"), v1::EXISTENCE_UNKNOWN) << i;
+  }
+  // Without following, a believed at 0.5 would be 8 cm from the gripper
+  // and missed.
+  for (int i = 0; i < 3; ++i) w.Update(Frame().get(), At(0.56, 0.0, 0.08));
+  EXPECT_EQ(Existence(w, "a"), v1::EXISTENCE_UNKNOWN);
+  EXPECT_DOUBLE_EQ(Belief(w, "a").position().x(), 0.5);  // last seen
+  // An object behind the fingers does not follow them.
+  WorldModel v{WorldModelOptions()};
+  v.Update(Frame().Template("a", 0.5, 0.0, 0.025).get(), Away());
+  push.position.set_x(0.52);
+  for (int i = 0; i <= 12; ++i) {
+    push.position.set_x(0.52 + 0.01 * i);
+    v.Update(Frame().get(), push);
+  }
+  EXPECT_EQ(Existence(v, "a"), v1::EXISTENCE_NO);
+}
+
 TEST(WorldModelTest, NothingNearTheFingersIsNotHeld) {
   WorldModel w{WorldModelOptions()};
   w.Update(Frame().Template("a", 0.5, 0.0, 0.025).get(), Away());
