@@ -38,6 +38,29 @@ class BandPass {
   double x1_ = 0.0, x2_ = 0.0, y1_ = 0.0, y2_ = 0.0;
 };
 
+// Standard normal draws two at a time: Box-Muller gives a pair from two
+// uniforms (Rng::Normal keeps one of them).
+class NormalPairs {
+ public:
+  explicit NormalPairs(Rng& rng) : rng_(rng) {}
+  double Next() {
+    if (has_spare_) {
+      has_spare_ = false;
+      return spare_;
+    }
+    const double r = std::sqrt(-2.0 * std::log(1.0 - rng_.Uniform()));
+    const double a = kTwoPi * rng_.Uniform();
+    spare_ = r * std::sin(a);
+    has_spare_ = true;
+    return r * std::cos(a);
+  }
+
+ private:
+  Rng& rng_;
+  double spare_ = 0.0;
+  bool has_spare_ = false;
+};
+
 double Rms(const std::vector<double>& x) {
   if (x.empty()) return 0.0;
   double sum = 0.0;
@@ -49,15 +72,17 @@ double Rms(const std::vector<double>& x) {
 // four harmonics on a fundamental drawn per episode (with a slow wobble),
 // plus noise band-passed around a centre drawn per episode.
 std::vector<double> EgoNoise(size_t n, const AudioSynthOptions& options,
-                             Rng& rng) {
+                             Rng& rng, NormalPairs& normal) {
   const double rate = options.sample_rate_hz;
   const double f0 = rng.Uniform(options.ego_hum_min_hz, options.ego_hum_max_hz);
   constexpr int kHarmonics = 4;
-  std::array<double, kHarmonics> amplitude{};
-  std::array<double, kHarmonics> phase{};
+  // sin(k theta + phase) = sin(k theta) cos(phase) + cos(k theta) sin(phase)
+  std::array<double, kHarmonics> sin_weight{}, cos_weight{};
   for (int k = 0; k < kHarmonics; ++k) {
-    amplitude[k] = rng.Uniform(0.5, 1.0) / (k + 1);
-    phase[k] = rng.Uniform(0.0, kTwoPi);
+    const double amplitude = rng.Uniform(0.5, 1.0) / (k + 1);
+    const double phase = rng.Uniform(0.0, kTwoPi);
+    sin_weight[k] = amplitude * std::cos(phase);
+    cos_weight[k] = amplitude * std::sin(phase);
   }
   const double wobble_hz = rng.Uniform(0.5, 2.0);
   const double wobble_depth = rng.Uniform(0.005, 0.02);
@@ -71,13 +96,19 @@ std::vector<double> EgoNoise(size_t n, const AudioSynthOptions& options,
     const double t = static_cast<double>(i) / rate;
     const double f =
         f0 * (1.0 + wobble_depth * std::sin(kTwoPi * wobble_hz * t));
-    theta += kTwoPi * f / rate;
-    double h = 0.0;
+    theta = std::fmod(theta + kTwoPi * f / rate, kTwoPi);
+    // The harmonics by the angle-addition recurrence from sin and cos of
+    // the fundamental.
+    const double s1 = std::sin(theta), c1 = std::cos(theta);
+    double sk = s1, ck = c1, h = 0.0;
     for (int k = 0; k < kHarmonics; ++k) {
-      h += amplitude[k] * std::sin((k + 1) * theta + phase[k]);
+      h += sin_weight[k] * sk + cos_weight[k] * ck;
+      const double next_s = sk * c1 + ck * s1;
+      ck = ck * c1 - sk * s1;
+      sk = next_s;
     }
     hum[i] = h;
-    noise[i] = band.Run(rng.Normal(0.0, 1.0));
+    noise[i] = band.Run(normal.Next());
   }
   // Hum and noise share the power 60:40 at full effort.
   const double hum_rms = Rms(hum), noise_rms = Rms(noise);
@@ -95,7 +126,8 @@ std::vector<double> EgoNoise(size_t n, const AudioSynthOptions& options,
 // broadband click decaying three times faster than the impact and three
 // damped resonances, peaking near `peak`.
 void AddImpact(std::vector<double>& out, size_t start, double peak,
-               double decay_s, double sample_rate_hz, Rng& rng) {
+               double decay_s, double sample_rate_hz, Rng& rng,
+               NormalPairs& normal) {
   constexpr int kModes = 3;
   std::array<double, kModes> freq{}, weight{}, mode_decay{}, phase{};
   double weight_sum = 0.0;
@@ -115,7 +147,7 @@ void AddImpact(std::vector<double>& out, size_t start, double peak,
     const double t = static_cast<double>(i) / sample_rate_hz;
     const double attack = std::min(1.0, t / attack_s);
     double s = 0.5 * std::exp(-t / click_decay_s) *
-               std::clamp(rng.Normal(0.0, 0.5), -1.0, 1.0);
+               std::clamp(0.5 * normal.Next(), -1.0, 1.0);
     for (int m = 0; m < kModes; ++m) {
       s += 0.5 * weight[m] / weight_sum * std::exp(-t / mode_decay[m]) *
            std::sin(kTwoPi * freq[m] * t + phase[m]);
@@ -136,7 +168,12 @@ std::vector<int16_t> SynthesizeAudio(const AudioScene& scene,
   const size_t n = static_cast<size_t>(std::llround(duration * rate));
   if (n == 0) return {};
 
-  std::vector<double> mix = EgoNoise(n, options, rng);
+  NormalPairs normal(rng);
+  // Motor noise only when the motors ever run (it is the costly part).
+  const bool ego = std::any_of(scene.ego_effort.begin(), scene.ego_effort.end(),
+                               [](double e) { return e > 0.0; });
+  std::vector<double> mix =
+      ego ? EgoNoise(n, options, rng, normal) : std::vector<double>(n, 0.0);
   // The effort follows the step values through a 20 ms one-pole smoother,
   // so motors start and stop without clicks.
   const double smooth = 1.0 - std::exp(-1.0 / (0.02 * rate));
@@ -148,7 +185,7 @@ std::vector<int16_t> SynthesizeAudio(const AudioScene& scene,
                                      scene.step_seconds));
     const double target = std::clamp(scene.ego_effort[step], 0.0, 1.0);
     effort += smooth * (target - effort);
-    mix[i] = effort * mix[i] + rng.Normal(0.0, options.room_noise_rms);
+    mix[i] = effort * mix[i] + options.room_noise_rms * normal.Next();
   }
   for (const AudioScene::Impact& impact : scene.impacts) {
     if (!(impact.t >= 0.0) || impact.t >= duration) continue;
@@ -159,7 +196,7 @@ std::vector<int16_t> SynthesizeAudio(const AudioScene& scene,
         rng.Uniform(options.impact_min_peak, options.impact_max_peak);
     const double decay_s =
         rng.Uniform(options.impact_min_decay_s, options.impact_max_decay_s);
-    AddImpact(mix, start, peak, decay_s, rate, rng);
+    AddImpact(mix, start, peak, decay_s, rate, rng, normal);
   }
 
   std::vector<int16_t> pcm(n);
