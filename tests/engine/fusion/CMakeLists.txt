@@ -3,7 +3,7 @@ ww_test(fusion_sound_features_test sound_features_test.cc
   LIBS wentwrong_fusion opencv_core)
 ww_test(fusion_sound_stream_test sound_stream_test.cc LIBS wentwrong_fusion)
 ww_test(fusion_sound_classifier_test sound_classifier_test.cc
-  LIBS wentwrong_fusion wentwrong_sim_sound)
+  LIBS wentwrong_fusion wentwrong_sim_sound wentwrong_model_files)
 ww_test(fusion_proprioception_test proprioception_test.cc
   LIBS wentwrong_fusion)
 ww_test(fusion_world_model_test world_model_test.cc LIBS wentwrong_fusion)

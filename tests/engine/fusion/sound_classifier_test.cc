@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "engine/fusion/sound.h"
+#include "engine/model/bundle_file.h"
 #include "gtest/gtest.h"
 #include "sim/audio_synth.h"
 #include "sim/random.h"
@@ -79,10 +80,19 @@ TEST(SoundClassifierTest, BundleRoundTripGivesIdenticalPredictions) {
   EXPECT_EQ(bundle.engine(), kSoundBundleEngine);
   EXPECT_TRUE(bundle.blobs().contains("svm"));
   EXPECT_EQ(bundle.provenance().metrics().at("holdout_accuracy"), 0.5);
-  // Through the wire format, as a bundle file carries it.
-  v1::ModelBundle parsed;
-  ASSERT_TRUE(parsed.ParseFromString(bundle.SerializeAsString()));
-  auto loaded = SoundClassifier::FromBundle(parsed);
+  // Through the bundle file format, with a model set's classes and schema
+  // as train --sound gives it.
+  v1::ModelBundle in_set = bundle;
+  in_set.add_classes("SAFE");
+  in_set.add_classes("DIS");
+  in_set.mutable_schema()->set_encoder("manipulation/v1");
+  in_set.mutable_schema()->add_features()->set_name("x");
+  absl::StatusOr<std::string> bytes = model::EncodeBundle(in_set);
+  ASSERT_TRUE(bytes.ok()) << bytes.status();
+  absl::StatusOr<v1::ModelBundle> parsed =
+      model::DecodeBundle(*bytes, "sound.pb");
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  auto loaded = SoundClassifier::FromBundle(*parsed);
   ASSERT_TRUE(loaded.ok()) << loaded.status();
   EXPECT_EQ((*loaded)->options().energy_threshold_dbfs,
             t.classifier->options().energy_threshold_dbfs);
