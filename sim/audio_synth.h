@@ -1,7 +1,7 @@
 // Synthesised microphone audio for simulated episodes: room noise always,
 // the arm's motor ego noise while it moves, and the impacts of drops,
-// set-downs and collapses. docs/simulator.md ("Raw streams") describes the
-// models.
+// set-downs and collapses. docs/sound.md ("Synthesised audio") describes
+// the models.
 #pragma once
 
 #include <cstdint>

@@ -2,7 +2,7 @@
 // DFT (OpenCV), mel filter bank and MFCC; the frames of a tick whose energy
 // passes a threshold form a fragment, described by its MFCC statistics and
 // classified by an SVM (OpenCV ml) as drop or ego noise; a tick without
-// such frames is NO_SOUND. docs/fusion.md describes each step.
+// such frames is NO_SOUND. docs/sound.md describes each step.
 #pragma once
 
 #include <cstdint>
