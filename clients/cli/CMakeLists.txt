@@ -8,9 +8,10 @@ add_executable(wentwrong
   train_command.cc
   eval_command.cc
   detector_flags.cc
+  sound_training.cc
   replay_command.cc
   load_command.cc)
 target_link_libraries(wentwrong PRIVATE
   wentwrong_cli_flags wentwrong_sim wentwrong_data wentwrong_features
   wentwrong_engines wentwrong_model wentwrong_train wentwrong_eval
-  wentwrong_client wentwrong_detect)
+  wentwrong_client wentwrong_detect wentwrong_sim_sound)
