@@ -125,6 +125,13 @@ class StreamTest(unittest.TestCase):
         self.assertEqual(list(again.identifications),
                          list(response.identifications))
 
+    def test_realtime_at_a_high_speed_sends_everything(self):
+        episode = SAMPLE.episodes[3]  # 12.4 s of robot time: 0.06 s here
+        answers = self.client.run_episode(episode, realtime=True, speed=200)
+        self.assertEqual(len(answers.steps), len(episode.steps))
+        self.assertEqual(answers.final_identification.cause,
+                         episode.info.cause)
+
     def test_answers_come_while_the_episode_is_still_being_sent(self):
         episode = SAMPLE.episodes[0]
         requests = ww.episode_requests(episode)
