@@ -38,3 +38,5 @@ ww_test(generic_stream_test generic_stream_test.cc LIBS wentwrong_server_test_ut
 find_package(nlohmann_json 3 REQUIRED)
 ww_test(episode_feed_test episode_feed_test.cc LIBS wentwrong_test_models
         wentwrong_server nlohmann_json::nlohmann_json)
+ww_test(dashboard_http_test dashboard_http_test.cc LIBS wentwrong_server_test_util
+        nlohmann_json::nlohmann_json absl::strings)
