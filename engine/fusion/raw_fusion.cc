@@ -81,7 +81,20 @@ const char* RawSensorName(RawSensor sensor) {
 struct RawFusion::State {
   State(const RawFusionOptions& o, const SoundClassifier* s)
       : options(o), sound_classifier(s), world(o.world) {
-    options.max_wait_seconds = std::max(0.0, options.max_wait_seconds);
+    // Options should pass ValidateRawFusionOptions; values that would
+    // loop or never close a tick fall back to the defaults.
+    const RawFusionOptions defaults;
+    if (!(options.tick_seconds > 0.0 && options.tick_seconds <= 1.0)) {
+      options.tick_seconds = defaults.tick_seconds;
+    }
+    if (!(options.max_wait_seconds >= 0.0 &&
+          options.max_wait_seconds <= 60.0)) {
+      options.max_wait_seconds = defaults.max_wait_seconds;
+    }
+    if (!(options.max_time_jump_seconds > 0.0 &&
+          options.max_time_jump_seconds <= 3600.0)) {
+      options.max_time_jump_seconds = defaults.max_time_jump_seconds;
+    }
     const double inverse = 1.0 / options.tick_seconds;
     ticks_per_second = std::abs(inverse - std::round(inverse)) < 1e-9
                            ? std::round(inverse)

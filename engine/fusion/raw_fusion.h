@@ -100,7 +100,9 @@ class RawFusion {
  public:
   // `sound` classifies the audio; it must outlive this object. Null: the
   // model set has no sound classifier and every tick's sound is NO_SOUND
-  // (audio is still validated and counted).
+  // (audio is still validated and counted). `options` should pass
+  // ValidateRawFusionOptions (raw_validate.h); a tick, wait or time jump
+  // out of its range is taken at its default.
   RawFusion(const RawFusionOptions& options, const SoundClassifier* sound);
   ~RawFusion();
   RawFusion(const RawFusion&) = delete;

@@ -4,7 +4,9 @@
 #include <string>
 #include <string_view>
 #include <unordered_set>
+#include <utility>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 
 namespace wentwrong::fusion {
@@ -169,6 +171,98 @@ std::optional<RawRefusal> CheckLaser(const v1::LaserReading& l) {
 }
 
 }  // namespace
+
+namespace {
+
+// Whether v is finite and in [lo, hi] (open at lo when `open_lo`).
+bool InRange(double v, double lo, double hi, bool open_lo = false) {
+  return std::isfinite(v) && (open_lo ? v > lo : v >= lo) && v <= hi;
+}
+
+absl::Status Bad(const std::string& field, double v, const std::string& range) {
+  return absl::InvalidArgumentError(absl::StrFormat(
+      "raw fusion option %s is %g: must be %s", field, v, range));
+}
+
+}  // namespace
+
+absl::Status ValidateRawFusionOptions(const RawFusionOptions& o) {
+  constexpr double kBig = 1e9;
+  if (!InRange(o.tick_seconds, 0.0, 1.0, true)) {
+    return Bad("tick_seconds", o.tick_seconds, "in (0, 1]");
+  }
+  if (!InRange(o.max_wait_seconds, 0.0, 60.0)) {
+    return Bad("max_wait_seconds", o.max_wait_seconds, "in [0, 60]");
+  }
+  if (!InRange(o.max_time_jump_seconds, 0.0, 3600.0, true)) {
+    return Bad("max_time_jump_seconds", o.max_time_jump_seconds,
+               "in (0, 3600]");
+  }
+  if (o.max_audio_chunk_bytes < 4) {
+    return Bad("max_audio_chunk_bytes", o.max_audio_chunk_bytes, ">= 4");
+  }
+  if (o.min_sample_rate_hz < 1 || o.min_sample_rate_hz > o.max_sample_rate_hz) {
+    return Bad("min_sample_rate_hz", o.min_sample_rate_hz,
+               ">= 1 and <= max_sample_rate_hz");
+  }
+  if (o.max_detections < 1) return Bad("max_detections", 0, ">= 1");
+  if (o.max_pending_frames < 1) return Bad("max_pending_frames", 0, ">= 1");
+  if (o.max_pending_readings < 1) {
+    return Bad("max_pending_readings", 0, ">= 1");
+  }
+  const ProprioceptionOptions& p = o.proprio;
+  if (!InRange(p.force_range_n, 0.0, kBig, true)) {
+    return Bad("proprio.force_range_n", p.force_range_n, "> 0");
+  }
+  if (!InRange(p.open_above, 0.0, 100.0)) {
+    return Bad("proprio.open_above", p.open_above, "in 0..100");
+  }
+  if (!InRange(p.closed_below, 0.0, p.open_above)) {
+    return Bad("proprio.closed_below", p.closed_below, "in 0..open_above");
+  }
+  if (!InRange(p.hold_force_n, 0.0, kBig)) {
+    return Bad("proprio.hold_force_n", p.hold_force_n, ">= 0");
+  }
+  if (!InRange(p.hold_min_finger, 0.0, 100.0)) {
+    return Bad("proprio.hold_min_finger", p.hold_min_finger, "in 0..100");
+  }
+  if (!InRange(p.laser_max_m, 0.0, kBig, true)) {
+    return Bad("proprio.laser_max_m", p.laser_max_m, "> 0");
+  }
+  const WorldModelOptions& w = o.world;
+  if (w.misses_to_no < 1)
+    return Bad("world.misses_to_no", w.misses_to_no, ">= 1");
+  if (w.sightings_to_yes < 1) {
+    return Bad("world.sightings_to_yes", w.sightings_to_yes, ">= 1");
+  }
+  if (!InRange(w.min_confidence, 0.0, 1.0)) {
+    return Bad("world.min_confidence", w.min_confidence, "in 0..1");
+  }
+  if (!InRange(w.smoothing_gain, 0.0, 1.0, true)) {
+    return Bad("world.smoothing_gain", w.smoothing_gain, "in (0, 1]");
+  }
+  const std::pair<const char*, double> distances[] = {
+      {"world.jump_m", w.jump_m},
+      {"world.occlusion_radius_m", w.occlusion_radius_m},
+      {"world.occlusion_height_m", w.occlusion_height_m},
+      {"world.line_of_sight_radius_m", w.line_of_sight_radius_m},
+      {"world.occlusion_margin_m", w.occlusion_margin_m},
+      {"world.hold_match_m", w.hold_match_m},
+      {"world.on_tolerance_m", w.on_tolerance_m},
+      {"world.segment_match_m", w.segment_match_m}};
+  for (const auto& [field, v] : distances) {
+    if (!InRange(v, 0.0, kBig)) return Bad(field, v, ">= 0");
+  }
+  if (w.max_tracks < 1) return Bad("world.max_tracks", w.max_tracks, ">= 1");
+  if (!InRange(w.quantum_m, 0.0, 1.0, true)) {
+    return Bad("world.quantum_m", w.quantum_m, "in (0, 1]");
+  }
+  if (absl::Status s = ValidateSoundOptions(o.sound); !s.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("raw fusion option sound: ", s.message()));
+  }
+  return absl::OkStatus();
+}
 
 std::optional<RawSensor> SensorOf(const v1::RawSample& sample) {
   switch (sample.kind_case()) {

@@ -7,6 +7,7 @@
 #include <limits>
 #include <optional>
 
+#include "absl/status/status.h"
 #include "engine/fusion/raw_fusion.h"
 #include "wentwrong/v1/raw.pb.h"
 
@@ -28,6 +29,17 @@ struct RawValidationState {
   uint32_t channels = 0;
   double audio_end_t = -std::numeric_limits<double>::infinity();
 };
+
+// InvalidArgument naming the first field of `options` out of its range
+// (e.g. "tick_seconds", "world.misses_to_no", "sound.mel_bands"): the tick
+// in (0, 1] s, the wait in [0, 60] s, the time jump in (0, 3600] s, counts
+// and byte limits >= 1, min_sample_rate_hz <= max_sample_rate_hz,
+// proprioception thresholds inside 0..100 with closed_below <=
+// open_above, positive ranges, distances >= 0, world counts >= 1, the
+// confidence threshold in 0..1, the smoothing gain in (0, 1], a positive
+// quantum, and sound options that pass ValidateSoundOptions.
+[[nodiscard]] absl::Status ValidateRawFusionOptions(
+    const RawFusionOptions& options);
 
 // The sensor of a sample's kind; nullopt when the kind is not set.
 std::optional<RawSensor> SensorOf(const v1::RawSample& sample);

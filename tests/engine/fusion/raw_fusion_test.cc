@@ -330,6 +330,17 @@ TEST(RawFusionTest, Deterministic) {
   }
 }
 
+TEST(RawFusionTest, OptionsThatWouldNeverCloseATickTakeTheirDefaults) {
+  RawFusionOptions o;
+  o.tick_seconds = 0;
+  o.max_wait_seconds = std::numeric_limits<double>::quiet_NaN();
+  RawFusion f(o, nullptr);
+  const std::vector<v1::Observation> ticks =
+      Feed(f, {Gripper(0.0), Gripper(0.36)});
+  ASSERT_EQ(ticks.size(), 1u);
+  EXPECT_DOUBLE_EQ(ticks[0].t(), 0.0);
+}
+
 TEST(RawFusionTest, SensorNames) {
   EXPECT_STREQ(RawSensorName(RawSensor::kAudio), "audio");
   EXPECT_STREQ(RawSensorName(RawSensor::kGripper), "gripper");

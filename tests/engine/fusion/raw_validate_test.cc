@@ -216,3 +216,50 @@ TEST(RawValidateTest, GripperAndLaser) {
 
 }  // namespace
 }  // namespace wentwrong::fusion
+
+namespace wentwrong::fusion {
+namespace {
+
+TEST(RawFusionOptionsTest, DefaultsPassAndEachRangeNamesItsField) {
+  EXPECT_TRUE(ValidateRawFusionOptions(RawFusionOptions()).ok());
+  const auto field_of = [](auto mutate) {
+    RawFusionOptions o;
+    mutate(o);
+    const absl::Status s = ValidateRawFusionOptions(o);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+    return std::string(s.message());
+  };
+  const auto has = [](const std::string& message, const std::string& field) {
+    return message.find(field) != std::string::npos;
+  };
+  EXPECT_TRUE(
+      has(field_of([](auto& o) { o.tick_seconds = 0; }), "tick_seconds"));
+  EXPECT_TRUE(
+      has(field_of([](auto& o) { o.tick_seconds = kNan; }), "tick_seconds"));
+  EXPECT_TRUE(has(field_of([](auto& o) { o.max_wait_seconds = -1; }),
+                  "max_wait_seconds"));
+  EXPECT_TRUE(has(field_of([](auto& o) { o.max_time_jump_seconds = kInf; }),
+                  "max_time_jump_seconds"));
+  EXPECT_TRUE(has(field_of([](auto& o) { o.min_sample_rate_hz = 50000; }),
+                  "min_sample_rate_hz"));
+  EXPECT_TRUE(
+      has(field_of([](auto& o) { o.max_detections = 0; }), "max_detections"));
+  EXPECT_TRUE(has(field_of([](auto& o) { o.max_pending_frames = 0; }),
+                  "max_pending_frames"));
+  EXPECT_TRUE(has(field_of([](auto& o) { o.proprio.closed_below = 70; }),
+                  "proprio.closed_below"));
+  EXPECT_TRUE(has(field_of([](auto& o) { o.proprio.force_range_n = 0; }),
+                  "proprio.force_range_n"));
+  EXPECT_TRUE(has(field_of([](auto& o) { o.world.misses_to_no = 0; }),
+                  "world.misses_to_no"));
+  EXPECT_TRUE(has(field_of([](auto& o) { o.world.smoothing_gain = 0; }),
+                  "world.smoothing_gain"));
+  EXPECT_TRUE(has(field_of([](auto& o) { o.world.occlusion_radius_m = -1; }),
+                  "world.occlusion_radius_m"));
+  EXPECT_TRUE(has(field_of([](auto& o) { o.world.max_tracks = 0; }),
+                  "world.max_tracks"));
+  EXPECT_TRUE(has(field_of([](auto& o) { o.sound.mel_bands = 0; }), "sound"));
+}
+
+}  // namespace
+}  // namespace wentwrong::fusion
