@@ -309,6 +309,37 @@ TEST(RawFusionTest, PendingFramesBounded) {
   EXPECT_FALSE(f.Add(Frame(0.45, {"a"}), &ticks));
 }
 
+TEST(RawFusionTest, PendingReadingsBounded) {
+  RawFusionOptions o;
+  o.max_pending_readings = 16;
+  RawFusion f(o, nullptr);
+  std::vector<v1::RawSample> flood;
+  for (int i = 0; i < 10000; ++i) flood.push_back(Gripper(0.001, 10));
+  flood.push_back(Gripper(0.002, 90));
+  std::vector<v1::Observation> ticks = Feed(f, flood);
+  EXPECT_TRUE(ticks.empty());
+  ticks = Feed(f, {Gripper(0.4, 50)});
+  ASSERT_EQ(ticks.size(), 1u);
+  // The newest of the flood survives; nearest to 0 among those kept.
+  EXPECT_DOUBLE_EQ(ticks[0].manipulation().finger_position(), 10);
+  EXPECT_EQ(f.stats().accepted[kGripper], 10002u);
+}
+
+TEST(RawFusionTest, LateAndStereoAudio) {
+  RawFusion f(RawFusionOptions(), nullptr);
+  Feed(f, {Gripper(0.0), Gripper(0.5)});  // closes ticks 0 and 0.1
+  std::vector<v1::Observation> ticks = Feed(f, {Audio(0.1, 320, 2)});
+  EXPECT_TRUE(ticks.empty());
+  EXPECT_EQ(f.stats().late[kAudio], 1u);
+  ticks = Feed(f, {Audio(0.16, 3200, 2)});  // 0.16 .. 0.36 s, on time
+  EXPECT_EQ(f.stats().late[kAudio], 1u);
+  f.Flush(&ticks);
+  ASSERT_EQ(ticks.size(), 4u);  // 0.2 .. 0.5
+  EXPECT_EQ(ticks[0].manipulation().sound(), v1::SOUND_CLASS_NO_SOUND);
+  // The audio ends at 0.36 s: ticks 0.4 and 0.5 miss it.
+  EXPECT_EQ(f.stats().missing[kAudio], 2u);
+}
+
 TEST(RawFusionTest, Deterministic) {
   std::vector<v1::RawSample> samples;
   for (int i = 0; i < 100; ++i) {
