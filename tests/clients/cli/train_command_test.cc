@@ -90,6 +90,30 @@ TEST_F(TrainCommandTest, DetectorJoinsTheVersionBesideTheEngines) {
   EXPECT_FALSE(model::FindNewestComplete(scratch_ / "models", "bad").ok());
 }
 
+TEST_F(TrainCommandTest, SoundClassifierJoinsTheVersionWithItsAccuracy) {
+  testing::CommandResult r = RunWentwrong(
+      Train("--engine hmm --sound --sound-scenes 12 --sound-folds 2"),
+      scratch_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("truth \\ verdict"));
+  EXPECT_THAT(r.out, HasSubstr("sound.pb"));
+  absl::StatusOr<model::ModelSetVersion> set =
+      model::FindNewestComplete(scratch_ / "models", "default");
+  ASSERT_TRUE(set.ok()) << set.status();
+  ASSERT_EQ(set->bundles.size(), 2u);
+  const v1::ModelBundle& sound = set->bundles[1];
+  EXPECT_EQ(sound.engine(), "sound");
+  EXPECT_TRUE(sound.blobs().contains("svm"));
+  ASSERT_TRUE(sound.provenance().metrics().contains("holdout_accuracy"));
+  EXPECT_GT(sound.provenance().metrics().at("holdout_accuracy"), 0.5);
+  EXPECT_EQ(sound.provenance().seed(), 1u);
+  r = RunWentwrong(Train("--engine hmm --sound --name bad --sound-holdout 1"),
+                   scratch_);
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("--sound-holdout"));
+  EXPECT_FALSE(model::FindNewestComplete(scratch_ / "models", "bad").ok());
+}
+
 TEST_F(TrainCommandTest, BadInputsFailClearlyAndLeaveNoVersion) {
   testing::CommandResult r = RunWentwrong(Train("--engine nope"), scratch_);
   EXPECT_EQ(r.exit_code, 1);
