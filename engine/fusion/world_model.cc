@@ -94,13 +94,20 @@ void WorldModel::FollowGripper(const GripperPose& gripper) {
                    g.z + grip_offset_.z};
     return;
   }
-  double best = options_.hold_match_m;
+  // Of the objects within hold_match_m horizontally, the one whose height
+  // the fingers are at (the top of a stack, not the block under it): the
+  // least vertical gap plus horizontal distance.
+  double best = std::numeric_limits<double>::infinity();
   for (size_t i = 0; i < objects_.size(); ++i) {
     const Track& t = objects_[i];
     if (t.existence == v1::EXISTENCE_NO) continue;
     const double d = DistXy(g, t.occlusion);
-    if (d < best) {
-      best = d;
+    if (d >= options_.hold_match_m) continue;
+    const double bottom = t.occlusion.z - t.size.z / 2.0;
+    const double top = t.occlusion.z + t.size.z / 2.0;
+    const double gap = std::abs(g.z - std::clamp(g.z, bottom, top));
+    if (gap + d < best) {
+      best = gap + d;
       held_ = static_cast<int>(i);
     }
   }

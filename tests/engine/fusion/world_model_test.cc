@@ -264,6 +264,19 @@ TEST(WorldModelTest, PushedObjectHiddenWhereTheFingersTookIt) {
   EXPECT_EQ(Existence(v, "a"), v1::EXISTENCE_NO);
 }
 
+TEST(WorldModelTest, TheTopOfAStackIsHeldNotTheBlockUnderIt) {
+  WorldModel w{WorldModelOptions()};
+  const Frame tower = Frame()
+                          .Template("base", 0.6, 0.0, 0.025)
+                          .Template("top", 0.605, 0.0, 0.075);
+  w.Update(tower.get(), Away());
+  // The palm just under the top block's top, nearer the base's centre
+  // horizontally.
+  w.Update(Frame().get(), At(0.601, 0.0, 0.09, true));
+  EXPECT_EQ(w.held(), "top");
+  EXPECT_EQ(Existence(w, "top"), v1::EXISTENCE_UNKNOWN);
+}
+
 TEST(WorldModelTest, NothingNearTheFingersIsNotHeld) {
   WorldModel w{WorldModelOptions()};
   w.Update(Frame().Template("a", 0.5, 0.0, 0.025).get(), Away());
