@@ -12,7 +12,8 @@ add_library(wentwrong_session
   identify_request.cc)
 target_link_libraries(wentwrong_session
   PUBLIC wentwrong_proto wentwrong_model wentwrong_features wentwrong_detect
-         wentwrong_evidence wentwrong_identify_base absl::status absl::statusor
+         wentwrong_evidence wentwrong_identify_base wentwrong_fusion absl::status
+         absl::statusor
   PRIVATE absl::strings absl::str_format)
 target_compile_options(wentwrong_session PRIVATE -Wno-maybe-uninitialized)
 
