@@ -9,27 +9,38 @@ namespace wentwrong::service {
 std::vector<v1::EpisodeRequest> ExpandIdentifyRequest(
     const v1::IdentifyRequest& request) {
   std::vector<v1::EpisodeRequest> out;
-  out.reserve(2 + request.observations_size() + request.plan_events_size());
+  out.reserve(2 + request.observations_size() + request.plan_events_size() +
+              request.raw_samples_size());
   uint64_t seq = 1;
   v1::EpisodeRequest& start = out.emplace_back();
   start.set_seq(seq++);
   *start.mutable_start() = request.start();
-  // Merge by time, a plan event first at equal times: it applies to the
-  // observation made at its time. A time that does not compare (NaN) keeps
-  // the request in its own list's order; the session refuses it.
-  int o = 0, p = 0;
+  // Merge by time; at equal times a plan event first (it applies to the
+  // observation made at its time), then an observation, then a raw
+  // sample. A time that does not compare (NaN) keeps the request in its
+  // own list's order; the session refuses it.
+  int o = 0, p = 0, r = 0;
   const int no = request.observations_size();
   const int np = request.plan_events_size();
-  while (o < no || p < np) {
+  const int nr = request.raw_samples_size();
+  // Does the head of one list go before that of a later list (in the
+  // order plan, observation, raw)?
+  const auto before = [](bool here, double t, bool there, double u) {
+    return here && (!there || t <= u);
+  };
+  while (o < no || p < np || r < nr) {
+    const bool has_p = p < np, has_o = o < no, has_r = r < nr;
+    const double tp = has_p ? request.plan_events(p).t() : 0;
+    const double to = has_o ? request.observations(o).t() : 0;
+    const double tr = has_r ? request.raw_samples(r).t() : 0;
     v1::EpisodeRequest& next = out.emplace_back();
     next.set_seq(seq++);
-    const bool plan_first =
-        p < np &&
-        (o >= no || request.plan_events(p).t() <= request.observations(o).t());
-    if (plan_first) {
+    if (before(has_p, tp, has_o, to) && before(has_p, tp, has_r, tr)) {
       *next.mutable_plan() = request.plan_events(p++);
-    } else {
+    } else if (before(has_o, to, has_r, tr)) {
       *next.mutable_observation() = request.observations(o++);
+    } else {
+      *next.mutable_raw() = request.raw_samples(r++);
     }
   }
   v1::EpisodeRequest& end = out.emplace_back();

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <deque>
+#include <limits>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -19,6 +21,10 @@ using session_internal::Refusal;
 using session_internal::StreamPosition;
 
 constexpr size_t kMaxEpisodeIdBytes = 256;
+
+// Times this close are the same time: a plan event stamped with a step's t
+// applies to the raw tick of that step, whatever the rounding of either.
+constexpr double kSameTime = 1e-6;
 
 // A growing float or double buffer whose capacity doubles up to `limit`
 // elements and never beyond: memory stays within the session's bound.
@@ -117,6 +123,14 @@ struct Session::State {
   std::optional<v1::Detection> detection;
   bool ended = false;
 
+  // Raw samples: the fusion (made at the first one), the plan events that
+  // wait for the open ticks before them, and what was last reported.
+  std::unique_ptr<fusion::RawFusion> raw;
+  std::deque<v1::PlanEvent> waiting_plans;
+  RawCounts reported;
+  uint64_t dropped_ticks = 0;
+  std::vector<v1::Observation> ticks;  // reused
+
   // Per-step buffers, reused.
   std::vector<float> x;
   std::vector<float> probs;
@@ -130,6 +144,16 @@ struct Session::State {
   void StepEngines(v1::StepResult* result);
   void Plan(uint64_t seq, const v1::PlanEvent& event,
             std::vector<v1::EpisodeResponse>* out);
+  // Applies an accepted plan event to the plan state.
+  void ApplyPlan(const v1::PlanEvent& event);
+  // Applies the waiting plan events at or before t.
+  void ApplyWaitingPlans(double t);
+  void Raw(uint64_t seq, const v1::RawSample& sample,
+           std::vector<v1::EpisodeResponse>* out);
+  // Steps the fused ticks in `ticks`, answered with `seq`.
+  void StepTicks(uint64_t seq, std::vector<v1::EpisodeResponse>* out);
+  // Tells the observer what the fusion did since the last report.
+  void ReportRaw();
   // The first detection at this step, if any source fires.
   std::optional<v1::Detection> Detect(uint32_t step, double t, int action,
                                       double score,
@@ -166,6 +190,7 @@ void Session::State::Observe(uint64_t seq, const v1::Observation& observation,
   // Accepted: nothing below refuses.
   const uint32_t step = position.steps;
   const double t = observation.t();
+  ApplyWaitingPlans(t);
   const size_t limit = static_cast<size_t>(options.max_steps);
   Append(history, x.data(), x.size(), limit * width);
   Append(times, &t, 1, limit);
@@ -287,6 +312,17 @@ void Session::State::Plan(uint64_t seq, const v1::PlanEvent& event,
   ++position.plan_events;
   position.any_plan = true;
   position.last_plan_t = event.t();
+  // After the oldest open raw tick: it waits for the ticks before it. The
+  // queue is bounded by max_plan_events, counted above.
+  if (raw != nullptr &&
+      (!waiting_plans.empty() || event.t() > raw->open_tick_t() + kSameTime)) {
+    waiting_plans.push_back(event);
+    return;
+  }
+  ApplyPlan(event);
+}
+
+void Session::State::ApplyPlan(const v1::PlanEvent& event) {
   switch (event.kind()) {
     case v1::PlanEvent::KIND_ACTION_START:
       plan_action = event.action();
@@ -306,6 +342,72 @@ void Session::State::Plan(uint64_t seq, const v1::PlanEvent& event,
     default:
       break;
   }
+}
+
+void Session::State::ApplyWaitingPlans(double t) {
+  while (!waiting_plans.empty() && waiting_plans.front().t() <= t + kSameTime) {
+    ApplyPlan(waiting_plans.front());
+    waiting_plans.pop_front();
+  }
+}
+
+void Session::State::Raw(uint64_t seq, const v1::RawSample& sample,
+                         std::vector<v1::EpisodeResponse>* out) {
+  if (!manipulation) {
+    Refuse(seq,
+           {absl::StatusCode::kInvalidArgument, "raw",
+            "raw samples need a manipulation/v1 model set; this one's "
+            "encoder is generic/v1"},
+           out);
+    return;
+  }
+  if (raw == nullptr) {
+    raw = std::make_unique<fusion::RawFusion>(options.raw, models->sound.get());
+  }
+  ticks.clear();
+  if (std::optional<fusion::RawRefusal> refusal = raw->Add(sample, &ticks)) {
+    Refuse(seq, {refusal->code, refusal->field, refusal->message}, out);
+    return;
+  }
+  if (ticks.empty()) return;
+  StepTicks(seq, out);
+  ReportRaw();
+}
+
+void Session::State::StepTicks(uint64_t seq,
+                               std::vector<v1::EpisodeResponse>* out) {
+  for (v1::Observation& tick : ticks) {
+    ApplyWaitingPlans(tick.t());
+    if (position.steps > 0 && !(tick.t() > position.last_t)) {
+      ++dropped_ticks;  // a fused observation already stepped this time
+      continue;
+    }
+    *tick.mutable_manipulation()->mutable_action() = plan_action;
+    Observe(seq, tick, out);
+  }
+  ticks.clear();
+}
+
+void Session::State::ReportRaw() {
+  if (observer == nullptr || raw == nullptr) return;
+  const fusion::RawFusionStats& now = raw->stats();
+  RawCounts delta;
+  bool any = false;
+  auto take = [&any](uint64_t now_value, uint64_t& was, uint64_t& d) {
+    d = now_value - was;
+    was = now_value;
+    any = any || d != 0;
+  };
+  for (int i = 0; i < fusion::kNumRawSensors; ++i) {
+    take(now.accepted[i], reported.fusion.accepted[i],
+         delta.fusion.accepted[i]);
+    take(now.refused[i], reported.fusion.refused[i], delta.fusion.refused[i]);
+    take(now.late[i], reported.fusion.late[i], delta.fusion.late[i]);
+    take(now.missing[i], reported.fusion.missing[i], delta.fusion.missing[i]);
+  }
+  take(now.ticks, reported.fusion.ticks, delta.fusion.ticks);
+  take(dropped_ticks, reported.dropped_ticks, delta.dropped_ticks);
+  if (any) observer->OnRawCounts(delta);
 }
 
 v1::Identification Session::State::Identification(
@@ -375,6 +477,7 @@ absl::StatusOr<std::unique_ptr<Session>> Session::Create(
 
 Session::Session(std::unique_ptr<State> state) : state_(std::move(state)) {}
 Session::~Session() {
+  state_->ReportRaw();
   if (state_->observer != nullptr)
     state_->observer->OnSessionClosed(state_->info);
 }
@@ -390,7 +493,7 @@ void Session::Handle(const v1::EpisodeRequest& request,
   if (request.kind_case() == v1::EpisodeRequest::KIND_NOT_SET) {
     s.Refuse(seq,
              {absl::StatusCode::kInvalidArgument, "kind",
-              "the request has no kind (start, observation, plan or end)"},
+              "the request has no kind (start, observation, raw, plan or end)"},
              out);
     return;
   }
@@ -414,7 +517,17 @@ void Session::Handle(const v1::EpisodeRequest& request,
     case v1::EpisodeRequest::kPlan:
       s.Plan(seq, request.plan(), out);
       return;
+    case v1::EpisodeRequest::kRaw:
+      s.Raw(seq, request.raw(), out);
+      return;
     case v1::EpisodeRequest::kEnd: {
+      if (s.raw != nullptr) {
+        s.ticks.clear();
+        s.raw->Flush(&s.ticks);
+        s.StepTicks(seq, out);
+        s.ReportRaw();
+      }
+      s.ApplyWaitingPlans(std::numeric_limits<double>::infinity());
       v1::EpisodeResponse& response = out->emplace_back();
       response.set_seq(seq);
       *response.mutable_identification() =

@@ -9,6 +9,11 @@
 // identify_at_end_only) and at End it labels the whole history with every
 // engine, votes, finds the onset, collects evidence and answers an
 // Identification.
+//
+// Raw sensor samples (EpisodeRequest.raw) go to a fusion::RawFusion made at
+// the first one; every observation it fuses gets the plan's action as of
+// its own time and is stepped like a fused observation (docs/service.md,
+// "Raw samples").
 #pragma once
 
 #include <atomic>
@@ -21,6 +26,7 @@
 #include "absl/status/statusor.h"
 #include "engine/detect/expectations.h"
 #include "engine/evidence/evidence.h"
+#include "engine/fusion/raw_fusion.h"
 #include "engine/identify/vote.h"
 #include "service/serving_models.h"
 #include "wentwrong/v1/service.pb.h"
@@ -52,6 +58,17 @@ struct SessionOptions {
   detect::ExpectationOptions expectations;
   evidence::EvidenceOptions evidence;
   VoteOptions vote;
+  // The fusion of raw samples: --raw-max-wait, --max-audio-chunk-bytes,
+  // --max-detections, --raw-max-time-jump (engine/fusion/raw_fusion.h).
+  fusion::RawFusionOptions raw;
+};
+
+// What a session's raw fusion did since it last reported: RawFusion's
+// counters, and the fused ticks the session dropped because they were not
+// after the previous step (a fused observation came first).
+struct RawCounts {
+  fusion::RawFusionStats fusion;
+  uint64_t dropped_ticks = 0;
 };
 
 // Where the session reports what it did, for metrics. Called on the
@@ -70,6 +87,11 @@ class SessionObserver {
   // An Identification was made; seconds[i] is engine i's labelling time.
   virtual void OnIdentification(const v1::Identification& identification,
                                 const std::vector<double>& seconds) = 0;
+  // The raw fusion's counters since the previous call (deltas, never all
+  // zero): after a raw request that closed ticks, at End and when the
+  // session is destroyed. Refused raw samples are also reported to
+  // OnRefused, at once.
+  virtual void OnRawCounts(const RawCounts& delta) { (void)delta; }
 
   // Live watching (the dashboard). A session asks once, when it is
   // created, for the flag that says whether anyone watches it (null: never
@@ -119,7 +141,16 @@ class Session {
   // request refused (a second Start, a request after End, an observation
   // that does not validate: wrong kind, NaN or infinite values, time not
   // after the previous step's, too many objects or steps; a plan event of
-  // an unknown kind). A refused request changes nothing.
+  // an unknown kind; a raw sample RawFusion refuses, with its code and
+  // field). A refused request changes nothing.
+  //
+  // A raw sample answers the StepResults of the ticks it closed (with its
+  // seq); End first flushes the open ticks (answered with End's seq). A
+  // plan event applies to the ticks at or after its t: while raw ticks are
+  // open, one after the oldest open tick waits (at most max_plan_events)
+  // until the ticks before it have been stepped. Fused observations and
+  // raw ticks may be mixed; a tick not after the last step is dropped
+  // (counted in RawCounts.dropped_ticks, not answered).
   void Handle(const v1::EpisodeRequest& request,
               std::vector<v1::EpisodeResponse>* out);
 
@@ -133,8 +164,9 @@ class Session {
 };
 
 // The stream that IdentifyRequest stands for: Start (seq 1), then the
-// observations and plan events merged by time (a plan event before an
-// observation at the same time), seq 2, 3, ..., then End.
+// observations, raw samples and plan events merged by time (at equal times
+// a plan event first, then an observation, then a raw sample; each list
+// keeps its own order), seq 2, 3, ..., then End.
 std::vector<v1::EpisodeRequest> ExpandIdentifyRequest(
     const v1::IdentifyRequest& request);
 
