@@ -106,6 +106,32 @@ class Metrics::Observer final : public SessionObserver {
         .Increment();
   }
 
+  void OnRawCounts(const RawCounts& delta) override {
+    for (int i = 0; i < fusion::kNumRawSensors; ++i) {
+      const uint64_t counts[3] = {delta.fusion.accepted[i],
+                                  delta.fusion.refused[i],
+                                  delta.fusion.late[i]};
+      for (int k = 0; k < 3; ++k) {
+        if (counts[k] != 0) {
+          metrics_->raw_sample_series_[i][k]->Increment(
+              static_cast<double>(counts[k]));
+        }
+      }
+      if (delta.fusion.missing[i] != 0) {
+        metrics_->raw_missing_series_[i]->Increment(
+            static_cast<double>(delta.fusion.missing[i]));
+      }
+    }
+    if (delta.fusion.ticks != 0) {
+      metrics_->raw_tick_series_[0]->Increment(
+          static_cast<double>(delta.fusion.ticks));
+    }
+    if (delta.dropped_ticks != 0) {
+      metrics_->raw_tick_series_[1]->Increment(
+          static_cast<double>(delta.dropped_ticks));
+    }
+  }
+
  private:
   Metrics* const metrics_;
   std::vector<Histogram*> step_latency_;
@@ -163,7 +189,23 @@ Metrics::Metrics()
       model_reloads_(BuildCounter()
                          .Name("wentwrong_model_reloads_total")
                          .Help("Model set reloads by result.")
-                         .Register(*registry_)) {
+                         .Register(*registry_)),
+      raw_samples_(BuildCounter()
+                       .Name("wentwrong_raw_samples_total")
+                       .Help("Raw sensor samples by sensor and outcome "
+                             "(accepted; refused; late: arrived after their "
+                             "tick closed).")
+                       .Register(*registry_)),
+      raw_missing_(BuildCounter()
+                       .Name("wentwrong_raw_missing_ticks_total")
+                       .Help("Fused ticks that held a sensor's last value "
+                             "(no sample in their window), by sensor.")
+                       .Register(*registry_)),
+      raw_ticks_(BuildCounter()
+                     .Name("wentwrong_raw_ticks_total")
+                     .Help("Ticks fused from raw samples by outcome (fused; "
+                           "dropped: not after the session's last step).")
+                     .Register(*registry_)) {
   // Series that exist from the start, so that rates are defined at zero.
   for (EpisodeOutcome outcome :
        {EpisodeOutcome::kIdentified, EpisodeOutcome::kError,
@@ -172,6 +214,18 @@ Metrics::Metrics()
   }
   model_reloads_.Add({{"result", "ok"}});
   model_reloads_.Add({{"result", "failed"}});
+  static const char* const kSampleOutcomes[3] = {"accepted", "refused", "late"};
+  for (int i = 0; i < fusion::kNumRawSensors; ++i) {
+    const std::string sensor =
+        fusion::RawSensorName(static_cast<fusion::RawSensor>(i));
+    for (int k = 0; k < 3; ++k) {
+      raw_sample_series_[i][k] = &raw_samples_.Add(
+          {{"sensor", sensor}, {"outcome", kSampleOutcomes[k]}});
+    }
+    raw_missing_series_[i] = &raw_missing_.Add({{"sensor", sensor}});
+  }
+  raw_tick_series_[0] = &raw_ticks_.Add({{"outcome", "fused"}});
+  raw_tick_series_[1] = &raw_ticks_.Add({{"outcome", "dropped"}});
 }
 
 std::unique_ptr<SessionObserver> Metrics::NewSessionObserver() {

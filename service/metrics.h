@@ -1,7 +1,7 @@
 // The server's Prometheus metrics (prometheus-cpp core), served on /metrics.
 // Names follow wentwrong_<what>_<unit>; labels are bounded (engine, cause,
-// trigger, source, code, outcome; model set, version and engine of the
-// sets served), never episode ids.
+// trigger, source, code, outcome, sensor; model set, version and engine of
+// the sets served), never episode ids.
 #pragma once
 
 #include <memory>
@@ -74,6 +74,15 @@ class Metrics {
   prometheus::Family<prometheus::Counter>& requests_refused_;
   prometheus::Family<prometheus::Gauge>& model_info_;
   prometheus::Family<prometheus::Counter>& model_reloads_;
+  prometheus::Family<prometheus::Counter>& raw_samples_;
+  prometheus::Family<prometheus::Counter>& raw_missing_;
+  prometheus::Family<prometheus::Counter>& raw_ticks_;
+  // wentwrong_raw_samples_total{sensor, outcome}: [sensor][accepted,
+  // refused, late]; wentwrong_raw_missing_ticks_total{sensor}; and
+  // wentwrong_raw_ticks_total{outcome}: [fused, dropped]. Made at start.
+  prometheus::Counter* raw_sample_series_[fusion::kNumRawSensors][3] = {};
+  prometheus::Counter* raw_missing_series_[fusion::kNumRawSensors] = {};
+  prometheus::Counter* raw_tick_series_[2] = {};
 
   std::mutex models_mu_;
   std::vector<prometheus::Gauge*> model_info_series_

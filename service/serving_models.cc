@@ -28,7 +28,10 @@ v1::ModelSetSummary Summarise(const model::LoadedModelSet& set,
   summary.set_version(set.version);
   for (const std::string& c : set.classes) summary.add_classes(c);
   for (const v1::ModelBundle& bundle : set.bundles) {
-    if (bundle.engine() == model::kDetectorBundleEngine) continue;
+    if (bundle.engine() == model::kDetectorBundleEngine ||
+        bundle.engine() == model::kSoundBundleEngine) {
+      continue;
+    }
     v1::EngineSummary* e = summary.add_engines();
     e->set_engine(bundle.engine());
     e->set_created_at(bundle.provenance().created_at());
@@ -97,6 +100,15 @@ absl::StatusOr<std::shared_ptr<const ServingModelSet>> ServingModelSet::Create(
                        " features but the schema has ", (*encoder)->size()));
     }
     serving->detector = std::move(*detector);
+  }
+  if (set.sound_bundle.has_value()) {
+    absl::StatusOr<std::unique_ptr<fusion::SoundClassifier>> sound =
+        fusion::SoundClassifier::FromBundle(*set.sound_bundle);
+    if (!sound.ok()) {
+      return Invalid(BundleName(set, model::kSoundBundleEngine),
+                     sound.status().message());
+    }
+    serving->sound = std::move(*sound);
   }
   serving->encoder = std::move(*encoder);
   serving->summary = Summarise(set, serving->detector != nullptr);

@@ -15,6 +15,7 @@
 #include "absl/status/statusor.h"
 #include "engine/detect/detector.h"
 #include "engine/features/encoder.h"
+#include "engine/fusion/sound.h"
 #include "engine/model/loader.h"
 #include "wentwrong/v1/service.pb.h"
 
@@ -26,10 +27,14 @@ struct ServingModelSet {
   std::unique_ptr<const FeatureEncoder> encoder;
   // The detector of SAFE behaviour; null when the set has none.
   std::shared_ptr<const detect::NominalDetector> detector;
+  // The sound classifier raw audio is fused with (sound.pb); null when the
+  // set has none (raw sessions then hear NO_SOUND at every tick).
+  std::shared_ptr<const fusion::SoundClassifier> sound;
   v1::ModelSetSummary summary;  // is_default is filled by the registry
 
-  // Builds the encoder and the detector (from set.detector_bundle) of
-  // `set`. InvalidArgument naming the bundle when they do not build.
+  // Builds the encoder, the detector (from set.detector_bundle) and the
+  // sound classifier (from set.sound_bundle) of `set`. InvalidArgument
+  // naming the bundle when they do not build.
   [[nodiscard]] static absl::StatusOr<std::shared_ptr<const ServingModelSet>>
   Create(model::LoadedModelSet set);
 };
