@@ -4,7 +4,8 @@
 # place it checks and exits.
 # Usage: scripts/install-deps.sh [--runtime] [--check | --list]
 #   --runtime only what wentwrongd needs to run (the container's runtime
-#             stage, Dockerfile); after installing, apt's lists are removed.
+#             stage, Dockerfile); after installing, apt's cache and lists
+#             are removed.
 #   --check   list what is missing and exit 1 if anything is, install nothing.
 #   --list    print the package names, one a line, and exit.
 set -euo pipefail
@@ -80,5 +81,5 @@ fi
 export DEBIAN_FRONTEND=noninteractive
 $sudo apt-get update -q
 $sudo apt-get install -y -q --no-install-recommends "${missing[@]}"
-if $runtime; then $sudo rm -rf /var/lib/apt/lists/*; fi
+if $runtime; then $sudo apt-get clean; $sudo rm -rf /var/lib/apt/lists/*; fi
 echo "install-deps: done"
