@@ -10,8 +10,9 @@ add_executable(wentwrong
   detector_flags.cc
   sound_training.cc
   replay_command.cc
+  raw_agreement.cc
   load_command.cc)
 target_link_libraries(wentwrong PRIVATE
   wentwrong_cli_flags wentwrong_sim wentwrong_data wentwrong_features
   wentwrong_engines wentwrong_model wentwrong_train wentwrong_eval
-  wentwrong_client wentwrong_detect wentwrong_sim_sound)
+  wentwrong_client wentwrong_detect wentwrong_session wentwrong_sim_sound)
