@@ -1,6 +1,9 @@
 // wentwrong replay: streams recorded episodes to a running wentwrongd and
 // prints, per episode, the truth beside every engine's verdict, the
-// consensus, the detection and the evidence; then a summary.
+// consensus, the detection and the evidence; then a summary. --raw streams
+// each episode's raw form (raw/<id>.rawpb and derived plan events) instead;
+// --compare-raw runs both forms through in-process sessions and prints how
+// often they agree (raw_agreement.h).
 #include <algorithm>
 #include <cmath>
 #include <condition_variable>
@@ -18,9 +21,11 @@
 #include "absl/strings/str_split.h"
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
+#include "clients/cli/raw_agreement.h"
 #include "clients/cpp/episode_client.h"
 #include "clients/cpp/episode_requests.h"
 #include "engine/data/dataset.h"
+#include "engine/data/raw_stream.h"
 
 namespace wentwrong::cli {
 namespace {
@@ -38,11 +43,15 @@ struct ReplayFlags {
   bool identify_at_end_only = false;
   double deadline = 0;
   double connect_timeout = 10;
+  bool raw = false;
+  bool compare_raw = false;
+  std::string models = "models";
 };
 
 void AddFlags(FlagSet& flags, ReplayFlags* f) {
-  flags.AddString("server", &f->server, "wentwrongd's gRPC address HOST:PORT");
-  flags.Require("server");
+  flags.AddString("server", &f->server,
+                  "wentwrongd's gRPC address HOST:PORT (not with "
+                  "--compare-raw)");
   flags.AddString("model-set", &f->model_set,
                   "model set to use (empty: the server's default)");
   flags.AddString("engines", &f->engines,
@@ -59,12 +68,22 @@ void AddFlags(FlagSet& flags, ReplayFlags* f) {
                   "deadline of each episode's stream, seconds (0: none)");
   flags.AddDouble("connect-timeout", &f->connect_timeout,
                   "seconds to wait for the server to accept a connection");
+  flags.AddBool("raw", &f->raw,
+                "stream each episode's raw form: raw/<id>.rawpb and plan "
+                "events derived from the recorded actions");
+  flags.AddBool("compare-raw", &f->compare_raw,
+                "no server: run the fused and the raw form of every episode "
+                "through in-process sessions on --models and print their "
+                "agreement");
+  flags.AddString("models", &f->models,
+                  "--compare-raw: folder of <name>/<version>/ model sets");
 }
 
 // The bool flags of replay: they take no separate value.
 const std::set<std::string>& BoolFlags() {
-  static const std::set<std::string> kBool = {"realtime", "plan-events",
-                                              "identify-at-end-only", "help"};
+  static const std::set<std::string> kBool = {
+      "realtime", "plan-events", "identify-at-end-only",
+      "raw",      "compare-raw", "help"};
   return kBool;
 }
 
@@ -277,9 +296,9 @@ void PrintSummary(const Summary& s) {
 
 // Streams every episode on `parallel` threads and hands each outcome to
 // `print` in data set order as soon as it and those before it are done.
-template <typename Print>
+template <typename Requests, typename Print>
 void StreamAll(v1::AnomalyService::Stub& stub, const Dataset& dataset,
-               const client::EpisodeRequestOptions& request_options,
+               Requests requests_of,
                const client::StreamOptions& stream_options, int parallel,
                Print print) {
   const size_t n = dataset.episodes.size();
@@ -295,9 +314,12 @@ void StreamAll(v1::AnomalyService::Stub& stub, const Dataset& dataset,
         if (next >= n) return;
         i = next++;
       }
-      const std::vector<v1::EpisodeRequest> requests =
-          client::EpisodeRequests(dataset.episodes[i], request_options);
-      Outcome outcome{client::StreamEpisode(stub, requests, stream_options)};
+      absl::StatusOr<std::vector<v1::EpisodeRequest>> requests =
+          requests_of(dataset.episodes[i]);
+      Outcome outcome{
+          requests.ok()
+              ? client::StreamEpisode(stub, *requests, stream_options)
+              : absl::StatusOr<client::EpisodeAnswers>(requests.status())};
       std::lock_guard<std::mutex> lock(mu);
       outcomes[i] = std::move(outcome);
       cv.notify_all();
@@ -332,6 +354,14 @@ absl::Status CheckFlags(const ReplayFlags& f) {
   }
   if (!(f.connect_timeout > 0)) {
     return absl::InvalidArgumentError("--connect-timeout: must be > 0");
+  }
+  if (f.compare_raw && !f.server.empty()) {
+    return absl::InvalidArgumentError(
+        "--compare-raw runs in-process sessions; it takes --models, not "
+        "--server");
+  }
+  if (!f.compare_raw && f.server.empty()) {
+    return absl::InvalidArgumentError("missing required flag --server");
   }
   return absl::OkStatus();
 }
@@ -377,6 +407,17 @@ int RunReplay(const Args& args) {
                  std::string(dataset.status().message()).c_str());
     return 1;
   }
+  const fs::path dir =
+      fs::is_directory(positional[0])
+          ? fs::path(positional[0])
+          : fs::path(positional[0]).parent_path().parent_path();
+  if (f.compare_raw) {
+    RawAgreementOptions agreement;
+    agreement.models = f.models;
+    agreement.model_set = f.model_set.empty() ? "default" : f.model_set;
+    agreement.requests = RequestOptions(f);
+    return RunRawAgreement(*dataset, dir, agreement);
+  }
   const std::shared_ptr<grpc::Channel> channel = client::MakeChannel(f.server);
   if (!channel->WaitForConnected(std::chrono::system_clock::now() +
                                  std::chrono::milliseconds(static_cast<int64_t>(
@@ -394,9 +435,18 @@ int RunReplay(const Args& args) {
   stream_options.keep_steps = false;
   const std::string safe = dataset->info.classes(0);
   Summary summary;
-  std::printf("== replaying %zu episodes to %s\n", dataset->episodes.size(),
-              f.server.c_str());
-  StreamAll(*stub, *dataset, RequestOptions(f), stream_options,
+  std::printf("== replaying %zu episodes to %s%s\n", dataset->episodes.size(),
+              f.server.c_str(), f.raw ? " (raw form)" : "");
+  const client::EpisodeRequestOptions request_options = RequestOptions(f);
+  const auto requests_of =
+      [&](const Episode& e) -> absl::StatusOr<std::vector<v1::EpisodeRequest>> {
+    if (!f.raw) return client::EpisodeRequests(e, request_options);
+    absl::StatusOr<std::vector<v1::RawSample>> raw =
+        ReadRawStream(RawStreamPath(dir, e.info.id()));
+    if (!raw.ok()) return raw.status();
+    return client::RawEpisodeRequests(e, *raw, request_options);
+  };
+  StreamAll(*stub, *dataset, requests_of, stream_options,
             static_cast<int>(f.parallel),
             [&](const Episode& e, const Outcome& outcome) {
               PrintEpisode(e, outcome, safe, summary);

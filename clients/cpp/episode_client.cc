@@ -44,6 +44,7 @@ class StopFlag {
 std::optional<double> RequestTime(const v1::EpisodeRequest& request) {
   if (request.has_observation()) return request.observation().t();
   if (request.has_plan()) return request.plan().t();
+  if (request.has_raw()) return request.raw().t();
   return std::nullopt;
 }
 

@@ -14,9 +14,9 @@ namespace wentwrong::client {
 
 struct StreamOptions {
   // Pace the stream by the recorded times: a request carrying a time (an
-  // observation's t, a plan event's t) is written (t - t0) / speed seconds
-  // after the first timed request, t0 being that request's time. Default
-  // false: every request is written as soon as the previous one is.
+  // observation's t, a raw sample's or a plan event's t) is written (t - t0) /
+  // speed seconds after the first timed request, t0 being that request's time.
+  // Default false: every request is written as soon as the previous one is.
   bool realtime = false;
   // The speed factor of realtime pacing (2: twice as fast). Must be > 0
   // and finite. Default 1.

@@ -5,6 +5,15 @@
 namespace wentwrong::client {
 namespace {
 
+void FillStart(const Episode& episode, const EpisodeRequestOptions& options,
+               v1::Start* start) {
+  start->set_episode_id(options.episode_id.empty() ? episode.info.id()
+                                                   : options.episode_id);
+  start->set_model_set(options.model_set);
+  for (const std::string& engine : options.engines) start->add_engines(engine);
+  *start->mutable_options() = options.start_options;
+}
+
 bool SameAction(const v1::ActionState& a, const v1::ActionState& b) {
   return a.type() == b.type() && a.target() == b.target() &&
          a.support() == b.support();
@@ -52,12 +61,7 @@ std::vector<v1::EpisodeRequest> EpisodeRequests(
     return requests.back();
   };
 
-  v1::Start* start = next().mutable_start();
-  start->set_episode_id(options.episode_id.empty() ? episode.info.id()
-                                                   : options.episode_id);
-  start->set_model_set(options.model_set);
-  for (const std::string& engine : options.engines) start->add_engines(engine);
-  *start->mutable_options() = options.start_options;
+  FillStart(episode, options, next().mutable_start());
 
   v1::ActionState previous;  // no action before the first step
   for (const v1::EpisodeStep& step : episode.steps) {
@@ -71,6 +75,41 @@ std::vector<v1::EpisodeRequest> EpisodeRequests(
       previous = action;
     }
     *next().mutable_observation() = observation;
+  }
+  next().mutable_end();
+  return requests;
+}
+
+std::vector<v1::EpisodeRequest> RawEpisodeRequests(
+    const Episode& episode, const std::vector<v1::RawSample>& raw,
+    const EpisodeRequestOptions& options) {
+  std::vector<v1::PlanEvent> plan;
+  v1::ActionState previous;
+  for (const v1::EpisodeStep& step : episode.steps) {
+    const v1::Observation& observation = step.observation();
+    if (!observation.has_manipulation()) continue;
+    const v1::ActionState& action = observation.manipulation().action();
+    for (v1::PlanEvent& event :
+         PlanEventsBetween(previous, action, observation.t())) {
+      plan.push_back(std::move(event));
+    }
+    previous = action;
+  }
+  std::vector<v1::EpisodeRequest> requests;
+  requests.reserve(raw.size() + plan.size() + 2);
+  uint64_t seq = 0;
+  auto next = [&]() -> v1::EpisodeRequest& {
+    requests.emplace_back().set_seq(++seq);
+    return requests.back();
+  };
+  FillStart(episode, options, next().mutable_start());
+  size_t p = 0, r = 0;
+  while (p < plan.size() || r < raw.size()) {
+    if (p < plan.size() && (r >= raw.size() || plan[p].t() <= raw[r].t())) {
+      *next().mutable_plan() = std::move(plan[p++]);
+    } else {
+      *next().mutable_raw() = raw[r++];
+    }
   }
   next().mutable_end();
   return requests;

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "engine/data/dataset.h"
+#include "wentwrong/v1/raw.pb.h"
 #include "wentwrong/v1/service.pb.h"
 
 namespace wentwrong::client {
@@ -37,6 +38,17 @@ struct EpisodeRequestOptions {
 // and the server judges it.
 std::vector<v1::EpisodeRequest> EpisodeRequests(
     const Episode& episode, const EpisodeRequestOptions& options = {});
+
+// The raw form of `episode`: what a robot that does not fuse its sensors
+// would have sent. Start (seq 1) with the options above, then the raw
+// samples `raw` (raw/<id>.rawpb, ReadRawStream) and the plan events derived
+// from the recorded actions (PlanEventsBetween, at each observation's t,
+// whatever options.plan_events says) merged by time, a plan event before a
+// raw sample at the same time, each list in its own order; then End. The
+// fused observations are not sent. Never fails.
+std::vector<v1::EpisodeRequest> RawEpisodeRequests(
+    const Episode& episode, const std::vector<v1::RawSample>& raw,
+    const EpisodeRequestOptions& options = {});
 
 // The plan events that stand between two consecutive recorded actions
 // (`previous` at the step before, `current` at time t), in the order
