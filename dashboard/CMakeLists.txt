@@ -1,0 +1,63 @@
+# The live dashboard wentwrongd serves at / (docs/dashboard.md): our page
+# (index.html, app.js, style.css) and uPlot's dist files from npm, copied
+# into <build>/dashboard/, the folder wentwrongd finds beside its bin/.
+# `npm ci` installs exactly package-lock.json (uPlot, and playwright-core
+# for the browser test) into <build>/dashboard-npm/; it runs again only
+# when the lock changes. Node and npm come from scripts/install-deps.sh.
+find_program(WENTWRONG_NPM npm)
+find_program(WENTWRONG_NODE node)
+if(NOT WENTWRONG_NPM OR NOT WENTWRONG_NODE)
+  message(WARNING "node or npm not found: the dashboard page and its browser "
+                  "test are left out (scripts/install-deps.sh installs them)")
+  return()
+endif()
+
+set(npm_dir ${CMAKE_BINARY_DIR}/dashboard-npm)
+set(out_dir ${CMAKE_BINARY_DIR}/dashboard)
+set(page_files index.html app.js style.css)
+set(uplot_dist ${npm_dir}/node_modules/uplot/dist)
+set(npm_stamp ${npm_dir}/npm-ci.stamp)
+
+add_custom_command(
+  OUTPUT ${npm_stamp}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${npm_dir}
+  COMMAND ${CMAKE_COMMAND} -E copy package.json package-lock.json ${npm_dir}
+  COMMAND ${WENTWRONG_NPM} ci --prefix ${npm_dir} --no-audit --no-fund
+          --prefer-offline --loglevel=error
+  COMMAND ${CMAKE_COMMAND} -E touch ${npm_stamp}
+  DEPENDS package.json package-lock.json
+  WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
+  COMMENT "dashboard: npm ci from package-lock.json"
+  VERBATIM)
+
+set(outputs "")
+foreach(file ${page_files})
+  list(APPEND outputs ${out_dir}/${file})
+endforeach()
+list(APPEND outputs ${out_dir}/vendor/uPlot.iife.min.js
+     ${out_dir}/vendor/uPlot.min.css ${out_dir}/vendor/uPlot.LICENSE)
+add_custom_command(
+  OUTPUT ${outputs}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${out_dir}/vendor
+  COMMAND ${CMAKE_COMMAND} -E copy ${page_files} ${out_dir}
+  COMMAND ${CMAKE_COMMAND} -E copy ${uplot_dist}/uPlot.iife.min.js
+          ${uplot_dist}/uPlot.min.css ${out_dir}/vendor
+  COMMAND ${CMAKE_COMMAND} -E copy ${npm_dir}/node_modules/uplot/LICENSE
+          ${out_dir}/vendor/uPlot.LICENSE
+  DEPENDS ${page_files} ${npm_stamp}
+  WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
+  COMMENT "dashboard: the page and uPlot into ${out_dir}"
+  VERBATIM)
+add_custom_target(dashboard ALL DEPENDS ${outputs})
+
+# The browser test: Debian's chromium, headless, driven by playwright-core,
+# loads the page from a real wentwrongd while `wentwrong replay --realtime`
+# streams a sample episode; it saves <build>/dashboard-test/dashboard.png.
+add_test(NAME DashboardBrowserTest
+  COMMAND ${WENTWRONG_NODE} ${PROJECT_SOURCE_DIR}/tests/dashboard/browser_test.cjs
+          --bin ${CMAKE_BINARY_DIR}/bin
+          --modules ${npm_dir}/node_modules
+          --models ${PROJECT_SOURCE_DIR}/models
+          --episode ${PROJECT_SOURCE_DIR}/data/sample/episodes/ep004-dis-pick.jsonl
+          --out ${CMAKE_BINARY_DIR}/dashboard-test)
+set_tests_properties(DashboardBrowserTest PROPERTIES TIMEOUT 120)
