@@ -117,3 +117,5 @@ function(ww_test name)
 endfunction()
 add_subdirectory(tests)
 add_subdirectory(bench)
+# Its own binary folder: <build>/dashboard/ holds only the page served.
+add_subdirectory(dashboard dashboard-cmake)
