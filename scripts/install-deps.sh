@@ -47,7 +47,12 @@ packages=(
   # deploy/ checks (tests/deploy): nginx in front of two servers, envsubst
   # for its template, YAML lint and parsing
   nginx gettext-base yamllint python3-yaml
+  # the dashboard's browser test drives Debian's chromium headless
+  chromium
 )
+# The dashboard's build runs npm ci: Debian's nodejs and npm, unless a node
+# with its npm is on PATH already (the two would conflict).
+command -v node >/dev/null && command -v npm >/dev/null || packages+=(nodejs npm)
 # kubectl renders deploy/k8s (kubectl kustomize): Debian's kubernetes-client,
 # unless a kubectl is installed already (the two would conflict).
 command -v kubectl >/dev/null || packages+=(kubernetes-client)
