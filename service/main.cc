@@ -43,6 +43,10 @@ struct Flags {
   int64_t dashboard_max_watchers;
   int64_t dashboard_queue;
   int64_t dashboard_recent;
+  double raw_max_wait;
+  int64_t max_audio_chunk_bytes;
+  int64_t max_detections;
+  double raw_max_time_jump;
 };
 
 void Register(wentwrong::cli::FlagSet& set, Flags& f) {
@@ -85,6 +89,15 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
              "counted as missed");
   set.AddInt("dashboard-recent", &f.dashboard_recent,
              "recent identifications the dashboard lists");
+  set.AddDouble("raw-max-wait", &f.raw_max_wait,
+                "raw samples: seconds (robot time) a tick waits for late "
+                "samples");
+  set.AddInt("max-audio-chunk-bytes", &f.max_audio_chunk_bytes,
+             "raw samples: largest audio chunk, bytes of PCM");
+  set.AddInt("max-detections", &f.max_detections,
+             "raw samples: most detections in one camera frame");
+  set.AddDouble("raw-max-time-jump", &f.raw_max_time_jump,
+                "raw samples: seconds a sample may be ahead of the newest");
 }
 
 // <dir of this binary>/../dashboard when it exists, else empty.
@@ -112,7 +125,9 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
            {f.max_plan_events, "max-plan-events"},
            {f.max_message_bytes, "max-message-bytes"},
            {f.dashboard_queue, "dashboard-queue"},
-           {f.dashboard_recent, "dashboard-recent"}}) {
+           {f.dashboard_recent, "dashboard-recent"},
+           {f.max_audio_chunk_bytes, "max-audio-chunk-bytes"},
+           {f.max_detections, "max-detections"}}) {
     if (absl::Status s = positive(value, name); !s.ok()) return s;
   }
   if (f.max_message_bytes > INT32_MAX) {
@@ -129,6 +144,13 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
     return absl::InvalidArgumentError(
         "--idle-timeout, --drain-timeout and --reload-every must be >= 0");
   }
+  if (!(f.raw_max_wait >= 0 && f.raw_max_wait <= 60)) {
+    return absl::InvalidArgumentError("--raw-max-wait: want 0..60 seconds");
+  }
+  if (!(f.raw_max_time_jump > 0 && f.raw_max_time_jump <= 3600)) {
+    return absl::InvalidArgumentError(
+        "--raw-max-time-jump: want more than 0, at most 3600 seconds");
+  }
   options->grpc_address = f.grpc_address;
   options->http_address = f.http_address;
   options->models = f.models;
@@ -144,6 +166,11 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   options->session.max_plan_events = static_cast<uint32_t>(f.max_plan_events);
   options->session.unknown_confidence = f.unknown_confidence;
   options->session.require_detection = f.require_detection;
+  options->session.raw.max_wait_seconds = f.raw_max_wait;
+  options->session.raw.max_audio_chunk_bytes =
+      static_cast<uint32_t>(f.max_audio_chunk_bytes);
+  options->session.raw.max_detections = static_cast<uint32_t>(f.max_detections);
+  options->session.raw.max_time_jump_seconds = f.raw_max_time_jump;
   options->dashboard_dir = f.dashboard_dir;
   options->dashboard.max_watchers =
       static_cast<uint32_t>(f.dashboard_max_watchers);
@@ -194,7 +221,11 @@ int main(int argc, char** argv) {
           DefaultDashboardDir(),
           defaults.dashboard.max_watchers,
           defaults.dashboard.queue_length,
-          defaults.dashboard.recent_identifications};
+          defaults.dashboard.recent_identifications,
+          defaults.session.raw.max_wait_seconds,
+          defaults.session.raw.max_audio_chunk_bytes,
+          defaults.session.raw.max_detections,
+          defaults.session.raw.max_time_jump_seconds};
   wentwrong::cli::FlagSet flags("wentwrongd [--flag value]...");
   Register(flags, f);
   ServerOptions options;
