@@ -67,6 +67,8 @@ class NginxBalancingTest(unittest.TestCase):
     def test_streams_go_through_nginx_to_both_replicas(self):
         prefix = tempfile.mkdtemp(prefix="wentwrong-nginx-test-")
         self.addCleanup(shutil.rmtree, prefix, True)
+        # Run as root, nginx's workers run as nobody: let them reach tmp/.
+        os.chmod(prefix, 0o755)
         with open(os.path.join(du.SAMPLE, "manifest.jsonl")) as f:
             episodes = len([line for line in f if line.strip()])
         with du.Wentwrongd() as a, du.Wentwrongd() as b:
