@@ -27,3 +27,9 @@ target_compile_options(engine_step_bench PRIVATE -Wno-maybe-uninitialized)
 # and a trained SVM.
 add_executable(sound_bench sound_bench.cc)
 target_link_libraries(sound_bench PRIVATE wentwrong_fusion wentwrong_sim_sound)
+
+# The dashboard's cost per session step: unwatched and watched.
+add_executable(episode_feed_bench episode_feed_bench.cc)
+target_link_libraries(episode_feed_bench
+  PRIVATE wentwrong_server wentwrong_data wentwrong_model)
+target_compile_options(episode_feed_bench PRIVATE -Wno-maybe-uninitialized)
