@@ -58,6 +58,13 @@ class EntrypointTest(unittest.TestCase):
         self.assertEqual(ran.returncode, 2)
         self.assertIn("--max-sessions 0", ran.stderr)
 
+    def test_no_variables_and_other_prefixes_pass(self):
+        # Kubernetes' service variables for a Service "wentwrongd" start
+        # with WENTWRONGD_, not WENTWRONG_: they are not flags and not refused.
+        ran = self.run_entrypoint("--help", WENTWRONGD_SERVICE_HOST="10.0.0.1")
+        self.assertEqual(ran.returncode, 0, ran.stderr)
+        self.assertIn("--drain-timeout", ran.stdout)
+
     def test_an_unknown_variable_is_refused(self):
         ran = self.run_entrypoint(WENTWRONG_MAX_SESSION="5")
         self.assertEqual(ran.returncode, 2)
