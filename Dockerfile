@@ -1,11 +1,11 @@
 # wentwrongd in a container: docker build -t wentwrongd .
 # docs/deployment.md says how to run it and which variables it reads.
 #
-# Every RUN step is a script that CI runs too (tests/deploy/dockerfile_test.py
+# Every RUN step is a script that CI runs too (tests/deploy/container_test.py
 # checks that): the build stage installs the build's Debian packages and
 # builds exactly as `make test` does; the runtime stage installs only the
 # libraries wentwrongd links (scripts/install-deps.sh --runtime, checked
-# against ldd by tests/deploy/runtime_packages_test.py).
+# against ldd by the same test).
 
 FROM debian:bookworm AS build
 WORKDIR /src
