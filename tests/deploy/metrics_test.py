@@ -96,7 +96,7 @@ class DashboardTest(unittest.TestCase):
         # an unknown model set ends a stream with NOT_FOUND.
         with du.Wentwrongd("--max-steps", "360") as server:
             replayed = du.replay(server.grpc_port)
-            self.assertIn("max_steps 360 reached", replayed.stdout, replayed.stderr)
+            self.assertEqual(replayed.returncode, 1, replayed.stderr)  # requests refused
             unknown = du.replay(server.grpc_port, "--model-set", "no-such-set", du.SAMPLE)
             self.assertNotEqual(unknown.returncode, 0)
             served = {name for name, _, _ in du.parse_metrics(server.metrics())}
