@@ -32,14 +32,21 @@ class EntrypointTest(unittest.TestCase):
         server._env = entrypoint_env(
             WENTWRONG_MODELS=du.MODELS, WENTWRONG_GRPC_ADDRESS="127.0.0.1:0",
             WENTWRONG_HTTP_ADDRESS="127.0.0.1:0", WENTWRONG_READY_FILE=server.ready_file,
-            WENTWRONG_THREADS="2", WENTWRONG_REQUIRE_DETECTION="false")
+            WENTWRONG_THREADS="2", WENTWRONG_REQUIRE_DETECTION="false",
+            WENTWRONG_MAX_STEPS="100")
+        # Started by the variables alone: the fixture's flags are replaced by none.
+        server.default_flags = lambda: []
         with server:
-            server.start  # started by the variables alone, with no argument
             status, body = du.http_get(server.http_port, "/readyz")
             self.assertEqual((status, body), (200, "ready\n"))
+            # ep004 has 124 steps: past WENTWRONG_MAX_STEPS, 24 are refused.
             replayed = du.replay(server.grpc_port,
                                  os.path.join(du.SAMPLE, "episodes", "ep004-dis-pick.jsonl"))
-            self.assertEqual(replayed.returncode, 0, replayed.stdout + replayed.stderr)
+            self.assertEqual(replayed.returncode, 1, replayed.stdout + replayed.stderr)
+            metrics = server.metrics()
+            self.assertEqual(du.metric_sum(metrics, "wentwrong_requests_refused_total",
+                                           code="RESOURCE_EXHAUSTED"), 24)
+            self.assertEqual(du.metric_sum(metrics, "wentwrong_observations_total"), 100)
             self.assertEqual(server.stop(), 0, server.log())
 
     def test_a_bad_value_is_refused_naming_its_flag(self):
