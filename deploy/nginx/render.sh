@@ -1,6 +1,6 @@
 #!/usr/bin/env sh
 # Writes PREFIX/nginx.conf from nginx.conf.template (beside this script)
-# and makes PREFIX/tmp/ for nginx's temporary files. Then run
+# and makes the folder tmp in PREFIX for nginx's temporary files. Then run
 # `nginx -p PREFIX -c PREFIX/nginx.conf`.
 # Usage: render.sh PREFIX GRPC_PORT HTTP_PORT "HOST:GRPC_PORT[,...]" "HOST:HTTP_PORT[,...]"
 # Only these placeholders are replaced; nginx's own $variables stay.
