@@ -122,6 +122,10 @@ class Metrics::Observer final : public SessionObserver {
             static_cast<double>(delta.fusion.missing[i]));
       }
     }
+    if (delta.fusion.refused_no_kind != 0) {
+      metrics_->raw_refused_no_kind_->Increment(
+          static_cast<double>(delta.fusion.refused_no_kind));
+    }
     if (delta.fusion.ticks != 0) {
       metrics_->raw_tick_series_[0]->Increment(
           static_cast<double>(delta.fusion.ticks));
@@ -193,8 +197,9 @@ Metrics::Metrics()
       raw_samples_(BuildCounter()
                        .Name("wentwrong_raw_samples_total")
                        .Help("Raw sensor samples by sensor and outcome "
-                             "(accepted; refused; late: arrived after their "
-                             "tick closed).")
+                             "(accepted; refused; late: accepted after their "
+                             "tick closed; sensor none: a sample without a "
+                             "kind).")
                        .Register(*registry_)),
       raw_missing_(BuildCounter()
                        .Name("wentwrong_raw_missing_ticks_total")
@@ -224,6 +229,8 @@ Metrics::Metrics()
     }
     raw_missing_series_[i] = &raw_missing_.Add({{"sensor", sensor}});
   }
+  raw_refused_no_kind_ =
+      &raw_samples_.Add({{"sensor", "none"}, {"outcome", "refused"}});
   raw_tick_series_[0] = &raw_ticks_.Add({{"outcome", "fused"}});
   raw_tick_series_[1] = &raw_ticks_.Add({{"outcome", "dropped"}});
 }

@@ -83,6 +83,7 @@ class Metrics {
   prometheus::Counter* raw_sample_series_[fusion::kNumRawSensors][3] = {};
   prometheus::Counter* raw_missing_series_[fusion::kNumRawSensors] = {};
   prometheus::Counter* raw_tick_series_[2] = {};
+  prometheus::Counter* raw_refused_no_kind_ = nullptr;  // sensor "none"
 
   std::mutex models_mu_;
   std::vector<prometheus::Gauge*> model_info_series_

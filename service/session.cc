@@ -10,6 +10,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "engine/features/layouts.h"
+#include "engine/fusion/raw_validate.h"
 #include "service/session_identify.h"
 #include "service/session_validate.h"
 
@@ -70,6 +71,10 @@ absl::Status CheckStart(const v1::Start& start, const ServingModelSet& models,
   }
   if (options.max_steps < 1) {
     return absl::InvalidArgumentError("max_steps must be >= 1 (--max-steps)");
+  }
+  if (absl::Status raw = fusion::ValidateRawFusionOptions(options.raw);
+      !raw.ok()) {
+    return raw;
   }
   return absl::OkStatus();
 }
@@ -406,6 +411,8 @@ void Session::State::ReportRaw() {
     take(now.missing[i], reported.fusion.missing[i], delta.fusion.missing[i]);
   }
   take(now.ticks, reported.fusion.ticks, delta.fusion.ticks);
+  take(now.refused_no_kind, reported.fusion.refused_no_kind,
+       delta.fusion.refused_no_kind);
   take(dropped_ticks, reported.dropped_ticks, delta.dropped_ticks);
   if (any) observer->OnRawCounts(delta);
 }
