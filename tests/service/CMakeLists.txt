@@ -13,6 +13,13 @@ ww_test(session_identify_test session_identify_test.cc LIBS wentwrong_test_model
 ww_test(identify_test identify_test.cc LIBS wentwrong_test_models
         wentwrong_features wentwrong_identify_base wentwrong_train
         wentwrong_model wentwrong_engines)
+# Raw samples in sessions: simulated episodes' raw streams.
+add_library(wentwrong_raw_test_util raw_test_util.cc)
+target_link_libraries(wentwrong_raw_test_util
+  PUBLIC wentwrong_data wentwrong_proto
+  PRIVATE wentwrong_sim wentwrong_client)
+ww_test(raw_session_test raw_session_test.cc LIBS wentwrong_test_models
+        wentwrong_raw_test_util)
 ww_test(serving_models_test serving_models_test.cc LIBS wentwrong_test_models
         wentwrong_model_files)
 
