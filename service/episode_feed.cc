@@ -215,6 +215,9 @@ class EpisodeFeed::Observer final : public SessionObserver {
                         const std::vector<double>& seconds) override {
     if (inner_ != nullptr) inner_->OnIdentification(identification, seconds);
   }
+  void OnRawCounts(const RawCounts& delta) override {
+    if (inner_ != nullptr) inner_->OnRawCounts(delta);
+  }
   const std::atomic<bool>* WatchFlag(const v1::SessionInfo& info) override {
     entry_ = feed_->Open(info);
     return &entry_->watched;
