@@ -38,6 +38,7 @@ foreach(name grpc_service stream_errors parallel_streams http server_metrics dra
   ww_test(${name}_test ${name}_test.cc LIBS wentwrong_server_test_util)
 endforeach()
 add_dependencies(wentwrongd_test wentwrongd)
+target_link_libraries(server_metrics_test PRIVATE wentwrong_raw_test_util)
 ww_test(generic_stream_test generic_stream_test.cc LIBS wentwrong_server_test_util
         wentwrong_data wentwrong_train wentwrong_model_files wentwrong_engines)
 

@@ -14,6 +14,7 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "service/server.h"
+#include "tests/service/raw_test_util.h"
 #include "tests/service/server_test_util.h"
 #include "tests/service/test_models.h"
 
@@ -114,12 +115,78 @@ TEST_F(ServerMetricsTest, RefusedRequestsAreCountedByCode) {
           "wentwrong_requests_refused_total{code=\"INVALID_ARGUMENT\"} 1"));
 }
 
+// The value of the series `name{labels}` in `text`; -1 when it is absent.
+double Series(const std::string& text, const std::string& series) {
+  const size_t at = text.find("\n" + series + " ");
+  if (at == std::string::npos) return -1;
+  return std::stod(text.substr(at + series.size() + 2));
+}
+
+TEST_F(ServerMetricsTest, RawSamplesAreCountedBySensorAndOutcome) {
+  const std::string before = Scrape();
+  for (const char* sensor : {"audio", "gripper", "laser", "objects"}) {
+    for (const char* outcome : {"accepted", "refused", "late"}) {
+      EXPECT_EQ(Series(before, absl::StrFormat("wentwrong_raw_samples_total{"
+                                               "outcome=\"%s\",sensor=\"%s\"}",
+                                               outcome, sensor)),
+                0)
+          << sensor << " " << outcome;
+    }
+  }
+  const RawEpisode& e = RawEpisodes().at(0);
+  std::vector<v1::EpisodeRequest> requests = RawStream(e);
+  // A gripper reading with a NaN force before End: refused, counted.
+  v1::EpisodeRequest bad = requests.at(requests.size() - 2);
+  ASSERT_TRUE(bad.has_raw());
+  bad.mutable_raw()->mutable_gripper()->set_force_n(std::nan(""));
+  requests.insert(requests.end() - 1, bad);
+  for (size_t i = 0; i < requests.size(); ++i) requests[i].set_seq(i + 1);
+  const StreamResult result = RunStream(*stub_, requests);
+  ASSERT_TRUE(result.status.ok()) << result.status.error_message();
+  ASSERT_EQ(OfKind(result.responses, v1::EpisodeResponse::kError).size(), 1u);
+  for (int i = 0; i < 500 && server_->open_streams() > 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  const std::string text = Scrape();
+  uint64_t samples[4] = {};
+  for (const v1::EpisodeRequest& r : requests) {
+    if (r.has_raw()) ++samples[static_cast<int>(r.raw().kind_case()) - 2];
+  }
+  const char* sensors[4] = {"audio", "gripper", "laser", "objects"};
+  for (int i = 0; i < 4; ++i) {
+    const double accepted = Series(
+        text, absl::StrFormat(
+                  "wentwrong_raw_samples_total{outcome=\"accepted\",sensor="
+                  "\"%s\"}",
+                  sensors[i]));
+    EXPECT_EQ(accepted, static_cast<double>(samples[i] - (i == 1 ? 1 : 0)))
+        << sensors[i];
+  }
+  EXPECT_EQ(Series(text,
+                   "wentwrong_raw_samples_total{outcome=\"refused\",sensor="
+                   "\"gripper\"}"),
+            1);
+  EXPECT_EQ(Series(text,
+                   "wentwrong_requests_refused_total{code="
+                   "\"INVALID_ARGUMENT\"}"),
+            1);
+  const size_t steps =
+      OfKind(result.responses, v1::EpisodeResponse::kStep).size();
+  EXPECT_EQ(Series(text, "wentwrong_raw_ticks_total{outcome=\"fused\"}"),
+            static_cast<double>(steps));
+  EXPECT_EQ(Series(text, "wentwrong_observations_total"),
+            static_cast<double>(steps));
+  EXPECT_GE(Series(text, "wentwrong_raw_missing_ticks_total{sensor=\"audio\"}"),
+            0);
+}
+
 TEST_F(ServerMetricsTest, PromtoolAcceptsTheText) {
   const char* promtool = "/usr/bin/promtool";
   if (!std::filesystem::exists(promtool)) {
     GTEST_SKIP() << "no " << promtool << " (Debian package prometheus)";
   }
   StreamSome();
+  ASSERT_TRUE(RunStream(*stub_, RawStream(RawEpisodes().at(0))).status.ok());
   const std::filesystem::path file =
       std::filesystem::temp_directory_path() /
       absl::StrFormat("wentwrong-metrics-%d.txt", getpid());
