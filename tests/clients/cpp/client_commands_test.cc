@@ -100,6 +100,59 @@ TEST_F(ClientCommandsTest, ReplayUsageAndFailures) {
   EXPECT_THAT(unreachable.err, HasSubstr("cannot connect"));
 }
 
+// A small data set with raw streams (simulate --raw), made once.
+std::string RawSet(const fs::path& scratch) {
+  static const std::string* const dir = [&] {
+    const fs::path out = scratch / "rawset";
+    const CommandResult r = RunWentwrong(
+        absl::StrCat("simulate --out '", out.string(),
+                     "' --seed 3 --episodes-dis 1 --episodes-loc 1 "
+                     "--episodes-tower 1 --unb-fraction 1 --threads 2 --raw"),
+        scratch);
+    EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
+    return new std::string(out.string());
+  }();
+  return *dir;
+}
+
+TEST_F(ClientCommandsTest, ReplayRawStreamsTheRawFormToWentwrongd) {
+  const CommandResult r =
+      Run(absl::StrCat("replay --raw --server ", server_->address(), " '",
+                       RawSet(*scratch_), "' --parallel 2"));
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_THAT(r.out, HasSubstr("(raw form)"));
+  EXPECT_THAT(r.out, HasSubstr("consensus"));
+  EXPECT_THAT(r.out, Not(HasSubstr("refused seq")));
+  EXPECT_THAT(r.out, HasSubstr("== summary: 3 episodes streamed, 0 failed"));
+  // A data set without raw streams: every episode fails, naming the file.
+  const CommandResult none =
+      Run(absl::StrCat("replay --raw --server ", server_->address(), " '",
+                       Sample(), "/episodes/ep001-safe-pick.jsonl'"));
+  EXPECT_EQ(none.exit_code, 1);
+  EXPECT_THAT(none.out, HasSubstr("not streamed"));
+  EXPECT_THAT(none.out, HasSubstr("ep001-safe-pick.rawpb"));
+}
+
+TEST_F(ClientCommandsTest, CompareRawPrintsBothFormsAndTheAgreement) {
+  const CommandResult r =
+      Run(absl::StrCat("replay --compare-raw --models '",
+                       wentwrong::testing::TestModelRoot().string(), "' '",
+                       RawSet(*scratch_), "'"));
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_THAT(r.out, HasSubstr("== fused and raw forms of 3 episodes"));
+  EXPECT_THAT(r.out, HasSubstr("== agreement: "));
+  EXPECT_THAT(r.out, HasSubstr("/3 episodes"));
+  EXPECT_THAT(r.out, HasSubstr("gripper state"));
+  EXPECT_EQ(Run(absl::StrCat("replay --compare-raw --server x '",
+                             RawSet(*scratch_), "'"))
+                .exit_code,
+            2);
+  const CommandResult no_models =
+      Run(absl::StrCat("replay --compare-raw --models '", scratch_->string(),
+                       "/none' '", RawSet(*scratch_), "'"));
+  EXPECT_EQ(no_models.exit_code, 1);
+}
+
 TEST_F(ClientCommandsTest, LoadReportsObservationsAndNoErrors) {
   const CommandResult r =
       Run(absl::StrCat("load --server ", server_->address(),

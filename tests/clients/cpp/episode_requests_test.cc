@@ -138,5 +138,67 @@ TEST(PlanEventsBetweenTest, KindsOfChange) {
   EXPECT_EQ(end[0].kind(), v1::PlanEvent::KIND_ACTION_END);
 }
 
+TEST(RawEpisodeRequestsTest, RawSamplesAndDerivedPlanEventsMergedByTime) {
+  ASSERT_FALSE(Sample().episodes.empty());
+  const Episode& episode = Sample().episodes[0];
+  std::vector<v1::RawSample> raw;
+  for (const v1::EpisodeStep& step : episode.steps) {
+    v1::RawSample& at = raw.emplace_back();
+    at.set_t(step.observation().t());
+    at.mutable_laser()->set_distance_m(0.5);
+    v1::RawSample& after = raw.emplace_back();
+    after.set_t(step.observation().t() + 0.05);
+    after.mutable_gripper()->set_finger_position(100);
+  }
+  EpisodeRequestOptions options;
+  options.model_set = "default";
+  const std::vector<v1::EpisodeRequest> requests =
+      RawEpisodeRequests(episode, raw, options);
+  ASSERT_GE(requests.size(), raw.size() + 2);
+  EXPECT_EQ(requests.front().start().episode_id(), episode.info.id());
+  EXPECT_EQ(requests.front().start().model_set(), "default");
+  EXPECT_TRUE(requests.back().has_end());
+  size_t raws = 0, plans = 0;
+  double last_t = -1;
+  v1::ActionState running;
+  for (size_t i = 0; i < requests.size(); ++i) {
+    const v1::EpisodeRequest& r = requests[i];
+    EXPECT_EQ(r.seq(), i + 1);
+    EXPECT_FALSE(r.has_observation());
+    if (!r.has_raw() && !r.has_plan()) continue;
+    const double t = r.has_raw() ? r.raw().t() : r.plan().t();
+    EXPECT_GE(t, last_t);
+    last_t = t;
+    if (r.has_raw()) {
+      // Each sample at a step's time sees the plan as of that step.
+      if (r.raw().has_laser()) {
+        const v1::ActionState& recorded =
+            episode.steps[raws / 2].observation().manipulation().action();
+        EXPECT_EQ(running.type(), recorded.type()) << "t " << t;
+        EXPECT_EQ(running.phase(), recorded.phase()) << "t " << t;
+      }
+      ++raws;
+    } else {
+      ++plans;
+      switch (r.plan().kind()) {
+        case v1::PlanEvent::KIND_ACTION_START:
+          running = r.plan().action();
+          break;
+        case v1::PlanEvent::KIND_ACTION_PHASE:
+          running.set_phase(r.plan().action().phase());
+          break;
+        case v1::PlanEvent::KIND_ACTION_END:
+          running.Clear();
+          break;
+        default:
+          break;
+      }
+    }
+  }
+  EXPECT_EQ(raws, raw.size());
+  EXPECT_GT(plans, 0u);
+  EXPECT_EQ(requests.size(), raws + plans + 2);
+}
+
 }  // namespace
 }  // namespace wentwrong::client
