@@ -10,4 +10,5 @@ ww_test(fusion_world_model_test world_model_test.cc LIBS wentwrong_fusion)
 ww_test(fusion_raw_validate_test raw_validate_test.cc LIBS wentwrong_fusion)
 ww_test(fusion_raw_fusion_test raw_fusion_test.cc LIBS wentwrong_fusion)
 ww_test(fusion_raw_fusion_sim_test raw_fusion_sim_test.cc
-  LIBS wentwrong_fusion wentwrong_sim)
+  LIBS wentwrong_fusion wentwrong_sim wentwrong_model wentwrong_features
+  wentwrong_engines wentwrong_data)
