@@ -27,8 +27,12 @@ struct WorldModelOptions {
   double min_confidence = 0.3;
   // Position smoothing: new = old + gain * (detected - old); a jump larger
   // than jump_m is taken at once (the object was moved), as is the first
-  // sighting after the object was not believed present.
-  double smoothing_gain = 0.6;
+  // sighting after the object was not believed present. The default gain
+  // of 1 reports each detection as it is, as the simulator's world model
+  // does: the shipped models learnt from unsmoothed beliefs, and a gain of
+  // 0.6 makes the CRF engines disagree with the fused path on up to 30% of
+  // episodes (docs/fusion.md). Lower it for detections noisier than those.
+  double smoothing_gain = 1.0;
   double jump_m = 0.03;
   // The arm occludes an object when the gripper is within this horizontal
   // distance of it and between its bottom and occlusion_height_m above

@@ -5,12 +5,15 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <map>
 #include <mutex>
 #include <string>
 #include <vector>
 
+#include "engine/features/encoder.h"
 #include "engine/fusion/raw_fusion.h"
+#include "engine/model/loader.h"
 #include "gtest/gtest.h"
 #include "sim/raw_streams.h"
 #include "sim/simulator.h"
@@ -105,9 +108,9 @@ std::vector<v1::Observation> FuseRaw(const sim::SimulatedEpisode& e,
   return ticks;
 }
 
-TEST(RawFusionSimTest, RawPathAgreesWithFusedObservations) {
-  // A few episodes of every cause; WENTWRONG_RAW_AGREEMENT_FULL=1 runs the
-  // paper's 120 and 10 safe ones per scenario (docs/fusion.md's figures).
+// A few episodes of every cause; WENTWRONG_RAW_AGREEMENT_FULL=1 runs the
+// paper's 120 and 10 safe ones per scenario (docs/fusion.md's figures).
+sim::SimulationPlan Plan() {
   sim::SimulationPlan plan;
   const char* full = std::getenv("WENTWRONG_RAW_AGREEMENT_FULL");
   if (full != nullptr && std::string(full) == "1") {
@@ -118,6 +121,11 @@ TEST(RawFusionSimTest, RawPathAgreesWithFusedObservations) {
     plan.tower = 2;
     plan.unb_fraction = 0.5;
   }
+  return plan;
+}
+
+TEST(RawFusionSimTest, RawPathAgreesWithFusedObservations) {
+  const sim::SimulationPlan plan = Plan();
   std::mutex mu;
   Agreement total;
   int episodes = 0;
@@ -170,6 +178,78 @@ TEST(RawFusionSimTest, RawPathAgreesWithFusedObservations) {
   EXPECT_GE(pct(total.force, total.steps), 95.0);
   EXPECT_GE(pct(total.existence, total.beliefs), 95.0);
   EXPECT_GE(pct(total.on, total.beliefs), 95.0);
+}
+
+// The shipped models label the raw path's episodes as they label the fused
+// ones. The sound and the action are the fused episode's (the sound
+// classifier and the plan are not this test's), so what differs is the
+// fusion of the gripper, laser and vision.
+TEST(RawFusionSimTest, ShippedModelsLabelTheRawPathAsTheFusedOne) {
+  const char* root = std::getenv("WENTWRONG_SOURCE_DIR");
+  ASSERT_NE(root, nullptr);
+  auto models =
+      model::LoadModelSet(std::filesystem::path(root) / "models", "default");
+  ASSERT_TRUE(models.ok()) << models.status();
+  auto encoder = FeatureEncoder::Create(models->schema);
+  ASSERT_TRUE(encoder.ok()) << encoder.status();
+  std::mutex mu;
+  std::map<std::string, int> same_verdict;
+  std::map<std::string, int> same_steps;
+  int episodes = 0;
+  int steps = 0;
+  auto data = sim::SimulateDataset(
+      Plan(), sim::SimulatorOptions(), 3,
+      [&](const sim::SimulatedEpisode& e) -> absl::Status {
+        RawFusionStats stats;
+        const std::vector<v1::Observation> ticks = FuseRaw(e, &stats);
+        Episode raw;
+        raw.info = e.episode.info;
+        for (size_t k = 0; k < e.episode.steps.size() && k < ticks.size();
+             ++k) {
+          v1::EpisodeStep& step = raw.steps.emplace_back(e.episode.steps[k]);
+          const v1::ManipulationObservation& fused =
+              step.observation().manipulation();
+          v1::Observation o = ticks[k];
+          *o.mutable_manipulation()->mutable_action() = fused.action();
+          o.mutable_manipulation()->set_sound(fused.sound());
+          *step.mutable_observation() = o;
+        }
+        auto xf = EncodeEpisode(**encoder, e.episode);
+        auto xr = EncodeEpisode(**encoder, raw);
+        if (!xf.ok()) return xf.status();
+        if (!xr.ok()) return xr.status();
+        std::map<std::string, std::pair<int, int>> counts;
+        for (const auto& engine : models->engines) {
+          auto lf = engine->Label(*xf);
+          auto lr = engine->Label(*xr);
+          if (!lf.ok()) return lf.status();
+          if (!lr.ok()) return lr.status();
+          int same = 0;
+          for (size_t i = 0; i < lf->labels.size(); ++i) {
+            same += lf->labels[i] == lr->labels[i];
+          }
+          counts[engine->name()] = {lf->labels.back() == lr->labels.back(),
+                                    same};
+        }
+        std::lock_guard<std::mutex> lock(mu);
+        ++episodes;
+        steps += static_cast<int>(raw.steps.size());
+        for (const auto& [name, c] : counts) {
+          same_verdict[name] += c.first;
+          same_steps[name] += c.second;
+        }
+        return absl::OkStatus();
+      });
+  ASSERT_TRUE(data.ok()) << data.status();
+  ASSERT_GT(episodes, 0);
+  std::printf("labels of the raw path = fused path, %d episodes, %d steps:\n",
+              episodes, steps);
+  for (const auto& [name, same] : same_verdict) {
+    const double episode_pct = 100.0 * same / episodes;
+    std::printf("  %-10s last step %.1f%% of episodes, every step %.1f%%\n",
+                name.c_str(), episode_pct, 100.0 * same_steps[name] / steps);
+    EXPECT_GE(episode_pct, 90.0) << name;
+  }
 }
 
 }  // namespace

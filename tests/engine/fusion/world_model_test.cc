@@ -286,8 +286,17 @@ TEST(WorldModelTest, NothingNearTheFingersIsNotHeld) {
   EXPECT_EQ(Existence(w, "a"), v1::EXISTENCE_YES);
 }
 
-TEST(WorldModelTest, SmallMovesSmoothedJumpsTakenAtOnce) {
+TEST(WorldModelTest, DetectionsTakenAsTheyAreByDefault) {
   WorldModel w{WorldModelOptions()};
+  w.Update(Frame().Template("a", 0.5, 0.0, 0.025).get(), Away());
+  w.Update(Frame().Template("a", 0.51, 0.0, 0.025).get(), Away());
+  EXPECT_DOUBLE_EQ(Belief(w, "a").position().x(), 0.51);
+}
+
+TEST(WorldModelTest, SmallMovesSmoothedJumpsTakenAtOnce) {
+  WorldModelOptions o;
+  o.smoothing_gain = 0.6;
+  WorldModel w(o);
   w.Update(Frame().Template("a", 0.5, 0.0, 0.025).get(), Away());
   w.Update(Frame().Template("a", 0.51, 0.0, 0.025).get(), Away());
   EXPECT_DOUBLE_EQ(Belief(w, "a").position().x(), 0.506);  // 0.6 of the way
@@ -361,12 +370,12 @@ TEST(WorldModelTest, SegmentsTrackedApartFromObjects) {
   v1::ManipulationObservation m;
   w.Beliefs(&m);
   EXPECT_EQ(m.objects_size(), 1);  // segments are not objects
-  // The same segment a little further: still one, smoothed.
+  // The same segment a little further: still one.
   w.Update(
       Frame().Template("a", 0.5, 0.0, 0.025).Segment(0.81, 0.3, 0.02).get(),
       Away());
   ASSERT_EQ(w.segments().size(), 1u);
-  EXPECT_DOUBLE_EQ(w.segments()[0].x(), 0.806);
+  EXPECT_DOUBLE_EQ(w.segments()[0].x(), 0.81);
   // A segment at a believed object is that object: no new segment, and it
   // does not count as seeing it.
   w.Update(Frame().Segment(0.5, 0.0, 0.03).Segment(0.81, 0.3, 0.02).get(),
