@@ -40,6 +40,43 @@ TEST(ServingModelSetTest, RefusesADetectorThatDoesNotLoad) {
   EXPECT_THAT(s.status().message(), HasSubstr("detector.pb"));
 }
 
+// A small trained sound classifier's bundle: two well separated classes.
+v1::ModelBundle SoundBundle() {
+  std::vector<fusion::SoundExample> examples;
+  const fusion::SoundOptions options;
+  const size_t width = 2 * options.coefficients + 1;
+  for (int i = 0; i < 40; ++i) {
+    fusion::SoundExample& e = examples.emplace_back();
+    const bool drop = i % 2 == 0;
+    e.label = drop ? v1::SOUND_CLASS_DROP : v1::SOUND_CLASS_EGO_NOISE;
+    for (size_t k = 0; k < width; ++k) {
+      e.features.push_back((drop ? 1.0f : -1.0f) + 0.01f * (i % 7) +
+                           0.001f * k);
+    }
+  }
+  absl::StatusOr<std::unique_ptr<fusion::SoundClassifier>> trained =
+      fusion::SoundClassifier::Train(examples, options, {});
+  EXPECT_TRUE(trained.ok()) << trained.status();
+  return trained.ok() ? (*trained)->ToBundle() : v1::ModelBundle();
+}
+
+TEST(ServingModelSetTest, BuildsTheSoundClassifierAndRefusesADamagedOne) {
+  model::LoadedModelSet set = TestModels()->set;
+  set.sound_bundle = SoundBundle();
+  absl::StatusOr<std::shared_ptr<const ServingModelSet>> s =
+      ServingModelSet::Create(set);
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_NE((*s)->sound, nullptr);
+  // The sound classifier is not an engine of the summary.
+  for (const v1::EngineSummary& e : (*s)->summary.engines()) {
+    EXPECT_NE(e.engine(), "sound");
+  }
+  set.sound_bundle->mutable_parameters()->clear();
+  s = ServingModelSet::Create(set);
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.status().message(), HasSubstr("sound.pb"));
+}
+
 TEST(ServingModelSetTest, SummaryDescribesTheSet) {
   const v1::ModelSetSummary& s = TestModels()->summary;
   EXPECT_EQ(s.name(), "default");
