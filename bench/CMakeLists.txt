@@ -33,3 +33,12 @@ add_executable(episode_feed_bench episode_feed_bench.cc)
 target_link_libraries(episode_feed_bench
   PRIVATE wentwrong_server wentwrong_data wentwrong_model)
 target_compile_options(episode_feed_bench PRIVATE -Wno-maybe-uninitialized)
+
+# The raw path per second of robot time: RawFusion alone and a whole
+# session (fusion and every engine's step) on a simulated episode's raw
+# streams with a trained sound classifier.
+add_executable(raw_path_bench raw_path_bench.cc)
+target_link_libraries(raw_path_bench
+  PRIVATE wentwrong_session wentwrong_client wentwrong_sim_sound
+          wentwrong_engines wentwrong_data)
+target_compile_options(raw_path_bench PRIVATE -Wno-maybe-uninitialized)
