@@ -30,12 +30,15 @@ bool Pushing(const ProprioceptionOptions& options,
 
 void FuseGripper(const ProprioceptionOptions& options,
                  const v1::GripperReading& reading, v1::GripperState previous,
-                 v1::ManipulationObservation* out) {
+                 v1::ManipulationObservation* out, double previous_finger) {
   const double finger = std::clamp(reading.finger_position(), 0.0, 100.0);
+  // NaN when the previous position is unknown: neither test passes.
+  const double moved = finger - previous_finger;
   v1::GripperState state = previous;
-  if (Holding(options, reading) || finger < options.closed_below) {
+  if (Holding(options, reading) || moved < -options.moving_units ||
+      finger < options.closed_below) {
     state = v1::GRIPPER_STATE_CLOSED;
-  } else if (finger > options.open_above) {
+  } else if (moved > options.moving_units || finger > options.open_above) {
     state = v1::GRIPPER_STATE_OPEN;
   } else if (state == v1::GRIPPER_STATE_UNSPECIFIED) {
     state = v1::GRIPPER_STATE_CLOSED;

@@ -4,6 +4,8 @@
 // rules. Pure functions: thread-safe.
 #pragma once
 
+#include <cmath>
+
 #include "wentwrong/v1/observation.pb.h"
 #include "wentwrong/v1/raw.pb.h"
 
@@ -25,6 +27,12 @@ struct ProprioceptionOptions {
   // between them as held.
   double hold_force_n = 3.0;
   double hold_min_finger = 5.0;
+  // Fingers that moved more than this since the previous tick's reading
+  // are closing (CLOSED) or opening (OPEN) whatever their position: the
+  // state follows the command at once rather than when the fingers cross
+  // a threshold (0..100 units; the fingers travel about 30 a tick, the
+  // sensor's noise is under 1).
+  double moving_units = 5.0;
   // The laser's maximum range, m (no return).
   double laser_max_m = 0.80;
 };
@@ -41,12 +49,16 @@ bool Pushing(const ProprioceptionOptions& options,
 
 // Writes the gripper state, finger position (0..100, 0.1 units) and
 // normalised force (0..100, 0.1 units) of `reading` into `out`; `previous`
-// is the state the tick before (UNSPECIFIED at first) for the hysteresis:
-// CLOSED when holding or below closed_below, OPEN above open_above, else
-// `previous` (CLOSED when that is UNSPECIFIED, as a gripper at rest is).
+// is the state the tick before (UNSPECIFIED at first) for the hysteresis,
+// and `previous_finger` the finger position then (NaN when unknown). The
+// state is CLOSED when holding, when the fingers closed by more than
+// moving_units since, or below closed_below; else OPEN when they opened by
+// more than moving_units or are above open_above; else `previous` (CLOSED
+// when that is UNSPECIFIED, as a gripper at rest is).
 void FuseGripper(const ProprioceptionOptions& options,
                  const v1::GripperReading& reading, v1::GripperState previous,
-                 v1::ManipulationObservation* out);
+                 v1::ManipulationObservation* out,
+                 double previous_finger = std::nan(""));
 
 // The laser distance clipped to [0, laser_max_m] and rounded to 1 mm.
 double FuseLaser(const ProprioceptionOptions& options,

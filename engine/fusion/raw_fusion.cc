@@ -168,6 +168,7 @@ struct RawFusion::State {
   std::vector<float> mono;
   WorldModel world;
   v1::GripperState gripper_state = v1::GRIPPER_STATE_UNSPECIFIED;
+  double finger = std::numeric_limits<double>::quiet_NaN();  // last tick's
 };
 
 void RawFusion::State::Close(std::vector<v1::Observation>* ticks) {
@@ -181,12 +182,15 @@ void RawFusion::State::Close(std::vector<v1::Observation>* ticks) {
 
   const auto gripper_index = static_cast<int>(RawSensor::kGripper);
   if (const auto* g = NearestIn(gripper, from, to, t)) {
-    FuseGripper(options.proprio, g->value, gripper_state, m);
+    FuseGripper(options.proprio, g->value, gripper_state, m, finger);
   } else if (const auto* held = LatestBefore(gripper, from)) {
-    FuseGripper(options.proprio, held->value, gripper_state, m);
+    FuseGripper(options.proprio, held->value, gripper_state, m, finger);
     ++stats.missing[gripper_index];
   }
   gripper_state = m->gripper();
+  if (gripper_state != v1::GRIPPER_STATE_UNSPECIFIED) {
+    finger = m->finger_position();
+  }
 
   const auto laser_index = static_cast<int>(RawSensor::kLaser);
   if (const auto* l = NearestIn(laser, from, to, t)) {

@@ -226,6 +226,9 @@ absl::Status ValidateRawFusionOptions(const RawFusionOptions& o) {
   if (!InRange(p.hold_min_finger, 0.0, 100.0)) {
     return Bad("proprio.hold_min_finger", p.hold_min_finger, "in 0..100");
   }
+  if (!InRange(p.moving_units, 0.0, 100.0)) {
+    return Bad("proprio.moving_units", p.moving_units, "in 0..100");
+  }
   if (!InRange(p.laser_max_m, 0.0, kBig, true)) {
     return Bad("proprio.laser_max_m", p.laser_max_m, "> 0");
   }

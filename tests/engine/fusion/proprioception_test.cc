@@ -56,6 +56,25 @@ TEST(ProprioceptionTest, StateHasHysteresis) {
             v1::GRIPPER_STATE_CLOSED);
 }
 
+TEST(ProprioceptionTest, MovingFingersFollowTheCommandAtOnce) {
+  v1::ManipulationObservation out;
+  const ProprioceptionOptions o;
+  // Closing from 100 to 70: not below 40 yet, but closing.
+  FuseGripper(o, Reading(70, 0), v1::GRIPPER_STATE_OPEN, &out, 100);
+  EXPECT_EQ(out.gripper(), v1::GRIPPER_STATE_CLOSED);
+  // Opening from 10 to 45: not above 60 yet, but opening.
+  FuseGripper(o, Reading(45, 0), v1::GRIPPER_STATE_CLOSED, &out, 10);
+  EXPECT_EQ(out.gripper(), v1::GRIPPER_STATE_OPEN);
+  // Noise is not motion.
+  FuseGripper(o, Reading(50, 0), v1::GRIPPER_STATE_OPEN, &out, 51);
+  EXPECT_EQ(out.gripper(), v1::GRIPPER_STATE_OPEN);
+  FuseGripper(o, Reading(50, 0), v1::GRIPPER_STATE_CLOSED, &out, 49);
+  EXPECT_EQ(out.gripper(), v1::GRIPPER_STATE_CLOSED);
+  // The previous position unknown: the thresholds alone.
+  FuseGripper(o, Reading(70, 0), v1::GRIPPER_STATE_OPEN, &out);
+  EXPECT_EQ(out.gripper(), v1::GRIPPER_STATE_OPEN);
+}
+
 TEST(ProprioceptionTest, HoldingIsClosedWhateverTheFingers) {
   // A 5 cm block keeps the fingers at 62.5 while they press on it.
   EXPECT_TRUE(Holding(ProprioceptionOptions(), Reading(62.5, 13.8)));

@@ -250,6 +250,8 @@ TEST(RawFusionOptionsTest, DefaultsPassAndEachRangeNamesItsField) {
                   "proprio.closed_below"));
   EXPECT_TRUE(has(field_of([](auto& o) { o.proprio.force_range_n = 0; }),
                   "proprio.force_range_n"));
+  EXPECT_TRUE(has(field_of([](auto& o) { o.proprio.moving_units = kNan; }),
+                  "proprio.moving_units"));
   EXPECT_TRUE(has(field_of([](auto& o) { o.world.misses_to_no = 0; }),
                   "world.misses_to_no"));
   EXPECT_TRUE(has(field_of([](auto& o) { o.world.smoothing_gain = 0; }),
