@@ -1,6 +1,7 @@
 #include "service/episode_feed.h"
 
 #include <algorithm>
+#include <cmath>
 #include <utility>
 
 #include "absl/strings/str_format.h"
@@ -58,10 +59,12 @@ Json StepJson(const v1::Observation& observation, const v1::StepResult& step) {
   }
   Json engines = Json::array();
   for (const v1::EngineStep& engine : step.engines()) {
-    engines.push_back(
-        {{"engine", engine.engine()},
-         {"p", std::vector<float>(engine.probabilities().begin(),
-                                  engine.probabilities().end())}});
+    // Six decimals: a float printed as a double would carry noise digits.
+    Json p = Json::array();
+    for (const float value : engine.probabilities()) {
+      p.push_back(std::round(static_cast<double>(value) * 1e6) / 1e6);
+    }
+    engines.push_back({{"engine", engine.engine()}, {"p", std::move(p)}});
   }
   json["engines"] = std::move(engines);
   json["score"] = step.detector_score();
