@@ -118,5 +118,28 @@ TEST_F(GenericStreamTest, MissingValueIsRefusedAndTheSessionGoesOn) {
             data_.episodes.at(2).steps.size() - 1);
 }
 
+TEST_F(GenericStreamTest, RawSamplesAreRefusedByAGenericSet) {
+  std::vector<EpisodeRequest> requests = EpisodeStream(data_.episodes.at(0));
+  ASSERT_GT(requests.size(), 4u);
+  EpisodeRequest raw;
+  raw.mutable_raw()->set_t(0.01);
+  raw.mutable_raw()->mutable_laser()->set_distance_m(0.3);
+  requests.insert(requests.begin() + 2, raw);
+  for (size_t i = 0; i < requests.size(); ++i) requests[i].set_seq(i + 1);
+  StreamResult result = RunStream(*stub_, requests);
+  ASSERT_TRUE(result.status.ok()) << result.status.error_message();
+  std::vector<EpisodeResponse> errors =
+      OfKind(result.responses, EpisodeResponse::kError);
+  ASSERT_EQ(errors.size(), 1u);
+  EXPECT_EQ(errors[0].seq(), 3u);
+  EXPECT_EQ(errors[0].error().code(),
+            static_cast<int>(grpc::StatusCode::INVALID_ARGUMENT));
+  EXPECT_EQ(errors[0].error().field(), "raw");
+  EXPECT_THAT(errors[0].error().message(), HasSubstr("manipulation/v1"));
+  // The session goes on: every observation is stepped.
+  EXPECT_EQ(OfKind(result.responses, EpisodeResponse::kStep).size(),
+            data_.episodes.at(0).steps.size());
+}
+
 }  // namespace
 }  // namespace wentwrong::testing
