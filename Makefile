@@ -39,12 +39,13 @@ test-asan: deps
 # The concurrency of sessions, the model registry and the metrics under
 # ThreadSanitizer, in build-tsan/ (RelWithDebInfo; -Werror off as for
 # test-asan): threads sharing one model set, reloads while sessions start,
-# scrapes while they run. The gRPC server tests are left out: Debian's gRPC
+# scrapes while they run, dashboard watchers reading while sessions step.
+# The gRPC server tests are left out: Debian's gRPC
 # is not built with ThreadSanitizer, which then cannot see how gRPC orders a
 # reactor's reactions and reports races that are not there
 # (docs/service.md, "Threads").
-TSAN_TESTS := concurrency_test session_test identify_test serving_models_test
-TSAN_SUITES := ConcurrencyTest|SessionTest|SessionCreateTest|GenericSessionTest|IdentifyTest|RunIdentifyTest|ExpandIdentifyRequestTest|ServingModelSetTest|ModelRegistryTest|Each/ObservationRefusalTest
+TSAN_TESTS := concurrency_test session_test identify_test serving_models_test episode_feed_test
+TSAN_SUITES := ConcurrencyTest|SessionTest|SessionCreateTest|GenericSessionTest|IdentifyTest|RunIdentifyTest|ExpandIdentifyRequestTest|ServingModelSetTest|ModelRegistryTest|Each/ObservationRefusalTest|EpisodeFeedTest
 test-tsan: deps
 	@echo "== building the concurrency tests into build-tsan/ with ThreadSanitizer"
 	@cmake -S . -B build-tsan -G Ninja -DCMAKE_CXX_COMPILER_LAUNCHER=ccache \
