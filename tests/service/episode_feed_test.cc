@@ -79,6 +79,7 @@ class EpisodeRun {
   size_t size() const { return episode_.steps.size(); }
   // Steps [from, to) of the episode.
   void Step(size_t from, size_t to) {
+    if (session_ == nullptr) return;  // Create failed (reported)
     for (size_t i = from; i < to && i < size(); ++i) {
       v1::EpisodeRequest request;
       request.set_seq(i + 2);
@@ -88,6 +89,7 @@ class EpisodeRun {
     }
   }
   void End() {
+    if (session_ == nullptr) return;
     v1::EpisodeRequest request;
     request.set_seq(size() + 2);
     request.mutable_end();
