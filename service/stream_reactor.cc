@@ -25,6 +25,8 @@ const char* KindName(const v1::EpisodeRequest& request) {
       return "observation";
     case v1::EpisodeRequest::kRaw:
       return "raw sample";
+    case v1::EpisodeRequest::kRawBatch:
+      return "raw batch";
     case v1::EpisodeRequest::kPlan:
       return "plan";
     case v1::EpisodeRequest::kEnd:
