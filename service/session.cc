@@ -72,6 +72,10 @@ absl::Status CheckStart(const v1::Start& start, const ServingModelSet& models,
   if (options.max_steps < 1) {
     return absl::InvalidArgumentError("max_steps must be >= 1 (--max-steps)");
   }
+  if (options.max_batch_samples < 1) {
+    return absl::InvalidArgumentError(
+        "max_batch_samples must be >= 1 (--max-batch-samples)");
+  }
   if (absl::Status raw = fusion::ValidateRawFusionOptions(options.raw);
       !raw.ok()) {
     return raw;
@@ -155,6 +159,18 @@ struct Session::State {
   void ApplyWaitingPlans(double t);
   void Raw(uint64_t seq, const v1::RawSample& sample,
            std::vector<v1::EpisodeResponse>* out);
+  // The samples of a RawBatch in order, as Raw would take them one by one.
+  void RawBatch(uint64_t seq, const v1::RawBatch& batch,
+                std::vector<v1::EpisodeResponse>* out);
+  // False (and refused, naming `field`) when this model set takes no raw
+  // samples; makes the fusion at the first one.
+  bool RawAllowed(uint64_t seq, const char* field,
+                  std::vector<v1::EpisodeResponse>* out);
+  // Adds one raw sample and steps the ticks it closed; a refusal names the
+  // sample's field, prefixed "raw_batch.samples[index]." for index >= 0.
+  // True when ticks were stepped.
+  bool AddRaw(uint64_t seq, const v1::RawSample& sample, int index,
+              std::vector<v1::EpisodeResponse>* out);
   // Steps the fused ticks in `ticks`, answered with `seq`.
   void StepTicks(uint64_t seq, std::vector<v1::EpisodeResponse>* out);
   // Tells the observer what the fusion did since the last report.
@@ -356,27 +372,75 @@ void Session::State::ApplyWaitingPlans(double t) {
   }
 }
 
-void Session::State::Raw(uint64_t seq, const v1::RawSample& sample,
-                         std::vector<v1::EpisodeResponse>* out) {
+bool Session::State::RawAllowed(uint64_t seq, const char* field,
+                                std::vector<v1::EpisodeResponse>* out) {
   if (!manipulation) {
     Refuse(seq,
-           {absl::StatusCode::kInvalidArgument, "raw",
+           {absl::StatusCode::kInvalidArgument, field,
             "raw samples need a manipulation/v1 model set; this one's "
             "encoder is generic/v1"},
            out);
-    return;
+    return false;
   }
   if (raw == nullptr) {
     raw = std::make_unique<fusion::RawFusion>(options.raw, models->sound.get());
   }
+  return true;
+}
+
+bool Session::State::AddRaw(uint64_t seq, const v1::RawSample& sample,
+                            int index, std::vector<v1::EpisodeResponse>* out) {
   ticks.clear();
   if (std::optional<fusion::RawRefusal> refusal = raw->Add(sample, &ticks)) {
-    Refuse(seq, {refusal->code, refusal->field, refusal->message}, out);
+    if (index < 0) {
+      Refuse(seq, {refusal->code, refusal->field, refusal->message}, out);
+      return false;
+    }
+    // RawFusion names fields from the request's "raw"; in a batch the
+    // sample is raw_batch.samples[index].
+    const std::string prefix = absl::StrCat("raw_batch.samples[", index, "]");
+    std::string field = refusal->field;
+    if (field == "raw") {
+      field = prefix;
+    } else if (field.rfind("raw.", 0) == 0) {
+      field = absl::StrCat(prefix, field.substr(3));
+    } else {
+      field = absl::StrCat(prefix, ".", field);
+    }
+    Refuse(seq,
+           {refusal->code, field, absl::StrCat(prefix, ": ", refusal->message)},
+           out);
+    return false;
+  }
+  if (ticks.empty()) return false;
+  StepTicks(seq, out);
+  return true;
+}
+
+void Session::State::Raw(uint64_t seq, const v1::RawSample& sample,
+                         std::vector<v1::EpisodeResponse>* out) {
+  if (!RawAllowed(seq, "raw", out)) return;
+  if (AddRaw(seq, sample, -1, out)) ReportRaw();
+}
+
+void Session::State::RawBatch(uint64_t seq, const v1::RawBatch& batch,
+                              std::vector<v1::EpisodeResponse>* out) {
+  const int n = batch.samples_size();
+  if (static_cast<uint64_t>(n) > options.max_batch_samples) {
+    Refuse(seq,
+           {absl::StatusCode::kResourceExhausted, "raw_batch.samples",
+            absl::StrCat("the batch holds ", n, " raw samples; at most ",
+                         options.max_batch_samples,
+                         " are allowed (--max-batch-samples); none was taken")},
+           out);
     return;
   }
-  if (ticks.empty()) return;
-  StepTicks(seq, out);
-  ReportRaw();
+  if (n == 0 || !RawAllowed(seq, "raw_batch", out)) return;
+  bool stepped = false;
+  for (int i = 0; i < n; ++i) {
+    stepped = AddRaw(seq, batch.samples(i), i, out) || stepped;
+  }
+  if (stepped) ReportRaw();
 }
 
 void Session::State::StepTicks(uint64_t seq,
@@ -500,7 +564,8 @@ void Session::Handle(const v1::EpisodeRequest& request,
   if (request.kind_case() == v1::EpisodeRequest::KIND_NOT_SET) {
     s.Refuse(seq,
              {absl::StatusCode::kInvalidArgument, "kind",
-              "the request has no kind (start, observation, raw, plan or end)"},
+              "the request has no kind (start, observation, raw, raw_batch, "
+              "plan or end)"},
              out);
     return;
   }
@@ -526,6 +591,9 @@ void Session::Handle(const v1::EpisodeRequest& request,
       return;
     case v1::EpisodeRequest::kRaw:
       s.Raw(seq, request.raw(), out);
+      return;
+    case v1::EpisodeRequest::kRawBatch:
+      s.RawBatch(seq, request.raw_batch(), out);
       return;
     case v1::EpisodeRequest::kEnd: {
       if (s.raw != nullptr) {

@@ -46,6 +46,11 @@ struct SessionOptions {
   uint32_t max_objects = 64;
   // Most plan events in one episode (--max-plan-events).
   uint32_t max_plan_events = 100'000;
+  // Most raw samples in one RawBatch request (--max-batch-samples): 256
+  // hold a second of 16 kHz audio in 64 ms chunks with gripper, laser and
+  // camera at their rates several times over. A larger batch is refused
+  // whole with RESOURCE_EXHAUSTED; the session goes on.
+  uint32_t max_batch_samples = 256;
   // A detected anomaly is UNKNOWN when no engine's confidence in its
   // (known) cause reaches this (--unknown-confidence).
   double unknown_confidence = 0.5;
@@ -145,12 +150,15 @@ class Session {
   // field). A refused request changes nothing.
   //
   // A raw sample answers the StepResults of the ticks it closed (with its
-  // seq); End first flushes the open ticks (answered with End's seq). A
-  // plan event applies to the ticks at or after its t: while raw ticks are
-  // open, one after the oldest open tick waits (at most max_plan_events)
-  // until the ticks before it have been stepped. Fused observations and
-  // raw ticks may be mixed; a tick not after the last step is dropped
-  // (counted in RawCounts.dropped_ticks, not answered).
+  // seq); a raw batch answers exactly what its samples would one by one,
+  // all with the batch's seq, a refused sample's RequestError field
+  // prefixed "raw_batch.samples[i]." (more than max_batch_samples samples:
+  // one RESOURCE_EXHAUSTED refusal, nothing taken); End first flushes the open
+  // ticks (answered with End's seq). A plan event applies to the ticks at or
+  // after its t: while raw ticks are open, one after the oldest open tick waits
+  // (at most max_plan_events) until the ticks before it have been stepped.
+  // Fused observations and raw ticks may be mixed; a tick not after the last
+  // step is dropped (counted in RawCounts.dropped_ticks, not answered).
   void Handle(const v1::EpisodeRequest& request,
               std::vector<v1::EpisodeResponse>* out);
 
