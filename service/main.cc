@@ -32,6 +32,7 @@ struct Flags {
   int64_t max_steps;
   int64_t max_objects;
   int64_t max_plan_events;
+  int64_t max_batch_samples;
   int64_t max_message_bytes;
   double idle_timeout;
   double drain_timeout;
@@ -65,6 +66,8 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
   set.AddInt("max-objects", &f.max_objects, "most objects per observation");
   set.AddInt("max-plan-events", &f.max_plan_events,
              "most plan events per episode");
+  set.AddInt("max-batch-samples", &f.max_batch_samples,
+             "most raw samples in one raw_batch request");
   set.AddInt("max-message-bytes", &f.max_message_bytes,
              "largest request message (gRPC) or body (HTTP)");
   set.AddDouble("idle-timeout", &f.idle_timeout,
@@ -123,6 +126,7 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
            {f.max_steps, "max-steps"},
            {f.max_objects, "max-objects"},
            {f.max_plan_events, "max-plan-events"},
+           {f.max_batch_samples, "max-batch-samples"},
            {f.max_message_bytes, "max-message-bytes"},
            {f.dashboard_queue, "dashboard-queue"},
            {f.dashboard_recent, "dashboard-recent"},
@@ -164,6 +168,8 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   options->session.max_steps = static_cast<uint32_t>(f.max_steps);
   options->session.max_objects = static_cast<uint32_t>(f.max_objects);
   options->session.max_plan_events = static_cast<uint32_t>(f.max_plan_events);
+  options->session.max_batch_samples =
+      static_cast<uint32_t>(f.max_batch_samples);
   options->session.unknown_confidence = f.unknown_confidence;
   options->session.require_detection = f.require_detection;
   options->session.raw.max_wait_seconds = f.raw_max_wait;
@@ -211,6 +217,7 @@ int main(int argc, char** argv) {
           defaults.session.max_steps,
           defaults.session.max_objects,
           defaults.session.max_plan_events,
+          defaults.session.max_batch_samples,
           defaults.max_message_bytes,
           defaults.idle_timeout_s,
           defaults.drain_timeout_s,
