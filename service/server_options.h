@@ -48,7 +48,8 @@ struct ServerOptions {
   // (the /v1/episodes endpoints are served either way).
   std::filesystem::path dashboard_dir;
   // Per-session limits and thresholds: --max-steps (default 100000),
-  // --max-objects (64), --unknown-confidence (0.5); raw fusion in
+  // --max-objects (64), --unknown-confidence (0.5), --max-batch-samples
+  // (256 raw samples per raw_batch request); raw fusion in
   // session.raw: --raw-max-wait (0.3 s), --max-audio-chunk-bytes (65536),
   // --max-detections (64), --raw-max-time-jump (5 s).
   SessionOptions session;
