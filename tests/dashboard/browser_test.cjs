@@ -96,9 +96,10 @@ async function main() {
     const title = await page.title();
     if (!title.includes('wentwrong')) throw new Error('unexpected page title ' + title);
 
-    // About 4 s of stream: 124 steps at 10 Hz, three times as fast.
+    // About 6 s of stream: 124 steps at 10 Hz, twice as fast (time for a
+    // loaded machine to list the episode and for the click).
     replay = run(path.join(args.bin, 'wentwrong'), [
-      'replay', '--server=127.0.0.1:' + ports.grpc_port, '--realtime', '--speed=3',
+      'replay', '--server=127.0.0.1:' + ports.grpc_port, '--realtime', '--speed=2',
       args.episode,
     ]);
     const row = page.locator('#episodes tbody tr[data-episode="' + episodeId + '"]');
