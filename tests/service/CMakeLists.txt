@@ -20,6 +20,8 @@ target_link_libraries(wentwrong_raw_test_util
   PRIVATE wentwrong_sim wentwrong_client)
 ww_test(raw_session_test raw_session_test.cc LIBS wentwrong_test_models
         wentwrong_raw_test_util)
+ww_test(raw_batch_test raw_batch_test.cc LIBS wentwrong_server_test_util
+        wentwrong_raw_test_util wentwrong_client)
 ww_test(serving_models_test serving_models_test.cc LIBS wentwrong_test_models
         wentwrong_model_files)
 
