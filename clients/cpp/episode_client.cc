@@ -45,6 +45,11 @@ std::optional<double> RequestTime(const v1::EpisodeRequest& request) {
   if (request.has_observation()) return request.observation().t();
   if (request.has_plan()) return request.plan().t();
   if (request.has_raw()) return request.raw().t();
+  // A batch can go once its last sample exists.
+  if (request.has_raw_batch() && request.raw_batch().samples_size() > 0) {
+    const v1::RawBatch& batch = request.raw_batch();
+    return batch.samples(batch.samples_size() - 1).t();
+  }
   return std::nullopt;
 }
 

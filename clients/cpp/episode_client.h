@@ -14,7 +14,8 @@ namespace wentwrong::client {
 
 struct StreamOptions {
   // Pace the stream by the recorded times: a request carrying a time (an
-  // observation's t, a raw sample's or a plan event's t) is written (t - t0) /
+  // observation's t, a raw sample's or a plan event's t, a raw batch's last
+  // sample's t) is written (t - t0) /
   // speed seconds after the first timed request, t0 being that request's time.
   // Default false: every request is written as soon as the previous one is.
   bool realtime = false;

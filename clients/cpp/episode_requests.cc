@@ -1,5 +1,6 @@
 #include "clients/cpp/episode_requests.h"
 
+#include <cmath>
 #include <utility>
 
 namespace wentwrong::client {
@@ -26,6 +27,13 @@ v1::PlanEvent Event(v1::PlanEvent::Kind kind, double t,
   event.set_kind(kind);
   if (action != nullptr) *event.mutable_action() = *action;
   return event;
+}
+
+// The index of the batch window of time t: floor(t / window), with times a
+// rounding error short of a boundary counted in the window after it (the
+// simulator stamps ticks as k * 0.1).
+double WindowOf(double t, double window) {
+  return std::floor(t / window + 1e-9);
 }
 
 }  // namespace
@@ -103,10 +111,21 @@ std::vector<v1::EpisodeRequest> RawEpisodeRequests(
     return requests.back();
   };
   FillStart(episode, options, next().mutable_start());
+  const double window = options.raw_batch_seconds;
+  v1::RawBatch* batch = nullptr;  // the batch being filled, if any
+  double batch_window = 0;
   size_t p = 0, r = 0;
   while (p < plan.size() || r < raw.size()) {
     if (p < plan.size() && (r >= raw.size() || plan[p].t() <= raw[r].t())) {
       *next().mutable_plan() = std::move(plan[p++]);
+      batch = nullptr;
+    } else if (window > 0) {
+      const double w = WindowOf(raw[r].t(), window);
+      if (batch == nullptr || w != batch_window) {
+        batch = next().mutable_raw_batch();
+        batch_window = w;
+      }
+      *batch->add_samples() = raw[r++];
     } else {
       *next().mutable_raw() = raw[r++];
     }

@@ -28,7 +28,17 @@ struct EpisodeRequestOptions {
   // an ACTION_START carrying the new action when one starts (type, target
   // or support changed), or an ACTION_PHASE when only the phase changed.
   bool plan_events = false;
+  // RawEpisodeRequests: when > 0, the raw samples of each window of this
+  // many seconds of robot time (window k holds the samples with
+  // k * w <= t < (k + 1) * w) go out as one RawBatch request, as long as no
+  // plan event stands between them; kRawBatchSeconds (0.1) makes one
+  // request per 10 Hz tick. Default 0: every sample its own raw request.
+  double raw_batch_seconds = 0;
 };
+
+// The batch window `wentwrong replay --raw` and `wentwrong load --raw` use
+// unless told otherwise: one RawBatch per 10 Hz observation tick.
+inline constexpr double kRawBatchSeconds = 0.1;
 
 // The requests of `episode` in stream order: Start (seq 1) with the
 // options above, then one Observation per step in the episode's order
@@ -45,7 +55,9 @@ std::vector<v1::EpisodeRequest> EpisodeRequests(
 // from the recorded actions (PlanEventsBetween, at each observation's t,
 // whatever options.plan_events says) merged by time, a plan event before a
 // raw sample at the same time, each list in its own order; then End. The
-// fused observations are not sent. Never fails.
+// raw samples go out in RawBatch requests of options.raw_batch_seconds
+// windows (a plan event closes the batch before it), or one per request
+// when that is 0. The fused observations are not sent. Never fails.
 std::vector<v1::EpisodeRequest> RawEpisodeRequests(
     const Episode& episode, const std::vector<v1::RawSample>& raw,
     const EpisodeRequestOptions& options = {});
