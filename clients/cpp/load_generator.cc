@@ -7,6 +7,7 @@
 #include <deque>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -23,9 +24,43 @@ using Request = v1::EpisodeRequest;
 using Response = v1::EpisodeResponse;
 constexpr size_t kMaxErrorExamples = 5;
 
+// One episode's requests, and for the raw load when each is due: seconds
+// after its stream started (a request without a time is due with the one
+// before it). `due` is empty for the fused load.
+struct EpisodeStream {
+  std::vector<Request> requests;
+  std::vector<double> due;
+};
+
+// The robot time of a request: a sample's, a plan event's, a batch's last
+// sample's; none for Start and End.
+std::optional<double> RequestTime(const Request& r) {
+  if (r.has_raw()) return r.raw().t();
+  if (r.has_plan()) return r.plan().t();
+  if (r.has_observation()) return r.observation().t();
+  if (r.has_raw_batch() && r.raw_batch().samples_size() > 0) {
+    return r.raw_batch().samples(r.raw_batch().samples_size() - 1).t();
+  }
+  return std::nullopt;
+}
+
+EpisodeStream Timed(std::vector<Request> requests) {
+  EpisodeStream stream;
+  stream.due.reserve(requests.size());
+  double last = 0;
+  for (const Request& r : requests) {
+    last = std::max(last, RequestTime(r).value_or(last));
+    stream.due.push_back(last);
+  }
+  stream.requests = std::move(requests);
+  return stream;
+}
+
 // What one stream counted; read by the pacing thread once it is done.
 struct CallStats {
   uint64_t observations_sent = 0;
+  uint64_t requests_sent = 0;
+  uint64_t raw_samples_sent = 0;
   uint64_t observations_answered = 0;
   uint64_t request_errors = 0;
   uint64_t skipped_ticks = 0;
@@ -40,10 +75,10 @@ struct CallStats {
 // the owner deletes the call after done() turns true (OnDone's last act).
 class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
  public:
-  EpisodeCall(v1::AnomalyService::Stub* stub,
-              const std::vector<Request>* requests, Request start,
-              const std::atomic<bool>* measuring, int max_queued)
-      : requests_(requests),
+  EpisodeCall(v1::AnomalyService::Stub* stub, const EpisodeStream* stream,
+              Request start, const std::atomic<bool>* measuring, int max_queued)
+      : requests_(&stream->requests),
+        due_(&stream->due),
         start_(std::move(start)),
         measuring_(measuring),
         max_queued_(static_cast<size_t>(max_queued)) {
@@ -54,8 +89,10 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
   }
 
   // Queues this tick's request (Start and the first observation on the
-  // first tick; End, as the last write, after the last observation).
-  void Advance() {
+  // first tick; End, as the last write, after the last observation); with
+  // due times (the raw load), every request due by `now` instead, the
+  // stream's time starting at its first tick.
+  void Advance(Clock::time_point now) {
     const Request* write = nullptr;
     bool last = false;
     {
@@ -65,10 +102,22 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
         ++stats_.skipped_ticks;
         return;
       }
-      if (next_ == 0) queue_.push_back(&start_), ++next_;
-      if (next_ < requests_->size()) queue_.push_back(&(*requests_)[next_]);
-      ++next_;
-      if (!writing_) write = PopLocked(&last);
+      if (next_ == 0) queue_.push_back(&start_), ++next_, started_ = now;
+      if (due_->empty()) {
+        if (next_ < requests_->size()) queue_.push_back(&(*requests_)[next_]);
+        ++next_;
+      } else {
+        const double elapsed =
+            std::chrono::duration<double>(now - started_).count();
+        while (next_ < requests_->size() && (*due_)[next_] <= elapsed) {
+          if (queue_.size() >= max_queued_) {
+            ++stats_.skipped_ticks;
+            break;
+          }
+          queue_.push_back(&(*requests_)[next_++]);
+        }
+      }
+      if (!writing_ && !queue_.empty()) write = PopLocked(&last);
     }
     if (write != nullptr) Write(write, last);
   }
@@ -121,15 +170,23 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
     Clock::time_point written;
   };
 
-  // The next queued write; notes when an observation goes out.
+  // The next queued write; notes when an observation or raw request goes
+  // out.
   const Request* PopLocked(bool* last) {
     const Request* write = queue_.front();
     queue_.pop_front();
     writing_ = true;
     *last = write->has_end();
     last_written_ = *last;
-    if (write->has_observation()) {
-      ++stats_.observations_sent;
+    if (write->has_start() || write->has_end()) return write;
+    ++stats_.requests_sent;
+    if (write->has_observation()) ++stats_.observations_sent;
+    if (write->has_raw()) ++stats_.raw_samples_sent;
+    if (write->has_raw_batch()) {
+      stats_.raw_samples_sent += write->raw_batch().samples_size();
+    }
+    if (write->has_observation() || write->has_raw() ||
+        write->has_raw_batch()) {
       pending_.push_back({write->seq(), Clock::now()});
     }
     return write;
@@ -173,17 +230,19 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
     while (!pending_.empty() && pending_.front().seq < response.seq()) {
       pending_.pop_front();
     }
+    // Kept until a later request is answered: a raw request may close
+    // several ticks.
     if (pending_.empty() || pending_.front().seq != response.seq()) return;
     if (measuring && response.has_step()) {
       ++stats_.observations_answered;
       stats_.latencies.push_back(
           std::chrono::duration<float>(now - pending_.front().written).count());
     }
-    pending_.pop_front();
   }
 
   grpc::ClientContext context_;
   const std::vector<Request>* const requests_;
+  const std::vector<double>* const due_;  // empty: one request per tick
   const Request start_;
   const std::atomic<bool>* const measuring_;
   const size_t max_queued_;
@@ -195,6 +254,7 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
   std::deque<const Request*> queue_;  // guarded by mu_
   std::deque<Pending> pending_;       // guarded by mu_
   size_t next_ = 0;                   // next index of *requests_ to queue
+  Clock::time_point started_;         // the stream's first tick
   bool writing_ = false;
   bool last_written_ = false;
   bool writes_closed_ = false;
@@ -209,6 +269,8 @@ struct Totals {
 
   void Add(CallStats& stats, const grpc::Status& status, bool cancelled) {
     report.observations_sent += stats.observations_sent;
+    report.requests_sent += stats.requests_sent;
+    report.raw_samples_sent += stats.raw_samples_sent;
     report.observations_answered += stats.observations_answered;
     report.request_errors += stats.request_errors;
     report.skipped_ticks += stats.skipped_ticks;
@@ -236,7 +298,7 @@ struct Totals {
 class Robot {
  public:
   Robot(int index, v1::AnomalyService::Stub* stub,
-        const std::vector<std::vector<Request>>* episodes,
+        const std::vector<EpisodeStream>* episodes,
         const std::atomic<bool>* measuring, int max_queued)
       : index_(index),
         stub_(stub),
@@ -244,10 +306,10 @@ class Robot {
         measuring_(measuring),
         max_queued_(max_queued) {}
 
-  void Tick(Totals& totals) {
+  void Tick(Totals& totals, Clock::time_point now) {
     if (call_ != nullptr && call_->done()) Harvest(totals);
     if (call_ == nullptr) StartNext(totals);
-    call_->Advance();
+    call_->Advance(now);
   }
   bool open() const { return call_ != nullptr && !call_->done(); }
   void Cancel() {
@@ -268,19 +330,19 @@ class Robot {
 
   void StartNext(Totals& totals) {
     const size_t which = (index_ + streams_) % episodes_->size();
-    const std::vector<Request>& requests = (*episodes_)[which];
-    Request start = requests.front();
+    const EpisodeStream& stream = (*episodes_)[which];
+    Request start = stream.requests.front();
     start.mutable_start()->set_episode_id(absl::StrCat(
         "robot", index_, "-", streams_, "-", start.start().episode_id()));
     ++streams_;
     ++totals.report.episodes_started;
-    call_ = std::make_unique<EpisodeCall>(stub_, &requests, std::move(start),
+    call_ = std::make_unique<EpisodeCall>(stub_, &stream, std::move(start),
                                           measuring_, max_queued_);
   }
 
   const int index_;
   v1::AnomalyService::Stub* const stub_;
-  const std::vector<std::vector<Request>>* const episodes_;
+  const std::vector<EpisodeStream>* const episodes_;
   const std::atomic<bool>* const measuring_;
   const int max_queued_;
   std::unique_ptr<EpisodeCall> call_;
@@ -307,6 +369,12 @@ absl::Status ValidateOptions(const std::vector<Episode>& episodes,
   }
   if (!(o.duration_seconds > 0) || !std::isfinite(o.duration_seconds)) {
     return bad("duration_seconds", o.duration_seconds, "> 0");
+  }
+  if (!(o.raw_check_hz > 0) || !std::isfinite(o.raw_check_hz)) {
+    return bad("raw_check_hz", o.raw_check_hz, "> 0");
+  }
+  if (!std::isfinite(o.raw_batch_seconds)) {
+    return bad("raw_batch_seconds", o.raw_batch_seconds, "finite");
   }
   if (!(o.connect_timeout_seconds > 0)) {
     return bad("connect_timeout_seconds", o.connect_timeout_seconds, "> 0");
@@ -347,14 +415,16 @@ double Quantile(std::vector<float>& values, double q) {
   return values[k];
 }
 
-// Ticks the robots in turn, one slot of 1 / (robots * rate) seconds each,
-// until the run's end. Returns the seconds it ran.
-double Pace(std::vector<Robot>& robots, const LoadOptions& o, Totals& totals) {
+// Ticks the robots in turn, `rate` times a second each (one slot of
+// 1 / (robots * rate) seconds each), until the run's end. Returns the
+// seconds it ran.
+double Pace(std::vector<Robot>& robots, double rate, const LoadOptions& o,
+            Totals& totals) {
   using Seconds = std::chrono::duration<double>;
   const auto slot = std::chrono::duration_cast<Clock::duration>(
-      Seconds(1.0 / (o.rate_hz * robots.size())));
+      Seconds(1.0 / (rate * robots.size())));
   const auto period =
-      std::chrono::duration_cast<Clock::duration>(Seconds(1.0 / o.rate_hz));
+      std::chrono::duration_cast<Clock::duration>(Seconds(1.0 / rate));
   const Clock::time_point t0 = Clock::now();
   const Clock::time_point end =
       t0 +
@@ -365,7 +435,7 @@ double Pace(std::vector<Robot>& robots, const LoadOptions& o, Totals& totals) {
     for (Clock::time_point due = t0 + static_cast<int64_t>(s) * slot;
          due <= now && now < end; due = t0 + static_cast<int64_t>(s) * slot) {
       if (now - due > period) ++totals.report.late_ticks;
-      robots[s % robots.size()].Tick(totals);
+      robots[s % robots.size()].Tick(totals, now);
       ++s;
       now = Clock::now();
     }
@@ -376,20 +446,10 @@ double Pace(std::vector<Robot>& robots, const LoadOptions& o, Totals& totals) {
   return Seconds(now - t0).count();
 }
 
-}  // namespace
-
-absl::StatusOr<LoadReport> RunLoad(const std::string& target,
-                                   const std::vector<Episode>& episodes,
-                                   const LoadOptions& options) {
-  absl::Status valid = ValidateOptions(episodes, options);
-  if (!valid.ok()) return valid;
-  EpisodeRequestOptions request_options;
-  request_options.model_set = options.model_set;
-  request_options.engines = options.engines;
-  std::vector<std::vector<Request>> requests;
-  for (const Episode& e : episodes) {
-    requests.push_back(EpisodeRequests(e, request_options));
-  }
+// The run over prepared streams, ticking each robot `rate` times a second.
+absl::StatusOr<LoadReport> Run(const std::string& target,
+                               const std::vector<EpisodeStream>& requests,
+                               double rate, const LoadOptions& options) {
   auto stubs = ConnectStubs(target, options);
   if (!stubs.ok()) return stubs.status();
 
@@ -402,7 +462,7 @@ absl::StatusOr<LoadReport> RunLoad(const std::string& target,
   }
   Totals totals;
   if (options.on_start) options.on_start();
-  const double elapsed = Pace(robots, options, totals);
+  const double elapsed = Pace(robots, rate, options, totals);
   measuring.store(false);
   for (const Robot& r : robots) totals.report.open_streams_at_end += r.open();
   if (options.on_end) options.on_end(totals.report.open_streams_at_end);
@@ -419,6 +479,49 @@ absl::StatusOr<LoadReport> RunLoad(const std::string& target,
   report.latency_p99_seconds = Quantile(totals.latencies, 0.99);
   report.latency_max_seconds = Quantile(totals.latencies, 1.0);
   return report;
+}
+
+EpisodeRequestOptions RequestOptions(const LoadOptions& options) {
+  EpisodeRequestOptions request_options;
+  request_options.model_set = options.model_set;
+  request_options.engines = options.engines;
+  request_options.raw_batch_seconds = options.raw_batch_seconds;
+  return request_options;
+}
+
+}  // namespace
+
+absl::StatusOr<LoadReport> RunLoad(const std::string& target,
+                                   const std::vector<Episode>& episodes,
+                                   const LoadOptions& options) {
+  absl::Status valid = ValidateOptions(episodes, options);
+  if (!valid.ok()) return valid;
+  const EpisodeRequestOptions request_options = RequestOptions(options);
+  std::vector<EpisodeStream> requests;
+  for (const Episode& e : episodes) {
+    requests.push_back({EpisodeRequests(e, request_options), {}});
+  }
+  return Run(target, requests, options.rate_hz, options);
+}
+
+absl::StatusOr<LoadReport> RunRawLoad(
+    const std::string& target, const std::vector<Episode>& episodes,
+    const std::vector<std::vector<v1::RawSample>>& raw,
+    const LoadOptions& options) {
+  absl::Status valid = ValidateOptions(episodes, options);
+  if (!valid.ok()) return valid;
+  if (raw.size() != episodes.size()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("RunRawLoad: ", raw.size(), " raw streams for ",
+                     episodes.size(), " episodes"));
+  }
+  const EpisodeRequestOptions request_options = RequestOptions(options);
+  std::vector<EpisodeStream> requests;
+  for (size_t i = 0; i < episodes.size(); ++i) {
+    requests.push_back(
+        Timed(RawEpisodeRequests(episodes[i], raw[i], request_options)));
+  }
+  return Run(target, requests, options.raw_check_hz, options);
 }
 
 }  // namespace wentwrong::client

@@ -1,6 +1,7 @@
 // The load generator behind `wentwrong load`: many simulated robots, each
-// streaming recorded episodes to wentwrongd at a fixed observation rate,
-// on the asynchronous (callback) gRPC client API over a few channels.
+// streaming recorded episodes to wentwrongd at a fixed observation rate (or
+// their raw sensor streams in real time), on the asynchronous (callback)
+// gRPC client API over a few channels.
 #pragma once
 
 #include <cstdint>
@@ -10,6 +11,7 @@
 
 #include "absl/status/statusor.h"
 #include "engine/data/dataset.h"
+#include "wentwrong/v1/raw.pb.h"
 
 namespace wentwrong::client {
 
@@ -35,6 +37,14 @@ struct LoadOptions {
   // finds the queue full is skipped and counted in LoadReport.skipped_ticks.
   // Default 8.
   int max_queued_writes = 8;
+  // RunRawLoad: the raw samples of each window of this many seconds go out
+  // as one RawBatch (EpisodeRequestOptions.raw_batch_seconds); 0: every
+  // sample its own request. Default 0.1, one request per tick.
+  double raw_batch_seconds = 0.1;
+  // RunRawLoad: how often per second each robot writes the requests whose
+  // time has come (> 0). Default 100: a sample goes out at most 10 ms after
+  // its time.
+  double raw_check_hz = 100;
   // Seconds to wait for every channel to connect before the run (> 0).
   // Default 5.
   double connect_timeout_seconds = 5;
@@ -48,10 +58,16 @@ struct LoadOptions {
 struct LoadReport {
   double elapsed_seconds = 0;      // from the first tick to the last
   uint64_t observations_sent = 0;  // observation writes started
-  // StepResults received during the run, and per second of it.
+  // Every write started but Start and End (observations, raw requests),
+  // and the raw samples in them.
+  uint64_t requests_sent = 0;
+  uint64_t raw_samples_sent = 0;
+  // StepResults received during the run, and per second of it (for the raw
+  // load, the ticks the server fused and stepped).
   uint64_t observations_answered = 0;
   double observations_per_second = 0;
-  // Latency from an observation's write to its StepResult, seconds.
+  // Latency from an observation's write (for the raw load, the write of the
+  // raw request that closed the tick) to its StepResult, seconds.
   double latency_p50_seconds = 0;
   double latency_p99_seconds = 0;
   double latency_max_seconds = 0;
@@ -82,6 +98,19 @@ struct LoadReport {
 // Stream failures are counted, not returned.
 [[nodiscard]] absl::StatusOr<LoadReport> RunLoad(
     const std::string& target, const std::vector<Episode>& episodes,
+    const LoadOptions& options);
+
+// The raw load: as RunLoad, but robot i streams the raw form of its
+// episodes (RawEpisodeRequests of episodes[k] and raw[k], batched by
+// raw_batch_seconds) paced in real time: each request is written when the
+// time since its stream started reaches its robot time (a batch's: its last
+// sample's), checked raw_check_hz times a second; rate_hz is not used. A
+// robot whose queue is full leaves its due requests for the next check
+// (counted in skipped_ticks). InvalidArgument as RunLoad, and when raw and
+// episodes differ in size.
+[[nodiscard]] absl::StatusOr<LoadReport> RunRawLoad(
+    const std::string& target, const std::vector<Episode>& episodes,
+    const std::vector<std::vector<v1::RawSample>>& raw,
     const LoadOptions& options);
 
 }  // namespace wentwrong::client
