@@ -1,6 +1,8 @@
 // wentwrong load: many robots streaming recorded episodes to wentwrongd at
-// a fixed rate; reports throughput, step latency, errors and, for a server
-// on this machine, its CPU time per observation and memory per session.
+// a fixed rate (or, with --raw, their raw sensor streams in real time);
+// reports throughput, step latency, errors and, for a server on this
+// machine, its CPU time per observation and per robot-second and memory per
+// session.
 #include <unistd.h>
 
 #include <cstdio>
@@ -14,8 +16,10 @@
 #include "absl/strings/str_split.h"
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
+#include "clients/cpp/episode_requests.h"
 #include "clients/cpp/load_generator.h"
 #include "engine/data/dataset.h"
+#include "engine/data/raw_stream.h"
 
 namespace wentwrong::cli {
 namespace {
@@ -31,6 +35,9 @@ struct LoadFlags {
   std::string model_set;
   int64_t channels = 4;
   int64_t max_queued = 8;
+  bool raw = false;
+  double raw_batch_seconds = client::kRawBatchSeconds;
+  double raw_check_hz = 100;
 };
 
 void AddFlags(FlagSet& flags, LoadFlags* f) {
@@ -52,6 +59,15 @@ void AddFlags(FlagSet& flags, LoadFlags* f) {
                "gRPC connections the robots are spread over");
   flags.AddInt("max-queued-writes", &f->max_queued,
                "writes a robot may queue before it skips a tick");
+  flags.AddBool("raw", &f->raw,
+                "stream each episode's raw form (raw/<id>.rawpb, simulate "
+                "--raw) in real time instead of its observations");
+  flags.AddDouble("raw-batch-seconds", &f->raw_batch_seconds,
+                  "--raw: send the samples of each window of this many "
+                  "seconds as one raw_batch (0: one request per sample)");
+  flags.AddDouble("raw-check-hz", &f->raw_check_hz,
+                  "--raw: how often a second each robot writes the requests "
+                  "that are due");
 }
 
 // A process's CPU seconds (user + system) and resident memory.
@@ -83,7 +99,7 @@ std::optional<ProcessSample> SampleProcess(int64_t pid) {
 }
 
 void PrintServer(const ProcessSample& start, const ProcessSample& end,
-                 const client::LoadReport& r) {
+                 const client::LoadReport& r, int64_t robots) {
   const double cpu = end.cpu_seconds - start.cpu_seconds;
   const double per_obs =
       r.observations_answered > 0 ? cpu / r.observations_answered : 0;
@@ -91,6 +107,13 @@ void PrintServer(const ProcessSample& start, const ProcessSample& end,
       "server         CPU %.2f s over the run (%.1f%% of one core): "
       "%.1f us per observation\n",
       cpu, 100 * cpu / r.elapsed_seconds, per_obs * 1e6);
+  const double robot_seconds = static_cast<double>(robots) * r.elapsed_seconds;
+  std::printf(
+      "server         CPU %.3f ms per robot-second (%lld robots x %.1f s); "
+      "%.1f us per request\n",
+      robot_seconds > 0 ? 1e3 * cpu / robot_seconds : 0,
+      static_cast<long long>(robots), r.elapsed_seconds,
+      r.requests_sent > 0 ? 1e6 * cpu / r.requests_sent : 0);
   const double per_session =
       r.open_streams_at_end > 0
           ? (end.rss_bytes - start.rss_bytes) / r.open_streams_at_end
@@ -107,6 +130,10 @@ void PrintReport(const client::LoadReport& r) {
               static_cast<unsigned long long>(r.observations_sent),
               static_cast<unsigned long long>(r.observations_answered),
               r.observations_per_second);
+  std::printf("requests       %llu sent: %.0f per second; %llu raw samples\n",
+              static_cast<unsigned long long>(r.requests_sent),
+              r.elapsed_seconds > 0 ? r.requests_sent / r.elapsed_seconds : 0,
+              static_cast<unsigned long long>(r.raw_samples_sent));
   std::printf("step latency   p50 %.3f ms  p99 %.3f ms  max %.3f ms\n",
               r.latency_p50_seconds * 1e3, r.latency_p99_seconds * 1e3,
               r.latency_max_seconds * 1e3);
@@ -146,6 +173,12 @@ absl::Status CheckFlags(const LoadFlags& f) {
   if (!(f.duration > 0)) {
     return absl::InvalidArgumentError("--duration: must be > 0");
   }
+  if (!(f.raw_batch_seconds >= 0 && f.raw_batch_seconds <= 60)) {
+    return absl::InvalidArgumentError("--raw-batch-seconds: must be 0 .. 60");
+  }
+  if (!(f.raw_check_hz > 0 && f.raw_check_hz <= 10'000)) {
+    return absl::InvalidArgumentError("--raw-check-hz: must be > 0, <= 10000");
+  }
   if (f.server_pid < 0) {
     return absl::InvalidArgumentError("--server-pid: must be >= 0");
   }
@@ -163,6 +196,8 @@ client::LoadOptions Options(const LoadFlags& f) {
     o.engines = absl::StrSplit(f.engines, ',', absl::SkipEmpty());
   }
   o.max_queued_writes = static_cast<int>(f.max_queued);
+  o.raw_batch_seconds = f.raw_batch_seconds;
+  o.raw_check_hz = f.raw_check_hz;
   return o;
 }
 
@@ -195,14 +230,38 @@ int RunLoad(const Args& args) {
     options.on_start = [&] { start = SampleProcess(f.server_pid); };
     options.on_end = [&](int) { end = SampleProcess(f.server_pid); };
   }
-  std::printf(
-      "== load: %lld robots at %g Hz for %g s against %s (%lld "
-      "channels, %zu episodes looped)\n",
-      static_cast<long long>(f.robots), f.rate, f.duration, f.server.c_str(),
-      static_cast<long long>(f.channels), dataset->episodes.size());
+  std::vector<std::vector<v1::RawSample>> raw;
+  if (f.raw) {
+    for (const Episode& e : dataset->episodes) {
+      absl::StatusOr<std::vector<v1::RawSample>> stream =
+          ReadRawStream(RawStreamPath(f.data, e.info.id()));
+      if (!stream.ok()) {
+        std::fprintf(stderr, "wentwrong load: %s\n",
+                     std::string(stream.status().message()).c_str());
+        return 1;
+      }
+      raw.push_back(std::move(*stream));
+    }
+    std::printf(
+        "== load: %lld robots streaming raw samples in real time (%s) for "
+        "%g s against %s (%lld channels, %zu episodes looped)\n",
+        static_cast<long long>(f.robots),
+        f.raw_batch_seconds > 0
+            ? absl::StrFormat("batches of %g s", f.raw_batch_seconds).c_str()
+            : "one request per sample",
+        f.duration, f.server.c_str(), static_cast<long long>(f.channels),
+        dataset->episodes.size());
+  } else {
+    std::printf(
+        "== load: %lld robots at %g Hz for %g s against %s (%lld "
+        "channels, %zu episodes looped)\n",
+        static_cast<long long>(f.robots), f.rate, f.duration, f.server.c_str(),
+        static_cast<long long>(f.channels), dataset->episodes.size());
+  }
   std::fflush(stdout);
   absl::StatusOr<client::LoadReport> report =
-      client::RunLoad(f.server, dataset->episodes, options);
+      f.raw ? client::RunRawLoad(f.server, dataset->episodes, raw, options)
+            : client::RunLoad(f.server, dataset->episodes, options);
   if (!report.ok()) {
     std::fprintf(stderr, "wentwrong load: %s\n",
                  std::string(report.status().message()).c_str());
@@ -211,7 +270,7 @@ int RunLoad(const Args& args) {
   PrintReport(*report);
   if (f.server_pid > 0) {
     if (start.has_value() && end.has_value()) {
-      PrintServer(*start, *end, *report);
+      PrintServer(*start, *end, *report, f.robots);
     } else {
       std::printf("server         process %lld not readable in /proc\n",
                   static_cast<long long>(f.server_pid));

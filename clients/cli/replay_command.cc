@@ -44,6 +44,7 @@ struct ReplayFlags {
   double deadline = 0;
   double connect_timeout = 10;
   bool raw = false;
+  double raw_batch_seconds = client::kRawBatchSeconds;
   bool compare_raw = false;
   std::string models = "models";
 };
@@ -71,6 +72,9 @@ void AddFlags(FlagSet& flags, ReplayFlags* f) {
   flags.AddBool("raw", &f->raw,
                 "stream each episode's raw form: raw/<id>.rawpb and plan "
                 "events derived from the recorded actions");
+  flags.AddDouble("raw-batch-seconds", &f->raw_batch_seconds,
+                  "--raw: send the samples of each window of this many "
+                  "seconds as one raw_batch (0: one request per sample)");
   flags.AddBool("compare-raw", &f->compare_raw,
                 "no server: run the fused and the raw form of every episode "
                 "through in-process sessions on --models and print their "
@@ -349,6 +353,9 @@ absl::Status CheckFlags(const ReplayFlags& f) {
     return absl::InvalidArgumentError("--parallel: must be 1 .. 1024");
   }
   if (!(f.speed > 0)) return absl::InvalidArgumentError("--speed: must be > 0");
+  if (!(f.raw_batch_seconds >= 0 && f.raw_batch_seconds <= 60)) {
+    return absl::InvalidArgumentError("--raw-batch-seconds: must be 0 .. 60");
+  }
   if (f.deadline < 0) {
     return absl::InvalidArgumentError("--deadline: must be >= 0");
   }
@@ -374,6 +381,7 @@ client::EpisodeRequestOptions RequestOptions(const ReplayFlags& f) {
   }
   o.plan_events = f.plan_events;
   o.start_options.set_identify_at_end_only(f.identify_at_end_only);
+  o.raw_batch_seconds = f.raw_batch_seconds;
   return o;
 }
 
