@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -36,20 +37,37 @@ std::string ReadFile(const fs::path& path) {
   return text.str();
 }
 
-TEST(WentwrongdTest, HelpListsEveryFlag) {
+// The flags named at the start of a line, "  --flag ..." (--help) or
+// "| `--flag` |" (a table of docs/service.md).
+std::set<std::string> FlagsIn(const std::string& text, const std::string& lead,
+                              char end) {
+  std::set<std::string> flags;
+  std::istringstream lines(text);
+  for (std::string line; std::getline(lines, line);) {
+    if (line.rfind(lead, 0) != 0) continue;
+    const size_t stop = line.find(end, lead.size());
+    flags.insert(line.substr(lead.size() - 2, stop - lead.size() + 2));
+  }
+  return flags;
+}
+
+// Every flag wentwrongd takes is in the flags table of docs/service.md,
+// and every flag of the table is one wentwrongd takes.
+TEST(WentwrongdTest, HelpListsEveryFlagTheDocsGive) {
   FILE* pipe = popen((ProgramPath("wentwrongd") + " --help").c_str(), "r");
   ASSERT_NE(pipe, nullptr);
   std::string output;
   char buffer[512];
   while (fgets(buffer, sizeof buffer, pipe) != nullptr) output += buffer;
   EXPECT_EQ(pclose(pipe), 0);
-  for (const char* flag :
-       {"--grpc-address", "--http-address", "--models", "--model-set",
-        "--ready-file", "--max-sessions", "--max-steps", "--max-objects",
-        "--max-message-bytes", "--idle-timeout", "--drain-timeout",
-        "--reload-every", "--unknown-confidence", "--threads"}) {
-    EXPECT_THAT(output, HasSubstr(flag));
-  }
+  const char* source = std::getenv("WENTWRONG_SOURCE_DIR");
+  const fs::path docs =
+      fs::path(source != nullptr ? source : "../..") / "docs" / "service.md";
+  const std::set<std::string> documented =
+      FlagsIn(ReadFile(docs), "| `--", '`');
+  const std::set<std::string> taken = FlagsIn(output, "  --", ' ');
+  EXPECT_GE(taken.size(), 20u) << output;
+  EXPECT_EQ(taken, documented) << "wentwrongd --help against " << docs;
   EXPECT_THAT(output, HasSubstr("50051"));
 }
 
