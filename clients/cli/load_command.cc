@@ -125,11 +125,17 @@ void PrintServer(const ProcessSample& start, const ProcessSample& end,
       r.open_streams_at_end, per_session / 1024);
 }
 
-void PrintReport(const client::LoadReport& r) {
-  std::printf("observations   sent %llu, answered %llu: %.0f per second\n",
-              static_cast<unsigned long long>(r.observations_sent),
-              static_cast<unsigned long long>(r.observations_answered),
-              r.observations_per_second);
+void PrintReport(const client::LoadReport& r, bool raw) {
+  if (raw) {
+    std::printf("ticks          fused and answered %llu: %.0f per second\n",
+                static_cast<unsigned long long>(r.observations_answered),
+                r.observations_per_second);
+  } else {
+    std::printf("observations   sent %llu, answered %llu: %.0f per second\n",
+                static_cast<unsigned long long>(r.observations_sent),
+                static_cast<unsigned long long>(r.observations_answered),
+                r.observations_per_second);
+  }
   std::printf("requests       %llu sent: %.0f per second; %llu raw samples\n",
               static_cast<unsigned long long>(r.requests_sent),
               r.elapsed_seconds > 0 ? r.requests_sent / r.elapsed_seconds : 0,
@@ -267,7 +273,7 @@ int RunLoad(const Args& args) {
                  std::string(report.status().message()).c_str());
     return 1;
   }
-  PrintReport(*report);
+  PrintReport(*report, f.raw);
   if (f.server_pid > 0) {
     if (start.has_value() && end.has_value()) {
       PrintServer(*start, *end, *report, f.robots);
