@@ -2,7 +2,8 @@
 // answered exactly as its samples one by one, a bad sample in a batch is
 // refused with its index while the others are taken, a batch over
 // max_batch_samples is refused whole, the client's RawEpisodeRequests
-// groups samples by window, and /metrics counts batched samples.
+// groups samples by window, /metrics counts batched samples, and the load
+// generator streams raw forms batched or not.
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -11,8 +12,10 @@
 #include <thread>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "clients/cpp/episode_requests.h"
+#include "clients/cpp/load_generator.h"
 #include "gmock/gmock.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "gtest/gtest.h"
@@ -323,6 +326,50 @@ TEST(RawBatchServerTest, MetricsCountTheSamplesOfBatches) {
       Series(text,
              "wentwrong_requests_refused_total{code=\"INVALID_ARGUMENT\"}"),
       1);
+  server.Shutdown();
+}
+
+TEST(RawBatchServerTest, LoadGeneratorStreamsRawFormsBatchedOrNot) {
+  ServerOptions options = wentwrong::testing::InProcessOptions();
+  options.grpc_address = "127.0.0.1:0";
+  Server server(options);
+  absl::StatusOr<Server::Ports> ports = server.Start();
+  ASSERT_TRUE(ports.ok()) << ports.status();
+  const std::string target = absl::StrCat("127.0.0.1:", ports->grpc);
+  std::vector<Episode> episodes;
+  std::vector<std::vector<v1::RawSample>> raw;
+  for (const RawEpisode& e : RawEpisodes()) {
+    episodes.push_back(e.episode);
+    raw.push_back(e.raw);
+  }
+  for (const double window : {0.1, 0.0}) {
+    SCOPED_TRACE(window);
+    client::LoadOptions load;
+    load.robots = 2;
+    load.duration_seconds = 1;
+    load.channels = 1;
+    load.raw_batch_seconds = window;
+    absl::StatusOr<client::LoadReport> r =
+        client::RunRawLoad(target, episodes, raw, load);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_EQ(r->episodes_started, 2u);
+    EXPECT_EQ(r->request_errors, 0u);
+    EXPECT_EQ(r->stream_errors, 0u)
+        << ::testing::PrintToString(r->error_examples);
+    EXPECT_EQ(r->observations_sent, 0u);
+    EXPECT_GT(r->requests_sent, 0u);
+    EXPECT_GT(r->observations_answered, 0u);  // ticks fused and stepped
+    EXPECT_GT(r->latency_p50_seconds, 0);
+    if (window > 0) {
+      EXPECT_GT(r->raw_samples_sent, 2 * r->requests_sent);
+    } else {
+      EXPECT_LE(r->raw_samples_sent, r->requests_sent);  // and plan events
+      EXPECT_GT(r->raw_samples_sent, 0u);
+    }
+  }
+  raw.pop_back();
+  EXPECT_EQ(client::RunRawLoad(target, episodes, raw, {}).status().code(),
+            absl::StatusCode::kInvalidArgument);
   server.Shutdown();
 }
 
