@@ -2,22 +2,26 @@
 # Installs the Debian packages wentwrong needs to build, test and run its
 # demo, and only those that are missing. Safe to run again: with everything in
 # place it checks and exits.
-# Usage: scripts/install-deps.sh [--runtime] [--check | --list]
+# Usage: scripts/install-deps.sh [--runtime | --fuzz] [--check | --list]
 #   --runtime only what wentwrongd needs to run (the container's runtime
 #             stage, Dockerfile); after installing, apt's cache and lists
 #             are removed.
+#   --fuzz    only what `make fuzz` needs beyond the build: clang and its
+#             libFuzzer and sanitizer runtimes.
 #   --check   list what is missing and exit 1 if anything is, install nothing.
 #   --list    print the package names, one a line, and exit.
 set -euo pipefail
 
 runtime=false
+fuzz=false
 action=install
 for arg in "$@"; do
   case "$arg" in
     --runtime) runtime=true ;;
+    --fuzz) fuzz=true ;;
     --check) action=check ;;
     --list) action=list ;;
-    *) echo "install-deps: unknown argument $arg (want --runtime, --check, --list)" >&2; exit 2 ;;
+    *) echo "install-deps: unknown argument $arg (want --runtime, --fuzz, --check, --list)" >&2; exit 2 ;;
   esac
 done
 
@@ -57,6 +61,9 @@ command -v node >/dev/null && command -v npm >/dev/null || packages+=(nodejs npm
 # unless a kubectl is installed already (the two would conflict).
 command -v kubectl >/dev/null || packages+=(kubernetes-client)
 if $runtime; then packages=("${runtime_packages[@]}"); fi
+# make fuzz: clang with libFuzzer and the sanitizer runtimes (Debian
+# bookworm's clang 14; libclang-rt-14-dev holds libclang_rt.fuzzer).
+if $fuzz; then packages=(clang libclang-rt-14-dev); fi
 if [[ $action == list ]]; then
   printf '%s\n' "${packages[@]}"
   exit 0
