@@ -17,6 +17,9 @@ set(WENTWRONG_ARCH "native" CACHE STRING "value for -march (empty: compiler defa
 option(WENTWRONG_WERROR "treat warnings as errors" ON)
 option(WENTWRONG_SANITIZE "build with AddressSanitizer and UBSan" OFF)
 option(WENTWRONG_TSAN "build with ThreadSanitizer" OFF)
+# libFuzzer targets in fuzz/ (clang only): every library is instrumented
+# for coverage, AddressSanitizer and UBSan; `make fuzz` builds and runs them.
+option(WENTWRONG_FUZZ "build the libFuzzer targets (clang)" OFF)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 if(WENTWRONG_WERROR)
@@ -32,6 +35,14 @@ endif()
 if(WENTWRONG_TSAN)
   add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
   add_link_options(-fsanitize=thread)
+endif()
+if(WENTWRONG_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "WENTWRONG_FUZZ needs clang (-DCMAKE_CXX_COMPILER=clang++)")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
 endif()
 
 find_package(Protobuf REQUIRED)
@@ -119,3 +130,6 @@ add_subdirectory(tests)
 add_subdirectory(bench)
 # Its own binary folder: <build>/dashboard/ holds only the page served.
 add_subdirectory(dashboard dashboard-cmake)
+if(WENTWRONG_FUZZ)
+  add_subdirectory(fuzz)
+endif()
