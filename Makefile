@@ -5,7 +5,7 @@ CMAKE_FLAGS ?=
 JOBS ?= $(shell nproc)
 SOURCES := $(shell git ls-files '*.cc' '*.h' 2>/dev/null)
 
-.PHONY: all deps configure build test test-asan test-tsan demo eval-demo models format check-format bench clean
+.PHONY: all deps configure build test test-asan test-tsan fuzz demo eval-demo models format check-format bench clean
 
 all: build
 
@@ -56,6 +56,21 @@ test-tsan: deps
 	@TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1" \
 	  ctest --test-dir build-tsan --output-on-failure -j $(JOBS) \
 	  -R '^($(TSAN_SUITES))\.'
+
+# The libFuzzer targets (fuzz/, docs/reliability.md) in build-fuzz/ with
+# clang, AddressSanitizer and UBSan, each run for FUZZ_SECONDS on seed
+# corpora made from the sample data; prints each one's figures.
+FUZZ_SECONDS ?= 60
+fuzz: deps
+	@scripts/install-deps.sh --fuzz
+	@echo "== building the fuzz targets into build-fuzz/ with clang"
+	@CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja \
+	  -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_CXX_COMPILER_LAUNCHER=ccache \
+	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DWENTWRONG_FUZZ=ON \
+	  -DWENTWRONG_WERROR=OFF $(CMAKE_FLAGS) >/dev/null
+	@cmake --build build-fuzz -j $(JOBS) --target fuzz_targets wentwrong
+	@echo "== running each fuzz target for $(FUZZ_SECONDS) s"
+	@scripts/fuzz.sh build-fuzz $(FUZZ_SECONDS)
 
 # Starts wentwrongd on models/, replays data/sample to it and stops it.
 demo: build
