@@ -33,6 +33,33 @@ struct ServerOptions {
   // How long a drain waits for running streams before it cancels them
   // (--drain-timeout, seconds).
   double drain_timeout_s = 30;
+  // Connection management, so that a load balancer can rebalance
+  // long-lived connections and dead peers are found (gRPC channel args on
+  // the server; 0 for the times below: no limit).
+  // The server pings a connection idle this long (--keepalive-time, s;
+  // GRPC_ARG_KEEPALIVE_TIME_MS) and closes it when the ack takes longer
+  // than --keepalive-timeout s (GRPC_ARG_KEEPALIVE_TIMEOUT_MS).
+  double keepalive_time_s = 60;
+  double keepalive_timeout_s = 20;
+  // Client pings are accepted on a connection without calls
+  // (--keepalive-permit-without-calls) no more often than
+  // --min-ping-interval s (GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS,
+  // GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS); more frequent
+  // pings are strikes, and two strikes close the connection (GOAWAY
+  // "too_many_pings").
+  bool keepalive_permit_without_calls = true;
+  double min_ping_interval_s = 10;
+  // A connection without calls for this long is closed with GOAWAY
+  // (--max-connection-idle, s; GRPC_ARG_MAX_CONNECTION_IDLE_MS).
+  double max_connection_idle_s = 300;
+  // A connection this old (gRPC adds +-10% jitter) is sent GOAWAY: its
+  // running calls go on, new ones go to a new connection, which a load
+  // balancer may place on another replica (--max-connection-age, s;
+  // GRPC_ARG_MAX_CONNECTION_AGE_MS). Calls still running
+  // --max-connection-age-grace s later are cut
+  // (GRPC_ARG_MAX_CONNECTION_AGE_GRACE_MS).
+  double max_connection_age_s = 600;
+  double max_connection_age_grace_s = 300;
   // Reload the model sets this often (--reload-every, seconds; 0 never;
   // SIGHUP reloads in wentwrongd either way).
   double reload_every_s = 0;
