@@ -48,6 +48,13 @@ struct Flags {
   int64_t max_audio_chunk_bytes;
   int64_t max_detections;
   double raw_max_time_jump;
+  double keepalive_time;
+  double keepalive_timeout;
+  bool keepalive_permit_without_calls;
+  double min_ping_interval;
+  double max_connection_idle;
+  double max_connection_age;
+  double max_connection_age_grace;
 };
 
 void Register(wentwrong::cli::FlagSet& set, Flags& f) {
@@ -101,6 +108,26 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
              "raw samples: most detections in one camera frame");
   set.AddDouble("raw-max-time-jump", &f.raw_max_time_jump,
                 "raw samples: seconds a sample may be ahead of the newest");
+  set.AddDouble("keepalive-time", &f.keepalive_time,
+                "seconds a connection may be quiet before the server pings "
+                "it (0: never)");
+  set.AddDouble("keepalive-timeout", &f.keepalive_timeout,
+                "seconds the server waits for a ping's ack before closing");
+  set.AddBool("keepalive-permit-without-calls",
+              &f.keepalive_permit_without_calls,
+              "accept client pings on a connection without calls");
+  set.AddDouble("min-ping-interval", &f.min_ping_interval,
+                "seconds a client must leave between pings without data "
+                "(more often: strikes, then GOAWAY)");
+  set.AddDouble("max-connection-idle", &f.max_connection_idle,
+                "seconds a connection may have no calls before it is closed "
+                "(0: forever)");
+  set.AddDouble("max-connection-age", &f.max_connection_age,
+                "seconds before a connection is told to go away (GOAWAY), "
+                "so that load balancers rebalance (0: forever)");
+  set.AddDouble("max-connection-age-grace", &f.max_connection_age_grace,
+                "seconds calls may run on a connection past its age before "
+                "they are cut (0: forever)");
 }
 
 // <dir of this binary>/../dashboard when it exists, else empty.
@@ -148,6 +175,14 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
     return absl::InvalidArgumentError(
         "--idle-timeout, --drain-timeout and --reload-every must be >= 0");
   }
+  if (!(f.keepalive_time >= 0 && f.keepalive_timeout > 0 &&
+        f.min_ping_interval >= 0 && f.max_connection_idle >= 0 &&
+        f.max_connection_age >= 0 && f.max_connection_age_grace >= 0)) {
+    return absl::InvalidArgumentError(
+        "--keepalive-time, --min-ping-interval, --max-connection-idle, "
+        "--max-connection-age and --max-connection-age-grace must be >= 0, "
+        "--keepalive-timeout > 0");
+  }
   if (!(f.raw_max_wait >= 0 && f.raw_max_wait <= 60)) {
     return absl::InvalidArgumentError("--raw-max-wait: want 0..60 seconds");
   }
@@ -177,6 +212,13 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
       static_cast<uint32_t>(f.max_audio_chunk_bytes);
   options->session.raw.max_detections = static_cast<uint32_t>(f.max_detections);
   options->session.raw.max_time_jump_seconds = f.raw_max_time_jump;
+  options->keepalive_time_s = f.keepalive_time;
+  options->keepalive_timeout_s = f.keepalive_timeout;
+  options->keepalive_permit_without_calls = f.keepalive_permit_without_calls;
+  options->min_ping_interval_s = f.min_ping_interval;
+  options->max_connection_idle_s = f.max_connection_idle;
+  options->max_connection_age_s = f.max_connection_age;
+  options->max_connection_age_grace_s = f.max_connection_age_grace;
   options->dashboard_dir = f.dashboard_dir;
   options->dashboard.max_watchers =
       static_cast<uint32_t>(f.dashboard_max_watchers);
@@ -232,7 +274,14 @@ int main(int argc, char** argv) {
           defaults.session.raw.max_wait_seconds,
           defaults.session.raw.max_audio_chunk_bytes,
           defaults.session.raw.max_detections,
-          defaults.session.raw.max_time_jump_seconds};
+          defaults.session.raw.max_time_jump_seconds,
+          defaults.keepalive_time_s,
+          defaults.keepalive_timeout_s,
+          defaults.keepalive_permit_without_calls,
+          defaults.min_ping_interval_s,
+          defaults.max_connection_idle_s,
+          defaults.max_connection_age_s,
+          defaults.max_connection_age_grace_s};
   wentwrong::cli::FlagSet flags("wentwrongd [--flag value]...");
   Register(flags, f);
   ServerOptions options;
