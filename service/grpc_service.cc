@@ -1,5 +1,6 @@
 #include "service/grpc_service.h"
 
+#include <string>
 #include <utility>
 
 #include "service/status_codes.h"
@@ -17,6 +18,11 @@ grpc::ServerUnaryReactor* AnomalyServiceImpl::Identify(
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   absl::StatusOr<v1::IdentifyResponse> answer = core_->Identify(*request);
   if (answer.ok()) *response = *std::move(answer);
+  if (absl::IsUnavailable(answer.status()) && core_->draining()) {
+    context->AddTrailingMetadata(
+        ServiceCore::kRetryPushbackKey,
+        std::to_string(ServiceCore::kDrainRetryPushbackMs));
+  }
   reactor->Finish(ToGrpcStatus(answer.status()));
   return reactor;
 }

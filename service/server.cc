@@ -4,6 +4,7 @@
 #include <grpcpp/health_check_service_interface.h>
 
 #include <chrono>
+#include <climits>
 #include <iostream>
 #include <utility>
 
@@ -14,6 +15,10 @@ namespace wentwrong::service {
 namespace {
 
 constexpr char kServiceName[] = "wentwrong.v1.AnomalyService";
+// How long a drain past --drain-timeout waits for the streams it ended to
+// send their UNAVAILABLE (a write in flight completes first) before
+// Shutdown cancels what is left.
+constexpr double kDrainTellSeconds = 5;
 
 void Log(const std::string& line) {
   std::cerr << "wentwrongd: " << line << std::endl;
@@ -38,6 +43,35 @@ std::string Describe(const std::vector<v1::ModelSetSummary>& sets) {
         set.nominal_detector() ? ", detector" : ""));
   }
   return parts.empty() ? "none" : absl::StrJoin(parts, "; ");
+}
+
+// Seconds as a channel arg's milliseconds; 0 (no limit) and anything
+// beyond INT_MAX ms are INT_MAX, gRPC's "unlimited".
+int Millis(double seconds) {
+  const double ms = seconds * 1000;
+  return seconds <= 0 || ms >= static_cast<double>(INT_MAX)
+             ? INT_MAX
+             : static_cast<int>(ms);
+}
+
+void AddConnectionArgs(const ServerOptions& options,
+                       grpc::ServerBuilder* builder) {
+  builder->AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS,
+                              Millis(options.keepalive_time_s));
+  builder->AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS,
+                              Millis(options.keepalive_timeout_s));
+  builder->AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS,
+                              options.keepalive_permit_without_calls ? 1 : 0);
+  builder->AddChannelArgument(
+      GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS,
+      options.min_ping_interval_s <= 0 ? 0
+                                       : Millis(options.min_ping_interval_s));
+  builder->AddChannelArgument(GRPC_ARG_MAX_CONNECTION_IDLE_MS,
+                              Millis(options.max_connection_idle_s));
+  builder->AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_MS,
+                              Millis(options.max_connection_age_s));
+  builder->AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_GRACE_MS,
+                              Millis(options.max_connection_age_grace_s));
 }
 
 }  // namespace
@@ -97,6 +131,7 @@ absl::Status Server::StartGrpc(Ports* ports) {
   }
   builder.SetMaxReceiveMessageSize(
       static_cast<int>(options_.max_message_bytes));
+  AddConnectionArgs(options_, &builder);
   builder.RegisterService(&service_);
   grpc_ = builder.BuildAndStart();
   if (grpc_ == nullptr || (!options_.grpc_address.empty() && port == 0)) {
@@ -155,8 +190,21 @@ bool Server::Drain() {
                       streams_.size(), options_.drain_timeout_s));
   const bool ended = streams_.WaitEmpty(options_.drain_timeout_s);
   if (!ended) {
-    Log(absl::StrFormat("drain timeout: cancelling %d streams",
-                        streams_.size()));
+    // Told UNAVAILABLE with a retry hint, so that clients replay the
+    // episode elsewhere; Shutdown cancels those that cannot be told.
+    const size_t cut = streams_.EndAll(grpc::Status(
+        grpc::StatusCode::UNAVAILABLE,
+        absl::StrFormat("draining: the server is shutting down and its "
+                        "--drain-timeout of %g s passed; retry the episode on "
+                        "another replica",
+                        options_.drain_timeout_s)));
+    Log(absl::StrFormat(
+        "drain timeout: %d streams told UNAVAILABLE, waiting up to %g s for "
+        "their status to be sent",
+        cut, kDrainTellSeconds));
+    // A told stream ends once its write in flight completes; Shutdown
+    // would close the connection under it.
+    (void)streams_.WaitEmpty(kDrainTellSeconds);
   }
   Shutdown();
   return ended;

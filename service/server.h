@@ -48,9 +48,12 @@ class Server {
   absl::Status Reload();
 
   // Stops taking new sessions (health NOT_SERVING, /readyz 503, a new
-  // Start UNAVAILABLE "draining"), waits up to --drain-timeout for the
-  // running streams to end, then shuts down, cancelling the rest. Returns
-  // whether every stream ended in time.
+  // Start or Identify UNAVAILABLE "draining" with the retry hint
+  // ServiceCore::kRetryPushbackKey), waits up to --drain-timeout for the
+  // running streams to end, ends those still running with UNAVAILABLE
+  // "draining" and the same hint (waiting up to 5 s for them to be told),
+  // then shuts down, cancelling streams that could not be told. Returns
+  // whether every stream ended within --drain-timeout.
   bool Drain();
 
   // Shuts gRPC and HTTP down now, cancelling running streams. Idempotent.

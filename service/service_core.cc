@@ -34,7 +34,8 @@ void ServiceCore::Slot::Release() {
 absl::StatusOr<ServiceCore::Slot> ServiceCore::Admit() {
   if (draining()) {
     return absl::UnavailableError(
-        "draining: the server is shutting down and takes no new sessions");
+        "draining: the server is shutting down and takes no new sessions; "
+        "retry on another replica");
   }
   uint32_t open = open_.load();
   do {

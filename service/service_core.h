@@ -65,6 +65,14 @@ class ServiceCore {
   // feed's when there is a feed. Serves one session at a time.
   std::unique_ptr<SessionObserver> NewSessionObserver() const;
 
+  // The retry hint of every UNAVAILABLE a drain answers (a session refused
+  // while draining, a stream ended at --drain-timeout): trailing metadata
+  // kRetryPushbackKey, gRPC's standard retry pushback, saying how many
+  // milliseconds a client should wait before it retries (on another
+  // replica: this one is going away).
+  static constexpr char kRetryPushbackKey[] = "grpc-retry-pushback-ms";
+  static constexpr int kDrainRetryPushbackMs = 1000;
+
   // From now on Admit refuses with Unavailable.
   void StartDraining() { draining_.store(true); }
   bool draining() const { return draining_.load(); }

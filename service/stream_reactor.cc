@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -82,6 +83,21 @@ bool StreamRegistry::WaitEmpty(double timeout_s) {
           ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return reactors_.empty(); });
 }
 
+size_t StreamRegistry::EndAll(const grpc::Status& status) {
+  std::vector<EpisodeReactor*> live;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    live.assign(reactors_.begin(), reactors_.end());
+    for (EpisodeReactor* reactor : live) reactor->Ref();
+  }
+  // Outside mu_, as in ReapLoop: OnDone takes it to unregister.
+  for (EpisodeReactor* reactor : live) {
+    reactor->EndWith(status);
+    reactor->Unref();
+  }
+  return live.size();
+}
+
 void StreamRegistry::ReapLoop() {
   // Look four times per timeout, at most once per second.
   const auto period =
@@ -156,6 +172,10 @@ void EpisodeReactor::OnReadDone(bool ok) {
       queue_.push_back(std::move(answer));
     }
     if (finish.has_value()) {
+      if (finish->error_code() == grpc::StatusCode::UNAVAILABLE &&
+          core_->draining()) {
+        AddRetryHint();
+      }
       const grpc::StatusCode code = finish->error_code();
       RequestFinish(*std::move(finish), code == grpc::StatusCode::OK
                                             ? EpisodeOutcome::kIdentified
@@ -245,6 +265,20 @@ void EpisodeReactor::ExpireIfIdleSince(int64_t cutoff_ns) {
   // A write the client does not read would hold the stream forever.
   if (writing_) context_->TryCancel();
   Pump(lock);
+}
+
+void EpisodeReactor::EndWith(const grpc::Status& status) {
+  std::unique_lock<std::mutex> lock(mu_);
+  if (finish_.has_value()) return;
+  AddRetryHint();
+  RequestFinish(status, EpisodeOutcome::kCancelled);
+  Pump(lock);
+}
+
+void EpisodeReactor::AddRetryHint() {
+  context_->AddTrailingMetadata(
+      ServiceCore::kRetryPushbackKey,
+      std::to_string(ServiceCore::kDrainRetryPushbackMs));
 }
 
 void EpisodeReactor::RequestFinish(grpc::Status status,

@@ -41,6 +41,9 @@ class StreamRegistry {
   size_t size() const;
   // Blocks until no stream is live or `timeout_s` passed; true when none.
   bool WaitEmpty(double timeout_s);
+  // Ends every live stream with `status` (EndWith); returns how many were
+  // live. Streams added meanwhile are not ended.
+  size_t EndAll(const grpc::Status& status);
   double idle_timeout_s() const { return idle_timeout_s_; }
 
  private:
@@ -75,6 +78,10 @@ class EpisodeReactor final
   // For the reaper: ends the stream with DEADLINE_EXCEEDED when it made no
   // progress since `cutoff_ns` (steady clock).
   void ExpireIfIdleSince(int64_t cutoff_ns);
+  // For a drain at its timeout: ends the stream with `status` (answers
+  // still queued are dropped) and the drain's retry hint in its trailing
+  // metadata (ServiceCore::kRetryPushbackKey), unless it is ending already.
+  void EndWith(const grpc::Status& status);
   // Keeps the reactor alive across OnDone (the reaper holds one).
   void Ref() { refs_.fetch_add(1); }
   void Unref();
@@ -95,6 +102,8 @@ class EpisodeReactor final
   void Pump(std::unique_lock<std::mutex>& lock)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Touch();
+  // Adds the drain's retry hint to the trailing metadata (before Finish).
+  void AddRetryHint() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   grpc::CallbackServerContext* const context_;
   ServiceCore* const core_;
