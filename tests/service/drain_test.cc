@@ -1,5 +1,6 @@
 // Draining: running streams finish, new ones are refused, readiness drops;
-// streams still running at --drain-timeout are cancelled.
+// streams still running at --drain-timeout are ended (with UNAVAILABLE and
+// a retry hint over TCP: drain_streams_test.cc).
 #include <atomic>
 #include <chrono>
 #include <memory>
@@ -98,7 +99,7 @@ TEST_F(DrainTest, RunningStreamsFinishAndNewOnesAreUnavailable) {
   EXPECT_TRUE(drained_);
 }
 
-TEST_F(DrainTest, StreamsStillRunningAtTheTimeoutAreCancelled) {
+TEST_F(DrainTest, StreamsStillRunningAtTheTimeoutAreEnded) {
   Start(/*drain_timeout_s=*/0.2);
   const std::vector<EpisodeRequest> requests =
       EpisodeStream(SampleEpisodes().episodes.at(0));

@@ -1,0 +1,112 @@
+// Maximum connection age over a real TCP port: the server sends a client's
+// connection GOAWAY once it is older than --max-connection-age, streams
+// started later on the same channel go on a new connection, and a stream
+// running across the age limit finishes within --max-connection-age-grace.
+#include <chrono>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "gtest/gtest.h"
+#include "service/server.h"
+#include "tests/service/server_test_util.h"
+#include "tests/service/test_models.h"
+
+namespace wentwrong::testing {
+namespace {
+
+using v1::EpisodeRequest;
+using v1::EpisodeResponse;
+
+std::chrono::system_clock::time_point In(double seconds) {
+  return std::chrono::system_clock::now() +
+         std::chrono::milliseconds(static_cast<int>(seconds * 1000));
+}
+
+TEST(ConnectionAgeTest, OldConnectionsGoAwayWhileTheirStreamsFinish) {
+  service::ServerOptions options = InProcessOptions();
+  options.grpc_address = "127.0.0.1:0";
+  options.max_connection_age_s = 0.3;
+  options.max_connection_age_grace_s = 30;
+  auto server = std::make_unique<service::Server>(options);
+  absl::StatusOr<service::Server::Ports> ports = server->Start();
+  ASSERT_TRUE(ports.ok()) << ports.status();
+
+  std::shared_ptr<grpc::Channel> channel =
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(ports->grpc),
+                          grpc::InsecureChannelCredentials());
+  auto stub = v1::AnomalyService::NewStub(channel);
+  const std::vector<EpisodeRequest> requests =
+      EpisodeStream(SampleEpisodes().episodes.at(0));
+
+  // A stream opened on the first connection.
+  grpc::ClientContext context;
+  auto running = stub->StreamEpisode(&context);
+  EpisodeResponse response;
+  ASSERT_TRUE(running->Write(requests.front()));
+  ASSERT_TRUE(running->Read(&response));
+  ASSERT_EQ(response.kind_case(), EpisodeResponse::kSession);
+  ASSERT_EQ(channel->GetState(false), GRPC_CHANNEL_READY);
+
+  // The server's GOAWAY takes the channel off its connection while the
+  // stream still runs on it (without a max age this wait fails).
+  ASSERT_TRUE(channel->WaitForStateChange(GRPC_CHANNEL_READY, In(20)))
+      << "the connection was not closed by the server";
+
+  // A stream started later on the same channel works (a new connection).
+  const StreamResult later = RunStream(*stub, requests);
+  ASSERT_TRUE(later.status.ok()) << later.status.error_message();
+  ASSERT_FALSE(later.responses.empty());
+  EXPECT_EQ(later.responses.back().kind_case(),
+            EpisodeResponse::kIdentification);
+
+  // The stream that ran across the age limit is answered to its End.
+  std::vector<EpisodeResponse> answers;
+  std::thread reader([&] {
+    EpisodeResponse answer;
+    while (running->Read(&answer)) answers.push_back(answer);
+  });
+  for (size_t i = 1; i < requests.size(); ++i) {
+    ASSERT_TRUE(running->Write(requests[i])) << "request " << i;
+  }
+  running->WritesDone();
+  reader.join();
+  const grpc::Status status = running->Finish();
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  ASSERT_FALSE(answers.empty());
+  EXPECT_EQ(answers.back().kind_case(), EpisodeResponse::kIdentification);
+  EXPECT_EQ(answers.back().identification().trigger(),
+            v1::Identification::TRIGGER_END);
+}
+
+TEST(ConnectionAgeTest, StreamsPastTheGraceAreCut) {
+  service::ServerOptions options = InProcessOptions();
+  options.grpc_address = "127.0.0.1:0";
+  options.max_connection_age_s = 0.2;
+  options.max_connection_age_grace_s = 0.2;
+  auto server = std::make_unique<service::Server>(options);
+  absl::StatusOr<service::Server::Ports> ports = server->Start();
+  ASSERT_TRUE(ports.ok()) << ports.status();
+  auto stub = v1::AnomalyService::NewStub(
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(ports->grpc),
+                          grpc::InsecureChannelCredentials()));
+  const std::vector<EpisodeRequest> requests =
+      EpisodeStream(SampleEpisodes().episodes.at(0));
+
+  // A stream that stays open, sending nothing, past the age and its grace.
+  grpc::ClientContext context;
+  context.set_deadline(In(20));
+  auto stalled = stub->StreamEpisode(&context);
+  EpisodeResponse response;
+  ASSERT_TRUE(stalled->Write(requests.front()));
+  ASSERT_TRUE(stalled->Read(&response));
+  while (stalled->Read(&response)) {
+  }
+  const grpc::Status status = stalled->Finish();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAVAILABLE)
+      << status.error_message();
+}
+
+}  // namespace
+}  // namespace wentwrong::testing
