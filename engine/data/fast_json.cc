@@ -212,14 +212,16 @@ bool Parser::ParseNumeric(Message* message, const FieldDescriptor* field) {
   switch (field->cpp_type()) {
     case FieldDescriptor::CPPTYPE_DOUBLE:
       if (!absl::SimpleAtod(token, &d) || !std::isfinite(d)) return false;
-      d += 0.0;  // -0 reads as 0, as in protobuf's parser
+      // As in protobuf's parser, the integer -0 reads as 0 but -0.0, -0e0
+      // and the like keep their sign.
+      if (integral) d += 0.0;
       add ? r->AddDouble(message, field, d) : r->SetDouble(message, field, d);
       return true;
     case FieldDescriptor::CPPTYPE_FLOAT:
       if (!absl::SimpleAtod(token, &d) || !(std::fabs(d) <= FLT_MAX)) {
         return false;
       }
-      d += 0.0;
+      if (integral) d += 0.0;
       add ? r->AddFloat(message, field, static_cast<float>(d))
           : r->SetFloat(message, field, static_cast<float>(d));
       return true;

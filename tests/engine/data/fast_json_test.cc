@@ -219,5 +219,28 @@ TEST(FastJsonTest, EdgeCasesAgree) {
   ExpectAgree<v1::DatasetInfo>(R"({"classes":["A",null]})");
 }
 
+// Found by fuzz/jsonl_step_fuzz: the fast path read every negative zero as
+// +0, but protobuf keeps the sign of -0.0, -0e0, -0.0E32 (only the integer
+// -0 becomes +0). MessageDifferencer calls -0 and +0 equal, so the sign is
+// compared here.
+TEST(FastJsonTest, NegativeZeroHasProtobufsSign) {
+  for (const std::string number : {"-0", "-0.0", "-0e0", "-0.0E32", "-0E5"}) {
+    const std::string text = R"({"observation":{"t":)" + number +
+                             R"(,"manipulation":{"finger_position":)" + number +
+                             "}}}";
+    EXPECT_TRUE(FastAccepts<v1::EpisodeStep>(text)) << text;
+    v1::EpisodeStep ours, theirs;
+    ASSERT_TRUE(ParseJson(text, &ours).ok()) << text;
+    ASSERT_TRUE(ProtobufParse(text, &theirs).ok()) << text;
+    EXPECT_EQ(std::signbit(ours.observation().t()),
+              std::signbit(theirs.observation().t()))
+        << text;
+    EXPECT_EQ(
+        std::signbit(ours.observation().manipulation().finger_position()),
+        std::signbit(theirs.observation().manipulation().finger_position()))
+        << text;
+  }
+}
+
 }  // namespace
 }  // namespace wentwrong::data_internal
