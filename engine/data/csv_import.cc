@@ -253,11 +253,6 @@ absl::StatusOr<double> ParseNumber(const std::string& text, int line,
 absl::StatusOr<Row> ParseRow(const std::vector<std::string>& fields, int line,
                              RawTable& table) {
   const Columns& columns = table.columns;
-  if (fields.size() != columns.names.size()) {
-    return LineError(
-        line, absl::StrCat("ragged row: ", fields.size(),
-                           " fields, the header has ", columns.names.size()));
-  }
   Row row;
   row.line = line;
   WW_ASSIGN_OR_RETURN(row.t, ParseNumber(fields[columns.time], line,
@@ -289,6 +284,12 @@ absl::StatusOr<Row> ParseRow(const std::vector<std::string>& fields, int line,
 absl::Status AddRow(const std::vector<std::string>& fields, int line,
                     bool episode_labels, RawTable& table,
                     absl::flat_hash_map<std::string, int>& index) {
+  // First: every field below is read by its header column's index.
+  if (fields.size() != table.columns.names.size()) {
+    return LineError(line, absl::StrCat("ragged row: ", fields.size(),
+                                        " fields, the header has ",
+                                        table.columns.names.size()));
+  }
   const std::string key(
       absl::StripAsciiWhitespace(fields[table.columns.episode]));
   if (key.empty()) {

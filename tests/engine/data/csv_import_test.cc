@@ -211,6 +211,16 @@ TEST(CsvImportTest, RaggedRow) {
               "line 3: ragged row: 3 fields, the header has 4");
 }
 
+// Found by fuzz/csv_import_fuzz: a short row was refused as ragged only
+// after its episode field had been read, past the end of the row's fields
+// (a heap use after free under AddressSanitizer when the episode column is
+// not among the first fields and the row before held a long value there).
+TEST(CsvImportTest, ShortRowBeforeTheEpisodeColumn) {
+  ExpectError(
+      "time,current,run,label\n0,1,a-long-episode-name-on-the-heap,S\n0\n",
+      "line 3: ragged row: 1 fields, the header has 4");
+}
+
 TEST(CsvImportTest, EmptyFile) {
   ExpectError("", "empty file");
   ExpectError("\n\n", "empty file");
