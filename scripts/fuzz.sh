@@ -32,6 +32,7 @@ for t in "${targets[@]}"; do
   mkdir -p "$build/fuzz-work/$t" "$seeds"
   log=$build/fuzz-logs/$t.log
   status=0
+  started=$SECONDS
   "$build/fuzz/$t" -max_total_time="$seconds" -timeout=10 -print_final_stats=1 \
     -artifact_prefix="$build/fuzz-artifacts/$t-" \
     "$build/fuzz-work/$t" "$seeds" >"$log" 2>&1 || status=$?
@@ -40,12 +41,13 @@ for t in "${targets[@]}"; do
   rate=$(sed -n 's/^stat::average_exec_per_sec: *//p' "$log")
   cov=$(sed -n 's/.* cov: \([0-9]*\).*/\1/p' <<<"$last")
   ft=$(sed -n 's/.* ft: \([0-9]*\).*/\1/p' <<<"$last")
+  elapsed=$((SECONDS - started))
   result=ok
   if [[ $status -ne 0 ]]; then
     result="FOUND (exit $status; $log)"
     failed+=("$t")
   fi
-  printf '%-20s %8s %10s %8s %7s %7s %s\n' "$t" "$seconds" "${execs:-?}" \
+  printf '%-20s %8s %10s %8s %7s %7s %s\n' "$t" "$elapsed" "${execs:-?}" \
     "${rate:-?}" "${cov:-?}" "${ft:-?}" "$result"
 done
 if [[ ${#failed[@]} -gt 0 ]]; then
