@@ -26,16 +26,11 @@ std::chrono::system_clock::time_point In(double seconds) {
 
 TEST(ConnectionAgeTest, OldConnectionsGoAwayWhileTheirStreamsFinish) {
   service::ServerOptions options = InProcessOptions();
-  options.grpc_address = "127.0.0.1:0";
   options.max_connection_age_s = 0.3;
   options.max_connection_age_grace_s = 30;
-  auto server = std::make_unique<service::Server>(options);
-  absl::StatusOr<service::Server::Ports> ports = server->Start();
-  ASSERT_TRUE(ports.ok()) << ports.status();
-
-  std::shared_ptr<grpc::Channel> channel =
-      grpc::CreateChannel("127.0.0.1:" + std::to_string(ports->grpc),
-                          grpc::InsecureChannelCredentials());
+  TcpServer tcp = StartTcpServer(options);
+  ASSERT_NE(tcp.server, nullptr);
+  std::shared_ptr<grpc::Channel> channel = tcp.channel;
   auto stub = v1::AnomalyService::NewStub(channel);
   const std::vector<EpisodeRequest> requests =
       EpisodeStream(SampleEpisodes().episodes.at(0));
@@ -82,15 +77,11 @@ TEST(ConnectionAgeTest, OldConnectionsGoAwayWhileTheirStreamsFinish) {
 
 TEST(ConnectionAgeTest, StreamsPastTheGraceAreCut) {
   service::ServerOptions options = InProcessOptions();
-  options.grpc_address = "127.0.0.1:0";
   options.max_connection_age_s = 0.2;
   options.max_connection_age_grace_s = 0.2;
-  auto server = std::make_unique<service::Server>(options);
-  absl::StatusOr<service::Server::Ports> ports = server->Start();
-  ASSERT_TRUE(ports.ok()) << ports.status();
-  auto stub = v1::AnomalyService::NewStub(
-      grpc::CreateChannel("127.0.0.1:" + std::to_string(ports->grpc),
-                          grpc::InsecureChannelCredentials()));
+  TcpServer tcp = StartTcpServer(options);
+  ASSERT_NE(tcp.server, nullptr);
+  auto stub = v1::AnomalyService::NewStub(tcp.channel);
   const std::vector<EpisodeRequest> requests =
       EpisodeStream(SampleEpisodes().episodes.at(0));
 

@@ -80,14 +80,10 @@ TEST(DrainStreamsTest, FiveHundredStreamsFinishOrAreToldToRetry) {
   // Over TCP, as a robot connects (the statuses of streams ended at the
   // timeout are on the wire before the server closes its connections).
   service::ServerOptions options = InProcessOptions();
-  options.grpc_address = "127.0.0.1:0";
   options.drain_timeout_s = 1.5;
-  auto server = std::make_unique<service::Server>(options);
-  absl::StatusOr<service::Server::Ports> ports = server->Start();
-  ASSERT_TRUE(ports.ok()) << ports.status();
-  auto stub = v1::AnomalyService::NewStub(
-      grpc::CreateChannel("127.0.0.1:" + std::to_string(ports->grpc),
-                          grpc::InsecureChannelCredentials()));
+  TcpServer tcp = StartTcpServer(options);
+  ASSERT_NE(tcp.server, nullptr);
+  auto stub = v1::AnomalyService::NewStub(tcp.channel);
   // A whole episode, and a short one (Start, 10 observations, End) that
   // can finish within the drain's timeout.
   const std::vector<EpisodeRequest> whole =
@@ -135,11 +131,11 @@ TEST(DrainStreamsTest, FiveHundredStreamsFinishOrAreToldToRetry) {
     });
   }
   while (started.load() < kStreams) std::this_thread::yield();
-  EXPECT_EQ(server->open_streams(), static_cast<size_t>(kStreams));
+  EXPECT_EQ(tcp.server->open_streams(), static_cast<size_t>(kStreams));
 
   std::atomic<bool> drained{true};
-  std::thread drainer([&] { drained = server->Drain(); });
-  while (!server->core().draining()) std::this_thread::yield();
+  std::thread drainer([&] { drained = tcp.server->Drain(); });
+  while (!tcp.server->core().draining()) std::this_thread::yield();
 
   // A new stream during the drain is refused with the hint.
   {

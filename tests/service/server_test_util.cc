@@ -28,6 +28,21 @@ std::unique_ptr<service::Server> StartServer(
   return server;
 }
 
+TcpServer StartTcpServer(service::ServerOptions options) {
+  options.grpc_address = "127.0.0.1:0";
+  TcpServer tcp;
+  tcp.server = std::make_unique<service::Server>(options);
+  absl::StatusOr<service::Server::Ports> ports = tcp.server->Start();
+  EXPECT_TRUE(ports.ok()) << ports.status();
+  if (!ports.ok()) {
+    tcp.server = nullptr;
+    return tcp;
+  }
+  tcp.channel = grpc::CreateChannel("127.0.0.1:" + std::to_string(ports->grpc),
+                                    grpc::InsecureChannelCredentials());
+  return tcp;
+}
+
 std::vector<v1::EpisodeRequest> EpisodeStream(const Episode& episode) {
   std::vector<v1::EpisodeRequest> requests;
   uint64_t seq = 1;

@@ -23,6 +23,15 @@ service::ServerOptions InProcessOptions();
 std::unique_ptr<service::Server> StartServer(
     const service::ServerOptions& options);
 
+// A server listening on a free loopback TCP port (options.grpc_address is
+// replaced) and an insecure channel to it; fails the test (server null)
+// when it does not start.
+struct TcpServer {
+  std::unique_ptr<service::Server> server;
+  std::shared_ptr<grpc::Channel> channel;
+};
+TcpServer StartTcpServer(service::ServerOptions options);
+
 // Start (seq 1), one observation per step (seq 2, 3, ...), End.
 std::vector<v1::EpisodeRequest> EpisodeStream(const Episode& episode);
 
