@@ -35,33 +35,11 @@ using ::google::protobuf::util::MessageDifferencer;
 using ::testing::HasSubstr;
 using wentwrong::testing::RawEpisode;
 using wentwrong::testing::RawEpisodes;
+using wentwrong::testing::RawRecorder;
 using wentwrong::testing::RawStream;
 using wentwrong::testing::TestModels;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-// Adds up the raw counters and refusals a session reports.
-class Counter : public SessionObserver {
- public:
-  void OnStep(const std::vector<std::string>&,
-              const std::vector<double>&) override {}
-  void OnRefused(int code) override { refused.push_back(code); }
-  void OnDetection(const v1::Detection&) override {}
-  void OnIdentification(const v1::Identification&,
-                        const std::vector<double>&) override {}
-  void OnRawCounts(const RawCounts& delta) override {
-    for (int i = 0; i < fusion::kNumRawSensors; ++i) {
-      accepted[i] += delta.fusion.accepted[i];
-      refused_samples[i] += delta.fusion.refused[i];
-    }
-    ticks += delta.fusion.ticks;
-  }
-
-  std::vector<int> refused;
-  uint64_t accepted[fusion::kNumRawSensors] = {};
-  uint64_t refused_samples[fusion::kNumRawSensors] = {};
-  uint64_t ticks = 0;
-};
 
 std::unique_ptr<Session> NewSession(SessionObserver* observer,
                                     const SessionOptions& options = {}) {
@@ -153,7 +131,7 @@ TEST(RawBatchTest, ClientGroupsTheSamplesOfEachWindowInOrder) {
 TEST(RawBatchTest, BatchedEpisodeIsAnsweredAsItsSamplesOneByOne) {
   for (const RawEpisode& e : RawEpisodes()) {
     SCOPED_TRACE(e.episode.info.id());
-    Counter single_counts, batch_counts;
+    RawRecorder single_counts, batch_counts;
     std::unique_ptr<Session> single = NewSession(&single_counts);
     std::unique_ptr<Session> batch = NewSession(&batch_counts);
     ASSERT_NE(single, nullptr);
@@ -184,15 +162,18 @@ TEST(RawBatchTest, BatchedEpisodeIsAnsweredAsItsSamplesOneByOne) {
     single.reset();
     batch.reset();
     for (int i = 0; i < fusion::kNumRawSensors; ++i) {
-      EXPECT_GT(batch_counts.accepted[i], 0u) << i;
-      EXPECT_EQ(batch_counts.accepted[i], single_counts.accepted[i]) << i;
+      EXPECT_GT(batch_counts.total.fusion.accepted[i], 0u) << i;
+      EXPECT_EQ(batch_counts.total.fusion.accepted[i],
+                single_counts.total.fusion.accepted[i])
+          << i;
     }
-    EXPECT_EQ(batch_counts.ticks, single_counts.ticks);
+    EXPECT_EQ(batch_counts.total.fusion.ticks,
+              single_counts.total.fusion.ticks);
   }
 }
 
 TEST(RawBatchTest, BadSamplesAreRefusedWithTheirIndexAndTheRestTaken) {
-  Counter counts;
+  RawRecorder counts;
   std::unique_ptr<Session> session = NewSession(&counts);
   ASSERT_NE(session, nullptr);
   std::vector<v1::EpisodeResponse> out;
@@ -218,21 +199,28 @@ TEST(RawBatchTest, BadSamplesAreRefusedWithTheirIndexAndTheRestTaken) {
   session->Handle(end, &out);
   ASSERT_TRUE(out.back().has_identification());
   session.reset();
-  EXPECT_EQ(counts.accepted[static_cast<int>(fusion::RawSensor::kGripper)], 3u);
-  EXPECT_EQ(counts.accepted[static_cast<int>(fusion::RawSensor::kLaser)], 2u);
-  EXPECT_EQ(counts.accepted[static_cast<int>(fusion::RawSensor::kAudio)], 2u);
+  EXPECT_EQ(counts.total.fusion
+                .accepted[static_cast<int>(fusion::RawSensor::kGripper)],
+            3u);
   EXPECT_EQ(
-      counts.refused_samples[static_cast<int>(fusion::RawSensor::kGripper)],
-      1u);
-  EXPECT_EQ(counts.refused_samples[static_cast<int>(fusion::RawSensor::kAudio)],
+      counts.total.fusion.accepted[static_cast<int>(fusion::RawSensor::kLaser)],
+      2u);
+  EXPECT_EQ(
+      counts.total.fusion.accepted[static_cast<int>(fusion::RawSensor::kAudio)],
+      2u);
+  EXPECT_EQ(counts.total.fusion
+                .refused[static_cast<int>(fusion::RawSensor::kGripper)],
             1u);
-  EXPECT_GT(counts.ticks, 0u);
+  EXPECT_EQ(
+      counts.total.fusion.refused[static_cast<int>(fusion::RawSensor::kAudio)],
+      1u);
+  EXPECT_GT(counts.total.fusion.ticks, 0u);
 }
 
 TEST(RawBatchTest, ABatchOverTheLimitIsRefusedWhole) {
   SessionOptions options;
   options.max_batch_samples = 3;
-  Counter counts;
+  RawRecorder counts;
   std::unique_ptr<Session> session = NewSession(&counts, options);
   ASSERT_NE(session, nullptr);
   std::vector<v1::EpisodeResponse> out;
@@ -253,7 +241,9 @@ TEST(RawBatchTest, ABatchOverTheLimitIsRefusedWhole) {
   session->Handle(Batch(3, {Gripper(0.0), Gripper(0.02), Gripper(0.04)}), &out);
   EXPECT_TRUE(out.empty());
   session.reset();
-  EXPECT_EQ(counts.accepted[static_cast<int>(fusion::RawSensor::kGripper)], 3u);
+  EXPECT_EQ(counts.total.fusion
+                .accepted[static_cast<int>(fusion::RawSensor::kGripper)],
+            3u);
 
   options.max_batch_samples = 0;
   v1::Start start;

@@ -22,48 +22,11 @@ using ::testing::HasSubstr;
 using ::testing::StartsWith;
 using wentwrong::testing::RawEpisode;
 using wentwrong::testing::RawEpisodes;
+using wentwrong::testing::RawRecorder;
 using wentwrong::testing::RawStream;
 using wentwrong::testing::TestModels;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-// Hears everything a session reports and keeps every stepped observation.
-class Recorder : public SessionObserver {
- public:
-  void OnStep(const std::vector<std::string>&,
-              const std::vector<double>&) override {}
-  void OnRefused(int code) override { refused.push_back(code); }
-  void OnDetection(const v1::Detection&) override {}
-  void OnIdentification(const v1::Identification&,
-                        const std::vector<double>&) override {}
-  void OnRawCounts(const RawCounts& delta) override {
-    ++raw_reports;
-    for (int i = 0; i < fusion::kNumRawSensors; ++i) {
-      total.fusion.accepted[i] += delta.fusion.accepted[i];
-      total.fusion.refused[i] += delta.fusion.refused[i];
-      total.fusion.late[i] += delta.fusion.late[i];
-      total.fusion.missing[i] += delta.fusion.missing[i];
-    }
-    total.fusion.ticks += delta.fusion.ticks;
-    total.fusion.refused_no_kind += delta.fusion.refused_no_kind;
-    total.dropped_ticks += delta.dropped_ticks;
-  }
-  const std::atomic<bool>* WatchFlag(const v1::SessionInfo&) override {
-    return &watch_;
-  }
-  void OnWatchedStep(const v1::SessionInfo&, const v1::Observation& o,
-                     const v1::StepResult&) override {
-    stepped.push_back(o);
-  }
-
-  std::vector<int> refused;
-  RawCounts total;
-  int raw_reports = 0;
-  std::vector<v1::Observation> stepped;
-
- private:
-  std::atomic<bool> watch_{true};
-};
 
 std::unique_ptr<Session> NewSession(SessionObserver* observer,
                                     const SessionOptions& options = {}) {
@@ -179,7 +142,7 @@ TEST(RawSessionTest, SimulatedEpisodesAreFusedSteppedAndIdentifiedAtEnd) {
   ASSERT_EQ(RawEpisodes().size(), 3u);
   for (const RawEpisode& e : RawEpisodes()) {
     SCOPED_TRACE(e.episode.info.id());
-    Recorder recorder;
+    RawRecorder recorder;
     std::unique_ptr<Session> session = NewSession(&recorder);
     ASSERT_NE(session, nullptr);
     const std::vector<v1::EpisodeRequest> requests = RawStream(e);
@@ -249,7 +212,7 @@ class RawRefusalTest : public ::testing::TestWithParam<BadRaw> {};
 
 TEST_P(RawRefusalTest, RefusedWithFieldCountedAndTheSessionGoesOn) {
   const BadRaw& bad = GetParam();
-  Recorder recorder;
+  RawRecorder recorder;
   std::unique_ptr<Session> session = NewSession(&recorder);
   ASSERT_NE(session, nullptr);
   uint64_t seq = 2;
@@ -325,7 +288,7 @@ TEST(RawSessionTest, RawSamplesNeedAManipulationModelSet) {
 }
 
 TEST(RawSessionTest, PlanEventsApplyToTheTicksAtOrAfterTheirTime) {
-  Recorder recorder;
+  RawRecorder recorder;
   SessionOptions options;
   options.max_plan_events = 3;
   std::unique_ptr<Session> session = NewSession(&recorder, options);
@@ -383,7 +346,7 @@ TEST(RawSessionTest, PlanEventsApplyToTheTicksAtOrAfterTheirTime) {
 }
 
 TEST(RawSessionTest, FusedAndRawObservationsMixWithIncreasingTimes) {
-  Recorder recorder;
+  RawRecorder recorder;
   std::unique_ptr<Session> session = NewSession(&recorder);
   ASSERT_NE(session, nullptr);
   const Episode& recorded = RawEpisodes()[0].episode;
