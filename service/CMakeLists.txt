@@ -17,6 +17,13 @@ target_link_libraries(wentwrong_session
   PRIVATE absl::strings absl::str_format)
 target_compile_options(wentwrong_session PRIVATE -Wno-maybe-uninitialized)
 
+# Limits against abuse per connection and per token (concurrent streams,
+# messages per second, bytes per message): no gRPC, the server keys them.
+add_library(wentwrong_limits security/limits.cc)
+target_link_libraries(wentwrong_limits
+  PUBLIC absl::status absl::statusor
+  PRIVATE absl::str_format)
+
 # The server: gRPC service and stream reactor, HTTP endpoints, metrics,
 # model reloads and draining. Debian builds cpp-httplib as a library; its
 # pkg-config file carries the feature macros its header must see.

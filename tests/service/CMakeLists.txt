@@ -25,6 +25,9 @@ ww_test(raw_batch_test raw_batch_test.cc LIBS wentwrong_server_test_util
 ww_test(serving_models_test serving_models_test.cc LIBS wentwrong_test_models
         wentwrong_model_files)
 
+# Limits per connection and per token, on a clock the test moves.
+ww_test(limits_test limits_test.cc LIBS wentwrong_limits absl::strings)
+
 # Sessions, the registry and the metrics shared by threads (no gRPC in
 # between, so that ThreadSanitizer sees every synchronisation).
 ww_test(concurrency_test concurrency_test.cc LIBS wentwrong_test_models
