@@ -42,3 +42,7 @@ target_link_libraries(raw_path_bench
   PRIVATE wentwrong_session wentwrong_client wentwrong_sim_sound
           wentwrong_engines wentwrong_data)
 target_compile_options(raw_path_bench PRIVATE -Wno-maybe-uninitialized)
+
+# The limits' cost per message: Lease::Charge with 1 and 2 threads.
+add_executable(limits_bench limits_bench.cc)
+target_link_libraries(limits_bench PRIVATE wentwrong_limits absl::strings)
