@@ -186,6 +186,12 @@ Metrics::Metrics()
                             .Help("Requests answered with a RequestError, "
                                   "by gRPC code.")
                             .Register(*registry_)),
+      limit_refusals_(BuildCounter()
+                          .Name("wentwrong_limit_refusals_total")
+                          .Help("Streams, messages and Identify calls refused "
+                                "by a limit per connection or per token, by "
+                                "limit.")
+                          .Register(*registry_)),
       model_info_(BuildGauge()
                       .Name("wentwrong_model_info")
                       .Help("1 for every engine of every model set served.")
@@ -248,6 +254,10 @@ void Metrics::EpisodeEnded(EpisodeOutcome outcome) {
 
 void Metrics::StreamError(int code) {
   stream_errors_.Add({{"code", GrpcCodeName(code)}}).Increment();
+}
+
+void Metrics::LimitRefused(const std::string& limit) {
+  limit_refusals_.Add({{"limit", limit}}).Increment();
 }
 
 void Metrics::ModelReload(bool ok) {

@@ -47,6 +47,10 @@ class Metrics {
   void EpisodeEnded(EpisodeOutcome outcome);
   // A stream ended with the non-OK gRPC `code`.
   void StreamError(int code);
+  // A limit per connection or per token refused a stream, a message or an
+  // Identify call (wentwrong_limit_refusals_total{limit}; `limit` is
+  // security::LimitName's).
+  void LimitRefused(const std::string& limit);
   // A reload finished (ok) or failed.
   void ModelReload(bool ok);
   // Replaces wentwrong_model_info with one series (value 1) per engine of
@@ -72,6 +76,7 @@ class Metrics {
   prometheus::Family<prometheus::Counter>& detections_;
   prometheus::Family<prometheus::Counter>& stream_errors_;
   prometheus::Family<prometheus::Counter>& requests_refused_;
+  prometheus::Family<prometheus::Counter>& limit_refusals_;
   prometheus::Family<prometheus::Gauge>& model_info_;
   prometheus::Family<prometheus::Counter>& model_reloads_;
   prometheus::Family<prometheus::Counter>& raw_samples_;
