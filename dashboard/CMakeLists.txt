@@ -1,6 +1,7 @@
 # The live dashboard wentwrongd serves at / (docs/dashboard.md): our page
-# (index.html, app.js, style.css) and uPlot's dist files from npm, copied
-# into <build>/dashboard/, the folder wentwrongd finds beside its bin/.
+# (index.html, app.js, sse.js, style.css) and uPlot's dist files from npm,
+# copied into <build>/dashboard/, the folder wentwrongd finds beside its
+# bin/.
 # `npm ci` installs exactly package-lock.json (uPlot, and playwright-core
 # for the browser test) into <build>/dashboard-npm/; it runs again only
 # when the lock changes. Node and npm come from scripts/install-deps.sh.
@@ -14,7 +15,7 @@ endif()
 
 set(npm_dir ${CMAKE_BINARY_DIR}/dashboard-npm)
 set(out_dir ${CMAKE_BINARY_DIR}/dashboard)
-set(page_files index.html app.js style.css)
+set(page_files index.html app.js sse.js style.css)
 set(uplot_dist ${npm_dir}/node_modules/uplot/dist)
 set(npm_stamp ${npm_dir}/npm-ci.stamp)
 
@@ -61,3 +62,24 @@ add_test(NAME DashboardBrowserTest
           --episode ${PROJECT_SOURCE_DIR}/data/sample/episodes/ep004-dis-pick.jsonl
           --out ${CMAKE_BINARY_DIR}/dashboard-test)
 set_tests_properties(DashboardBrowserTest PROPERTIES TIMEOUT 120)
+
+# The same with bearer tokens (wentwrongd --tokens-file): the page asks for
+# a token, shows the server's refusals, takes one from #token=..., and then
+# streams as above. Skipped (exit 77) by a wentwrongd without the flag.
+add_test(NAME DashboardBrowserTokensTest
+  COMMAND ${WENTWRONG_NODE} ${PROJECT_SOURCE_DIR}/tests/dashboard/browser_test.cjs
+          --bin ${CMAKE_BINARY_DIR}/bin
+          --modules ${npm_dir}/node_modules
+          --models ${PROJECT_SOURCE_DIR}/models
+          --episode ${PROJECT_SOURCE_DIR}/data/sample/episodes/ep004-dis-pick.jsonl
+          --out ${CMAKE_BINARY_DIR}/dashboard-test
+          --tokens on)
+set_tests_properties(DashboardBrowserTokensTest PROPERTIES TIMEOUT 150
+                     SKIP_RETURN_CODE 77)
+
+# The page's event stream reader (sse.js) under node, against node's own
+# HTTP server: the format, reconnection, refusals. No browser needed.
+add_test(NAME DashboardSseTest
+  COMMAND ${WENTWRONG_NODE} ${PROJECT_SOURCE_DIR}/tests/dashboard/sse_test.cjs
+          --sse ${CMAKE_CURRENT_SOURCE_DIR}/sse.js)
+set_tests_properties(DashboardSseTest PROPERTIES TIMEOUT 120)

@@ -1,8 +1,11 @@
 // The live dashboard: polls /v1/episodes and /v1/identifications, and for
 // the chosen episode follows /v1/episodes/{id}/events (server-sent events:
-// snapshot, step, identification, missed, end), drawing the paper's
-// picture with uPlot as the steps arrive. docs/dashboard.md describes the
-// endpoints and the events.
+// snapshot, step, identification, missed, end; read by sse.js), drawing
+// the paper's picture with uPlot as the steps arrive. docs/dashboard.md
+// describes the endpoints, the events and the token: when the server
+// checks tokens, every data request carries `Authorization: Bearer`
+// with the token the URL's #token=... fragment or the prompt gave, kept in
+// sessionStorage.
 'use strict';
 
 (function () {
@@ -13,9 +16,114 @@
   const EXISTENCE_LEVEL = { YES: 0.8, UNKNOWN: 0.45, NO: 0.1 };
   const POLL_MS = 1000;
 
+  const TOKEN_KEY = 'wentwrong.token';
+
   let watched = null;  // the episode followed now
 
   function $(id) { return document.getElementById(id); }
+
+  // ---------------------------------------------------------------- token
+
+  // The token sent with every data request ('' : none), and whether the
+  // page waits for one from the prompt (polling pauses meanwhile).
+  const auth = { token: '', waiting: false };
+
+  function storeToken(token) {
+    auth.token = token;
+    try {
+      if (token) sessionStorage.setItem(TOKEN_KEY, token);
+      else sessionStorage.removeItem(TOKEN_KEY);
+    } catch (error) {
+      // Storage refused (a private window's policy): the token lasts as
+      // long as the page.
+    }
+  }
+
+  function loadToken() {
+    try {
+      auth.token = sessionStorage.getItem(TOKEN_KEY) || '';
+    } catch (error) {
+      auth.token = '';
+    }
+  }
+
+  // Takes `token=...` out of the URL's fragment (which the browser never
+  // sends) into sessionStorage and the address bar's URL without it.
+  // Returns whether the fragment had one.
+  function takeTokenFromFragment() {
+    const parts = location.hash.replace(/^#/, '').split('&').filter((p) => p !== '');
+    const at = parts.findIndex((p) => p.startsWith('token='));
+    if (at < 0) return false;
+    let token = parts[at].slice('token='.length);
+    try {
+      token = decodeURIComponent(token);
+    } catch (error) {
+      // Not percent-encoded text: taken as it is.
+    }
+    parts.splice(at, 1);
+    history.replaceState(history.state, '', location.pathname + location.search +
+      (parts.length ? '#' + parts.join('&') : ''));
+    storeToken(token.trim());
+    return true;
+  }
+
+  function authHeaders() {
+    return auth.token ? { Authorization: 'Bearer ' + auth.token } : {};
+  }
+
+  // The message of the service's JSON error body, else `fallback`.
+  function errorMessage(body, fallback) {
+    try {
+      const message = JSON.parse(body).error.message;
+      if (message) return String(message);
+    } catch (error) {
+      // Not the service's error shape.
+    }
+    return fallback;
+  }
+
+  // A 401 or 403 answer to a request made with `sentToken`: asks for a
+  // token, saying what the server said. An answer to a token already
+  // replaced is ignored.
+  function refused(status, body, sentToken) {
+    if (sentToken !== auth.token) return;
+    const said = errorMessage(body, 'HTTP ' + status);
+    let text;
+    if (status === 401) {
+      text = auth.token ? 'The server refused the token: ' + said + '.'
+        : 'This server needs a token with the read scope (' + said + ').';
+      if (auth.token) storeToken('');
+    } else {
+      text = 'The server refused this token: ' + said + '.';
+    }
+    auth.waiting = true;
+    $('auth-message').textContent = text;
+    $('auth').dataset.status = String(status);
+    $('auth').hidden = false;
+    $('status').textContent = status === 401 ? 'token needed' : 'token refused';
+    const input = $('auth-token');
+    if (document.activeElement !== input) {
+      input.value = '';
+      input.focus();
+    }
+  }
+
+  // A new token (from the prompt or the fragment): every view asks again.
+  function tokenChanged() {
+    auth.waiting = false;
+    $('auth').hidden = true;
+    $('auth').dataset.status = '';
+    refreshEpisodes();
+    refreshRecent();
+    if (watched) watch(watched.id);
+  }
+
+  class HttpError extends Error {
+    constructor(path, status, body) {
+      super(path + ': ' + errorMessage(body, 'HTTP ' + status));
+      this.status = status;
+    }
+  }
 
   function el(tag, props, ...children) {
     const node = document.createElement(tag);
@@ -27,8 +135,15 @@
   }
 
   async function getJson(path) {
-    const response = await fetch(path, { cache: 'no-store' });
-    if (!response.ok) throw new Error(path + ': HTTP ' + response.status);
+    const sentToken = auth.token;
+    const response = await fetch(path, { cache: 'no-store', headers: authHeaders() });
+    if (!response.ok) {
+      const body = await response.text();
+      if (response.status === 401 || response.status === 403) {
+        refused(response.status, body, sentToken);
+      }
+      throw new HttpError(path, response.status, body);
+    }
     return response.json();
   }
 
@@ -45,6 +160,7 @@
   // ---------------------------------------------------------------- lists
 
   async function refreshEpisodes() {
+    if (auth.waiting) return;
     const body = $('episodes').tBodies[0];
     try {
       const { episodes } = await getJson('/v1/episodes');
@@ -65,11 +181,14 @@
       $('status').textContent = episodes.length + ' running · updated ' +
         new Date().toLocaleTimeString();
     } catch (error) {
-      $('status').textContent = 'server unreachable: ' + error.message;
+      if (error.status === 401 || error.status === 403) return;  // the prompt tells
+      $('status').textContent = (error.status ? 'server error: '
+        : 'server unreachable: ') + error.message;
     }
   }
 
   async function refreshRecent() {
+    if (auth.waiting) return;
     try {
       const { identifications } = await getJson('/v1/identifications');
       $('recent').tBodies[0].replaceChildren(...identifications.map((r) => {
@@ -227,7 +346,21 @@
   // --------------------------------------------------------------- events
 
   function onSnapshot(episode, s) {
+    if (episode.snapshot) {
+      // Again after a reconnection: the same session goes on where it was
+      // (the steps in between are reported as missed); another session of
+      // the episode starts afresh.
+      if (episode.snapshot.session === s.session) {
+        const gap = s.steps - episode.nextStep;
+        if (gap > 0) onMissed(episode, { missed: gap });
+        if (s.identification) onIdentification(episode, s.identification);
+        return;
+      }
+      watch(episode.id);
+      return;
+    }
     episode.snapshot = s;
+    episode.nextStep = s.steps;
     $('episode-title').textContent = s.episodeId;
     $('episode-meta').textContent = s.modelSet + '/' + s.modelVersion + ' · engines ' +
       s.engines.join(', ') + ' · ' + s.steps + ' steps before watching';
@@ -237,6 +370,8 @@
   }
 
   function onStep(episode, step) {
+    if (step.step != null && step.step < episode.nextStep) return;  // seen before
+    episode.nextStep = (step.step != null ? step.step : episode.nextStep) + 1;
     const d = episode.data;
     d.t.push(step.t);
     d.force.push(step.force ?? null);
@@ -303,6 +438,7 @@
   }
 
   function onEnd(episode, end) {
+    episode.ended = true;
     episode.source.close();
     $('episode-meta').textContent += ' · ended' + (end.steps != null ? ' after ' + end.steps + ' steps' : '');
   }
@@ -321,6 +457,9 @@
     stopWatching();
     $('placeholder').hidden = true;
     $('episode').hidden = false;
+    $('episode').dataset.reconnects = '0';
+    $('episode-title').textContent = id;
+    $('episode-meta').textContent = '';
     $('missed').hidden = true;
     const box = $('verdict');
     box.className = 'verdict';
@@ -340,21 +479,43 @@
       onsetT: null,
       missed: 0,
       drawPending: false,
+      snapshot: null,
+      nextStep: 0,  // the step event expected next
+      ended: false,
     };
-    episode.source = new EventSource('/v1/episodes/' + encodeURIComponent(id) + '/events');
-    const on = (type, handler) => episode.source.addEventListener(type, (event) => {
-      if (watched === episode) handler(episode, JSON.parse(event.data));
-    });
-    on('snapshot', onSnapshot);
-    on('step', onStep);
-    on('identification', onIdentification);
-    on('missed', onMissed);
-    on('end', onEnd);
-    episode.source.onerror = () => {
-      if (episode.source.readyState === EventSource.CLOSED && watched === episode) {
-        $('episode-meta').textContent += ' · the stream closed';
-      }
+    const handlers = {
+      snapshot: onSnapshot,
+      step: onStep,
+      identification: onIdentification,
+      missed: onMissed,
+      end: onEnd,
     };
+    const sentToken = auth.token;
+    const meta = (text) => {
+      if (watched === episode) $('episode-meta').textContent += ' · ' + text;
+    };
+    episode.source = WentwrongSse.openEventStream(
+      '/v1/episodes/' + encodeURIComponent(id) + '/events', {
+        headers: authHeaders,
+        onEvent: (event) => {
+          if (watched !== episode || !(event.type in handlers)) return;
+          handlers[event.type](episode, JSON.parse(event.data));
+        },
+        onDrop: (reason, ms) => {
+          $('episode').dataset.reconnects = String(Number($('episode').dataset.reconnects || 0) + 1);
+          meta('the stream broke (' + reason + '), again in ' + (ms / 1000).toFixed(1) + ' s');
+        },
+        onRefused: (status, body) => {
+          if (status === 401 || status === 403) {
+            refused(status, body, sentToken);
+          } else if (status === 404 && episode.snapshot) {
+            meta('the episode no longer runs');
+          } else {
+            if (!episode.snapshot) $('episode-title').textContent = id;
+            meta('the stream closed: ' + errorMessage(body, status ? 'HTTP ' + status : body));
+          }
+        },
+      });
     watched = episode;
     refreshEpisodes();
   }
@@ -366,6 +527,19 @@
       .concat(watched.charts.engines || [])) {
       if (chart) chart.setSize({ width, height: chart.height });
     }
+  });
+
+  loadToken();
+  takeTokenFromFragment();
+  window.addEventListener('hashchange', () => {
+    if (takeTokenFromFragment()) tokenChanged();
+  });
+  $('auth').addEventListener('submit', (event) => {
+    event.preventDefault();
+    const token = $('auth-token').value.trim();
+    $('auth-token').value = '';
+    storeToken(token);
+    tokenChanged();
   });
 
   refreshEpisodes();

@@ -5,10 +5,19 @@
 // running episodes and checks that every chart fills and the verdict
 // appears. Saves a screenshot (its path is printed) into --out.
 //
+// With --tokens on, wentwrongd checks bearer tokens (--tokens-file, made
+// here): the page loads without one, asks for one, shows the server's
+// message for a missing, an unknown and a token without the read scope,
+// takes one from the #token= fragment (and takes it out of the URL),
+// keeps it across a reload, and then does all of the above with it. A
+// wentwrongd without --tokens-file makes it exit 77 (ctest: skipped).
+//
 // node browser_test.cjs --bin B --modules M --models D --episode E --out O
+//                       [--tokens on|off]
 'use strict';
 
-const { spawn } = require('child_process');
+const { spawn, spawnSync } = require('child_process');
+const crypto = require('crypto');
 const fs = require('fs');
 const os = require('os');
 const path = require('path');
@@ -24,6 +33,8 @@ function parseArgs(argv) {
   for (const name of ['bin', 'modules', 'models', 'episode', 'out']) {
     if (!args[name]) throw new Error('--' + name + ' is required');
   }
+  args.tokens = args.tokens || 'off';
+  if (!['on', 'off'].includes(args.tokens)) throw new Error('--tokens: want on or off');
   return args;
 }
 
@@ -54,28 +65,192 @@ function run(program, args, log) {
   return child;
 }
 
+// The service's error message for a request to `url` with `token` ('':
+// none), checking the status (and, for 401, the challenge).
+async function serverRefusal(url, token, status) {
+  const response = await fetch(url, { headers: token ? { Authorization: 'Bearer ' + token } : {} });
+  const body = await response.text();
+  if (response.status !== status) {
+    throw new Error(url + ' with ' + (token ? 'a token' : 'no token') + ': want HTTP ' + status +
+      ', got ' + response.status + ' ' + body);
+  }
+  if (status === 401 && !/^Bearer/i.test(response.headers.get('WWW-Authenticate') || '')) {
+    throw new Error(url + ': 401 without WWW-Authenticate: Bearer');
+  }
+  return JSON.parse(body).error.message;
+}
+
+// A page that records its errors into page.problems. Answers of 401 and
+// 403 are expected while `page.refusalsExpected` holds; any other error
+// fails the test.
+async function newPage(browser) {
+  const page = await browser.newPage({ viewport: { width: 1400, height: 1500 } });
+  page.problems = [];
+  page.refusalsExpected = false;
+  page.on('pageerror', (error) => page.problems.push('page error: ' + error.message));
+  page.on('console', (message) => {
+    if (message.type() !== 'error') return;
+    if (page.refusalsExpected && /status of 40[13]/.test(message.text())) return;
+    page.problems.push('console: ' + message.text() + ' (' + message.location().url + ')');
+  });
+  return page;
+}
+
+async function checkPageLoaded(page) {
+  const title = await page.title();
+  if (!title.includes('wentwrong')) throw new Error('unexpected page title ' + title);
+  // The page's own script and uPlot's ran: they need no token.
+  await page.waitForFunction(() => typeof uPlot === 'function' &&
+    typeof WentwrongSse === 'object', null, { timeout: 10000 });
+}
+
+// Waits for the token prompt to show `message` (the server's).
+async function waitForPrompt(page, message, status) {
+  await page.locator('#auth').waitFor({ state: 'visible', timeout: 10000 });
+  await page.waitForFunction(([want, code]) => {
+    const auth = document.getElementById('auth');
+    return auth.dataset.status === code &&
+      document.getElementById('auth-message').textContent.includes(want);
+  }, [message, String(status)], { timeout: 10000 }).catch(async () => {
+    const shown = await page.locator('#auth-message').textContent();
+    throw new Error('the prompt shows "' + shown + '", want HTTP ' + status +
+      ' with the server\'s "' + message + '"');
+  });
+  note('prompt: ' + await page.locator('#auth-message').textContent());
+}
+
+// The lists answered: the prompt gone and the status line updated.
+async function waitForLists(page) {
+  await page.waitForFunction(() => document.getElementById('auth').hidden &&
+    /running · updated/.test(document.getElementById('status').textContent),
+  null, { timeout: 10000 });
+}
+
+// Throws `error` with what the page shows: its status line, the episode's
+// line and the token prompt's message.
+async function pageState(page, error) {
+  const state = await page.evaluate(() => {
+    const text = (id) => document.getElementById(id).textContent;
+    return 'status "' + text('status') + '", episode "' + text('episode-meta') + '"' +
+      (document.getElementById('auth').hidden ? '' : ', prompt "' + text('auth-message') + '"');
+  });
+  throw new Error(error.message + '\npage: ' + state);
+}
+
+// The tokens part before streaming: returns the page, holding the viewer
+// token, to stream with.
+async function checkTokens(browser, base, tokens) {
+  // The server checks: no data without a token, static files served.
+  const missing = await serverRefusal(base + '/v1/episodes', '', 401);
+  const unknown = await serverRefusal(base + '/v1/episodes', 'not-a-token', 401);
+  const noScope = await serverRefusal(base + '/v1/identifications', tokens.scraper, 403);
+  await serverRefusal(base + '/v1/episodes/some-episode/events', '', 401);
+  for (const file of ['/', '/app.js', '/sse.js', '/style.css', '/vendor/uPlot.iife.min.js']) {
+    const response = await fetch(base + file);
+    if (response.status !== 200) {
+      throw new Error(file + ' without a token: HTTP ' + response.status + ', want 200');
+    }
+  }
+
+  // No token: the page asks; an unknown one and one without the read scope
+  // are refused with the server's words; the prompt's good token works.
+  const first = await newPage(browser);
+  first.refusalsExpected = true;
+  await first.goto(base + '/', { waitUntil: 'load' });
+  await checkPageLoaded(first);
+  await waitForPrompt(first, missing, 401);
+  await first.fill('#auth-token', 'not-a-token');
+  await first.press('#auth-token', 'Enter');
+  await waitForPrompt(first, unknown, 401);
+  await first.fill('#auth-token', tokens.scraper);
+  await first.click('#auth button[type=submit]');
+  await waitForPrompt(first, noScope, 403);
+  await first.fill('#auth-token', tokens.viewer);
+  await first.click('#auth button[type=submit]');
+  await waitForLists(first);
+  first.refusalsExpected = false;
+  await sleep(1500);  // a poll or two with the token: no refusal
+  if (!(await first.locator('#auth').isHidden())) throw new Error('the prompt came back');
+  if (first.problems.length) throw new Error(first.problems.join('\n'));
+  await first.close();
+  note('prompt: unknown and scope-less tokens refused, the read token taken');
+
+  // A fragment without the read scope: the server's message.
+  const scoped = await newPage(browser);
+  scoped.refusalsExpected = true;
+  await scoped.goto(base + '/#token=' + encodeURIComponent(tokens.scraper), { waitUntil: 'load' });
+  await waitForPrompt(scoped, noScope, 403);
+  await scoped.close();
+
+  // The token in the fragment: taken out of the URL, kept in the tab's
+  // sessionStorage, still there after a reload; no refusal at all.
+  const page = await newPage(browser);
+  await page.goto(base + '/?x=1#token=' + encodeURIComponent(tokens.viewer) + '&keep=2',
+    { waitUntil: 'load' });
+  await checkPageLoaded(page);
+  await waitForLists(page);
+  const url = page.url();
+  if (url.includes('token') || url.includes(tokens.viewer)) {
+    throw new Error('the token stayed in the URL: ' + url);
+  }
+  if (url !== base + '/?x=1#keep=2') throw new Error('the URL lost more than the token: ' + url);
+  const stored = await page.evaluate(() => sessionStorage.getItem('wentwrong.token'));
+  if (stored !== tokens.viewer) throw new Error('sessionStorage holds ' + stored);
+  await page.reload({ waitUntil: 'load' });
+  await waitForLists(page);
+  note('fragment: token taken out of the URL (' + url + '), kept across a reload');
+  return page;
+}
+
 async function main() {
   const args = parseArgs(process.argv.slice(2));
+  const daemonPath = path.join(args.bin, 'wentwrongd');
+  const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'dashboard-test-'));
+  const daemonArgs = [
+    '--models=' + args.models, '--grpc-address=127.0.0.1:0',
+    '--http-address=127.0.0.1:0', '--ready-file=' + path.join(tmp, 'ready.json'), '--threads=2',
+  ];
+  const replayArgs = [];
+  let tokens = null;
+  if (args.tokens === 'on') {
+    const help = spawnSync(daemonPath, ['--help'], { encoding: 'utf8' });
+    if (help.status !== 0) throw new Error('wentwrongd --help exited ' + help.status);
+    if (!help.stdout.includes('--tokens-file')) {
+      console.log('dashboard: skipped: this wentwrongd has no --tokens-file');
+      fs.rmSync(tmp, { recursive: true, force: true });
+      process.exit(77);
+    }
+    const secret = () => crypto.randomBytes(18).toString('base64url');
+    tokens = { viewer: secret(), robot: secret(), scraper: secret() };
+    const tokensFile = path.join(tmp, 'tokens');
+    fs.writeFileSync(tokensFile, '# made by browser_test.cjs\n' +
+      'viewer ' + tokens.viewer + ' read\n' +
+      'robot ' + tokens.robot + ' stream\n' +
+      'scraper ' + tokens.scraper + ' metrics\n', { mode: 0o600 });
+    const robotFile = path.join(tmp, 'robot-token');
+    fs.writeFileSync(robotFile, tokens.robot + '\n', { mode: 0o600 });
+    daemonArgs.push('--tokens-file=' + tokensFile);
+    replayArgs.push('--token-file=' + robotFile);
+  }
   const chromium = process.env.CHROMIUM || '/usr/bin/chromium';
   if (!fs.existsSync(chromium)) {
     throw new Error(chromium + ' is missing: scripts/install-deps.sh installs chromium');
   }
   const { chromium: launcher } = require(path.join(args.modules, 'playwright-core'));
   fs.mkdirSync(args.out, { recursive: true });
-  const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'dashboard-test-'));
   const readyFile = path.join(tmp, 'ready.json');
   const episodeId = path.basename(args.episode, '.jsonl');
 
-  const daemon = run(path.join(args.bin, 'wentwrongd'), [
-    '--models=' + args.models, '--grpc-address=127.0.0.1:0',
-    '--http-address=127.0.0.1:0', '--ready-file=' + readyFile, '--threads=2',
-  ]);
+  const daemon = run(daemonPath, daemonArgs);
   let browser = null;
   let replay = null;
   try {
-    await waitFor('wentwrongd to get ready', () => fs.existsSync(readyFile), 30000);
+    await waitFor('wentwrongd to get ready', () => daemon.exitCode === null
+      ? fs.existsSync(readyFile)
+      : Promise.reject(new Error('wentwrongd exited ' + daemon.exitCode + ':\n' + daemon.output)),
+    30000);
     const ports = JSON.parse(fs.readFileSync(readyFile, 'utf8'));
-    note('wentwrongd ready');
+    note('wentwrongd ready' + (tokens ? ', checking tokens' : ''));
     const base = 'http://127.0.0.1:' + ports.http_port;
 
     browser = await launcher.launch({
@@ -83,27 +258,26 @@ async function main() {
       headless: true,
       args: ['--no-sandbox', '--disable-gpu', '--disable-dev-shm-usage'],
     });
-    const page = await browser.newPage({ viewport: { width: 1400, height: 1500 } });
-    const problems = [];
-    page.on('pageerror', (error) => problems.push('page error: ' + error.message));
-    page.on('console', (message) => {
-      if (message.type() === 'error') {
-        problems.push('console: ' + message.text() + ' (' + message.location().url + ')');
-      }
-    });
     note('chromium started');
-    await page.goto(base + '/', { waitUntil: 'load' });
-    const title = await page.title();
-    if (!title.includes('wentwrong')) throw new Error('unexpected page title ' + title);
+    let page;
+    if (tokens) {
+      page = await checkTokens(browser, base, tokens);
+    } else {
+      page = await newPage(browser);
+      await page.goto(base + '/', { waitUntil: 'load' });
+      await checkPageLoaded(page);
+      await waitForLists(page);
+    }
 
     // About 6 s of stream: 124 steps at 10 Hz, twice as fast (time for a
     // loaded machine to list the episode and for the click).
     replay = run(path.join(args.bin, 'wentwrong'), [
       'replay', '--server=127.0.0.1:' + ports.grpc_port, '--realtime', '--speed=2',
-      args.episode,
-    ]);
+    ].concat(replayArgs, [args.episode]));
     const row = page.locator('#episodes tbody tr[data-episode="' + episodeId + '"]');
-    await row.waitFor({ timeout: 15000 });
+    await row.waitFor({ timeout: 15000 }).catch((error) => {
+      throw new Error(error.message + '\nreplay: ' + replay.output);
+    });
     await row.click();
     note('episode chosen');
 
@@ -111,11 +285,11 @@ async function main() {
     await page.waitForFunction(() => {
       const charts = [...document.querySelectorAll('.chart')];
       return charts.length >= 4 && charts.every((c) => Number(c.dataset.points) > 5);
-    }, null, { timeout: 20000 });
+    }, null, { timeout: 20000 }).catch((error) => pageState(page, error));
     // The verdict at the end of the episode.
     await page.waitForFunction(
       () => document.getElementById('verdict').dataset.trigger === 'TRIGGER_END',
-      null, { timeout: 20000 });
+      null, { timeout: 20000 }).catch((error) => pageState(page, error));
     note('charts filled, verdict shown');
     const code = await replay.exited;
     if (code !== 0) throw new Error('wentwrong replay exited ' + code + ':\n' + replay.output);
@@ -134,12 +308,17 @@ async function main() {
     // The fleet list gets the final identification too.
     await page.locator('#recent tbody tr[data-episode="' + episodeId + '"][data-trigger="END"]')
       .first().waitFor({ timeout: 10000 });
-    if (problems.length) throw new Error(problems.join('\n'));
+    // The stream never broke, and no token was asked for.
+    const reconnects = await page.locator('#episode').getAttribute('data-reconnects');
+    if (reconnects !== '0') throw new Error('the event stream broke ' + reconnects + ' times');
+    if (!(await page.locator('#auth').isHidden())) throw new Error('the page asked for a token');
+    if (page.problems.length) throw new Error(page.problems.join('\n'));
 
-    const screenshot = path.join(args.out, 'dashboard.png');
+    const screenshot = path.join(args.out, tokens ? 'dashboard-tokens.png' : 'dashboard.png');
     await page.screenshot({ path: screenshot, fullPage: true });
     console.log('dashboard: ' + charts.map((c) => c.engine + ' ' + c.points).join(', '));
-    console.log('dashboard: verdict ' + verdict + ' for ' + episodeId);
+    console.log('dashboard: verdict ' + verdict + ' for ' + episodeId +
+      (tokens ? ' (with tokens)' : ''));
     console.log('dashboard: screenshot ' + screenshot);
     console.log('1 passed, 0 failed');
   } finally {
