@@ -26,7 +26,7 @@ class LiveServer:
 
     start() returns once the ready file is written (or raises
     RuntimeError with the server's log); stop() drains it with SIGTERM
-    and removes the temp folder.
+    and removes the temp folder; kill() ends it with SIGKILL at once.
     """
 
     def __init__(self, *extra_flags):
@@ -44,6 +44,7 @@ class LiveServer:
         return f"127.0.0.1:{self.grpc_port}"
 
     def start(self):
+        self.stop()  # a killed one is started again on new ports
         self.folder = tempfile.mkdtemp(prefix="wentwrong-py-test-")
         ready = os.path.join(self.folder, "ready.json")
         self.log = open(os.path.join(self.folder, "wentwrongd.log"), "w+b")
@@ -67,6 +68,13 @@ class LiveServer:
     def log_text(self):
         self.log.seek(0)
         return self.log.read().decode("utf-8", "replace")
+
+    def kill(self):
+        """SIGKILL: the server dies at once, its connections reset (the
+        temp folder stays until stop())."""
+        if self.process is not None and self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
 
     def stop(self):
         if self.process is not None and self.process.poll() is None:

@@ -7,6 +7,10 @@ what went wrong, and when (docs/clients.md, "The Python client").
         answers = client.run_episode(dataset.episodes[0], plan_events=True)
         print(answers.final_identification.cause)
 
+Replicas, retries and resumed streams: Client(["host-a:50051",
+"host-b:50051"], retry=RetryPolicy(...)); TLS and tokens: Client(...,
+tls=Tls(ca=..., cert=..., key=...), token=...).
+
 The generated messages are in `wentwrong.v1` (also as
 `wentwrong_client.proto.service_pb2` and its neighbours).
 """
@@ -27,13 +31,19 @@ from wentwrong_client.errors import RequestRefusedError
 from wentwrong_client.errors import ServerError
 from wentwrong_client.errors import StreamError
 from wentwrong_client.errors import WentwrongError
+from wentwrong_client.resilient_stream import EpisodeStream
+from wentwrong_client.retry import NO_RETRY
+from wentwrong_client.retry import AttemptFailure
+from wentwrong_client.retry import RetryPolicy
+from wentwrong_client.security import Tls
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "Client", "DEFAULT_MAX_RECEIVE_MESSAGE_BYTES", "Dataset", "DatasetError",
-    "Episode", "EpisodeAnswers", "RequestRefusedError", "ServerError",
-    "StreamError", "WentwrongError", "episode_requests", "identify_request",
-    "identify_request_from", "plan_events_between", "read_dataset",
-    "read_episodes",
+    "AttemptFailure", "Client", "DEFAULT_MAX_RECEIVE_MESSAGE_BYTES",
+    "Dataset", "DatasetError", "Episode", "EpisodeAnswers", "EpisodeStream",
+    "NO_RETRY", "RequestRefusedError", "RetryPolicy", "ServerError",
+    "StreamError", "Tls", "WentwrongError", "episode_requests",
+    "identify_request", "identify_request_from", "plan_events_between",
+    "read_dataset", "read_episodes",
 ]

@@ -5,24 +5,32 @@
             kind = response.WhichOneof("kind")  # session, step,
             ...                                 # identification, error
 
-One Client holds one gRPC channel; its methods may be called from several
-threads at once, and each stream_episode iterator belongs to the thread
-that reads it.
+One Client holds a gRPC channel per target; its methods may be called from
+several threads at once, and each stream_episode iterator belongs to the
+thread that reads it. Calls broken by a server going away are retried on
+the next target, and streams resumed there (retry.RetryPolicy,
+resilient_stream); TLS and bearer tokens: security.Tls, token=.
 """
 
 import dataclasses
-import threading
+import random
 import time
 
 import grpc
 
 from wentwrong_client import episode_requests as _requests
 from wentwrong_client.dataset import Episode
-from wentwrong_client.errors import RequestRefusedError
 from wentwrong_client.errors import ServerError
 from wentwrong_client.errors import StreamError
+from wentwrong_client.errors import status_of
 from wentwrong_client.proto import service_pb2
 from wentwrong_client.proto import service_pb2_grpc
+from wentwrong_client.resilient_stream import EpisodeStream
+from wentwrong_client.retry import AttemptFailure
+from wentwrong_client.retry import RetryPolicy
+from wentwrong_client.retry import pushback_of
+from wentwrong_client.security import Tls
+from wentwrong_client.security import token_metadata
 
 # Default of Client(max_receive_message_bytes=...): an IdentifyResponse
 # with include_steps holds every step's probabilities.
@@ -41,6 +49,8 @@ class EpisodeAnswers:
     identifications: list = dataclasses.field(default_factory=list)
     errors: list = dataclasses.field(default_factory=list)  # EpisodeResponse
     last_answered_seq: int = 0
+    attempts: int = 0  # streams opened (1 when nothing broke)
+    failures: list = dataclasses.field(default_factory=list)  # AttemptFailure
 
     @property
     def final_identification(self):
@@ -68,102 +78,95 @@ class EpisodeAnswers:
             self.errors.append(response)
 
 
-def _request_time(request):
-    kind = request.WhichOneof("kind")
-    if kind in ("observation", "plan", "raw"):
-        return getattr(request, kind).t
-    return None
-
-
-class _RequestFeed:
-    """The request iterator handed to gRPC: type checks, optional pacing at
-    the recorded times, and the first problem kept for the reader."""
-
-    def __init__(self, requests, realtime, speed):
-        self._requests = iter(requests)
-        self._realtime = realtime
-        self._speed = speed
-        self._origin = None
-        self._index = 0
-        self.problem = None
-        self.call = None
-        self._lock = threading.Lock()
-
-    def __iter__(self):
-        return self
-
-    def __next__(self):
-        try:
-            request = next(self._requests)
-        except StopIteration:
-            raise
-        except Exception as e:  # the caller's iterator failed
-            self._fail(e)
-            raise StopIteration from None
-        if not isinstance(request, service_pb2.EpisodeRequest):
-            self._fail(TypeError(f"request {self._index} is a "
-                                 f"{type(request).__name__}, not an "
-                                 "EpisodeRequest"))
-            raise StopIteration
-        self._index += 1
-        t = _request_time(request) if self._realtime else None
-        if t is not None:
-            now = time.monotonic()
-            if self._origin is None:
-                self._origin = now - t / self._speed
-            delay = self._origin + t / self._speed - now
-            if delay > 0:
-                time.sleep(delay)
-        return request
-
-    def _fail(self, error):
-        with self._lock:
-            if self.problem is None:
-                self.problem = error
-            call = self.call
-        if call is not None:
-            call.cancel()
-
-
 class Client:
-    """A connection to one wentwrongd (gRPC, plaintext).
+    """A connection to wentwrongd: one server, or several replicas tried in
+    turn (gRPC; plaintext, or TLS with `tls`).
 
-    target: "HOST:PORT" (any gRPC target). timeout: default deadline of
-    every call in seconds (None: none; a call's own timeout wins).
+    target: "HOST:PORT" (any gRPC target), or a list of them: the
+    replicas, tried round-robin when a call fails with a status the retry
+    policy retries (a new call starts on the last target that answered).
+    timeout: default deadline of every call in seconds, retries included
+    (None: none; a call's own timeout wins).
     wait_for_ready: calls wait for the server to be reachable instead of
-    failing at once with UNAVAILABLE (default False).
+    failing at once with UNAVAILABLE (default False; with several targets
+    an attempt then waits for its target up to the deadline).
     max_receive_message_bytes: largest answer accepted (default 64 MiB).
     channel_options: more gRPC channel arguments, (name, value) pairs.
     channel: an existing grpc.Channel to use instead of making one (the
-    Client then does not close it).
+    Client then does not close it; one target only; `tls` does not apply).
+    retry: a RetryPolicy (default RetryPolicy(): 5 attempts, backoff 0.2 s
+    doubling up to 5 s, +-20 % jitter, UNAVAILABLE and broken connections
+    retried; retry.NO_RETRY: none). Streams are resumed (resilient_stream).
+    tls: a security.Tls (root CA, client certificate and key for mutual
+    TLS, server name), or None for plaintext (default).
+    token: a bearer token sent with every call as metadata
+    "authorization: Bearer TOKEN" (default None: none).
+
+    Raises ValueError for arguments that cannot make a channel: an empty
+    target, a token with white space, an unreadable certificate file.
     """
 
     def __init__(self, target, *, timeout=None, wait_for_ready=False,
                  max_receive_message_bytes=DEFAULT_MAX_RECEIVE_MESSAGE_BYTES,
-                 channel_options=(), channel=None):
-        if not isinstance(target, str) or not target:
-            raise ValueError(f"target must be a non-empty 'HOST:PORT' "
-                             f"string, got {target!r}")
+                 channel_options=(), channel=None, retry=None, tls=None,
+                 token=None):
+        targets = [target] if isinstance(target, str) else (
+            list(target) if isinstance(target, (list, tuple)) else [target])
+        for t in targets:
+            if not isinstance(t, str) or not t:
+                raise ValueError(f"target must be a non-empty 'HOST:PORT' "
+                                 f"string or a list of them, got {target!r}")
+        if not targets:
+            raise ValueError("target must be a non-empty 'HOST:PORT' string "
+                             "or a list of them, got an empty list")
         if timeout is not None and not timeout > 0:
             raise ValueError(f"timeout must be > 0 seconds or None, got "
                              f"{timeout!r}")
-        self.target = target
+        if retry is None:
+            retry = RetryPolicy()
+        if not isinstance(retry, RetryPolicy):
+            raise ValueError(f"retry must be a RetryPolicy, got "
+                             f"{type(retry).__name__}")
+        if tls is not None and not isinstance(tls, Tls):
+            raise ValueError(f"tls must be a wentwrong_client.Tls or None, "
+                             f"got {type(tls).__name__}")
+        if channel is not None and (len(targets) > 1 or tls is not None):
+            raise ValueError("channel= takes one target and its own "
+                             "credentials: no target list, no tls")
+        self.targets = tuple(targets)
+        self.target = targets[0]
+        self.retry = retry
+        self._metadata = token_metadata(token)
         self._timeout = timeout
         self._wait_for_ready = wait_for_ready
         self._owns_channel = channel is None
+        self._rng = random.Random()
+        self._preferred = 0
         if channel is None:
             options = [("grpc.max_receive_message_length",
                         int(max_receive_message_bytes))]
-            channel = grpc.insecure_channel(target, options=options +
-                                            list(channel_options))
-        self._channel = channel
-        self._stub = service_pb2_grpc.AnomalyServiceStub(channel)
+            options += list(channel_options)
+            if tls is None:
+                channels = [grpc.insecure_channel(t, options=options)
+                            for t in targets]
+            else:
+                credentials = tls.credentials()
+                options += tls.channel_options()
+                channels = [grpc.secure_channel(t, credentials,
+                                                options=options)
+                            for t in targets]
+        else:
+            channels = [channel]
+        self._channels = channels
+        self._stubs = [service_pb2_grpc.AnomalyServiceStub(c)
+                       for c in channels]
 
     def close(self):
-        """Closes the channel (if the Client made it); streams still open
-        end with CANCELLED."""
+        """Closes the channels (if the Client made them); streams still
+        open end with CANCELLED."""
         if self._owns_channel:
-            self._channel.close()
+            for channel in self._channels:
+                channel.close()
 
     def __enter__(self):
         return self
@@ -175,10 +178,12 @@ class Client:
         return self._timeout if timeout is None else timeout
 
     def wait_until_ready(self, timeout=10.0):
-        """Blocks until the channel is connected. Raises ServerError
+        """Blocks until the channel of the first target is connected (the
+        TLS handshake done, when TLS is on). Raises ServerError
         (UNAVAILABLE) when it is not within `timeout` seconds."""
         try:
-            grpc.channel_ready_future(self._channel).result(timeout=timeout)
+            grpc.channel_ready_future(self._channels[0]).result(
+                timeout=timeout)
         except grpc.FutureTimeoutError:
             raise ServerError("connect", self.target,
                               grpc.StatusCode.UNAVAILABLE,
@@ -186,15 +191,10 @@ class Client:
 
     def list_models(self, *, timeout=None):
         """The model sets the server serves: a list of ModelSetSummary.
-        Raises ServerError when the call fails."""
-        try:
-            response = self._stub.ListModels(
-                service_pb2.ListModelsRequest(),
-                timeout=self._deadline(timeout),
-                wait_for_ready=self._wait_for_ready)
-        except grpc.RpcError as e:
-            raise ServerError.from_rpc_error("ListModels", self.target,
-                                             e) from None
+        Retried as the Client's RetryPolicy says; raises ServerError when
+        the call fails."""
+        response = self._unary("ListModels", service_pb2.ListModelsRequest(),
+                               self._deadline(timeout))
         return list(response.model_sets)
 
     def identify(self, episode, *, model_set="", engines=(),
@@ -226,18 +226,57 @@ class Client:
                                 start_options, plan_events, False)
             request = _requests.identify_request_from(
                 _checked_requests(episode), include_steps=include_steps)
-        try:
-            return self._stub.Identify(request,
-                                       timeout=self._deadline(timeout),
-                                       wait_for_ready=self._wait_for_ready)
-        except grpc.RpcError as e:
-            raise ServerError.from_rpc_error("Identify", self.target,
-                                             e) from None
+        return self._unary("Identify", request, self._deadline(timeout))
+
+    def _unary(self, method, request, timeout):
+        """Calls `method` with `request`, retried on the next targets as
+        the RetryPolicy says; raises ServerError."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        index = self._first_target()
+        failures = []
+        while True:
+            target, stub = self._connection(index)
+            left = None if deadline is None else max(
+                deadline - time.monotonic(), 0.001)
+            try:
+                response = getattr(stub, method)(
+                    request, timeout=left, metadata=self._metadata,
+                    wait_for_ready=self._wait_for_ready)
+                self._worked(index)
+                return response
+            except grpc.RpcError as e:
+                code, details = status_of(e)
+                wait, note = self.retry.decide(len(failures) + 1, code,
+                                               details, pushback_of(e),
+                                               deadline, self._rng)
+                if wait is None:
+                    raise ServerError(method, target, code, details,
+                                      attempts=len(failures) + 1,
+                                      failures=failures, note=note) from None
+                failures.append(AttemptFailure(target, code, details, wait))
+            time.sleep(wait)
+            index = self._next_target(index)
+
+    def _first_target(self):
+        """The index of the target a new call starts on: the last one that
+        answered."""
+        return self._preferred
+
+    def _next_target(self, index):
+        return (index + 1) % len(self._stubs)
+
+    def _connection(self, index):
+        """(target, stub) of target `index`."""
+        return self.targets[index], self._stubs[index]
+
+    def _worked(self, index):
+        self._preferred = index
 
     def stream_episode(self, episode, *, model_set="", engines=(),
                        start_options=None, plan_events=False, realtime=False,
                        speed=1.0, timeout=None, raise_on_refusal=False):
-        """Streams one episode; yields every EpisodeResponse as it comes.
+        """Streams one episode: an EpisodeStream, which yields every
+        EpisodeResponse as it comes.
 
         `episode` is a dataset.Episode (its requests are built with the
         options, as episode_requests does) or an iterable of EpisodeRequests
@@ -248,15 +287,28 @@ class Client:
         `raise_on_refusal`, RequestRefusedError is raised and the stream
         cancelled instead). With `realtime`, requests carrying a time are
         sent at their recorded times divided by `speed`; `timeout` bounds
-        the whole stream (default: the Client's).
+        the whole stream, retries included (default: the Client's).
 
-        Raises StreamError (with the code, the server's message and the
-        last seq answered) when the stream ends with a status other than OK:
-        FAILED_PRECONDITION when the first request is not Start, NOT_FOUND
-        for an unknown model set or engine, UNAVAILABLE when the server
-        cannot be reached, DEADLINE_EXCEEDED, ... A request that is not an
-        EpisodeRequest raises TypeError (a list: before anything is sent).
-        Leaving the loop early cancels the stream.
+        A stream that breaks with a status the Client's RetryPolicy retries
+        (UNAVAILABLE: a server gone or draining; a broken connection) is
+        resumed on the next target: the requests sent so far are resent
+        from Start with StartOptions.resume, unpaced, and the server sends
+        only the answers not received yet, so the caller sees each answer
+        once and the same answers as from an unbroken stream (see
+        resilient_stream; the stream's attempts and failures say what
+        happened).
+
+        Raises StreamError (with the code, the server's message, the last
+        seq answered and the attempts made) when the stream ends with a
+        status other than OK and is not retried, or its retries are spent:
+        FAILED_PRECONDITION when the first request is not Start or a resumed
+        stream would get another model version, NOT_FOUND for an unknown
+        model set or engine, UNAVAILABLE when no target can be reached,
+        UNAUTHENTICATED for a missing or unknown token, PERMISSION_DENIED
+        for a token without the scope "stream", DEADLINE_EXCEEDED, ... A
+        request that is not an EpisodeRequest raises TypeError (a list:
+        before anything is sent). Leaving the loop early cancels the
+        stream.
         """
         if not speed > 0:
             raise ValueError(f"speed must be > 0, got {speed!r}")
@@ -270,55 +322,28 @@ class Client:
             requests = episode
             if isinstance(requests, (list, tuple)):
                 requests = _checked_requests(requests)
-        return self._stream(requests, realtime, speed,
-                            self._deadline(timeout), raise_on_refusal)
-
-    def _stream(self, requests, realtime, speed, timeout, raise_on_refusal):
-        feed = _RequestFeed(requests, realtime, speed)
-        call = self._stub.StreamEpisode(feed, timeout=timeout,
-                                        wait_for_ready=self._wait_for_ready)
-        with feed._lock:
-            feed.call = call
-            cancel_now = feed.problem is not None
-        if cancel_now:
-            call.cancel()
-        episode_id = ""
-        if isinstance(requests, (list, tuple)) and requests and \
-                requests[0].WhichOneof("kind") == "start":
-            episode_id = requests[0].start.episode_id
-        last = 0
-        try:
-            for response in call:
-                last = max(last, response.seq)
-                if raise_on_refusal and response.WhichOneof("kind") == "error":
-                    e = response.error
-                    raise RequestRefusedError(response.seq, e.code, e.field,
-                                              e.message)
-                yield response
-            if feed.problem is not None:
-                raise feed.problem
-        except grpc.RpcError as e:
-            if feed.problem is not None:
-                raise feed.problem from None
-            raise StreamError.from_rpc_error(
-                "StreamEpisode", self.target, e, episode_id=episode_id,
-                last_answered_seq=last) from None
-        finally:
-            call.cancel()  # nothing when the stream has finished
+        return EpisodeStream(self, requests, realtime=realtime, speed=speed,
+                             timeout=self._deadline(timeout),
+                             raise_on_refusal=raise_on_refusal)
 
     def run_episode(self, episode, **options):
-        """stream_episode, with the answers collected: an EpisodeAnswers.
+        """stream_episode, with the answers collected: an EpisodeAnswers
+        (with the stream's attempts and failures).
 
         Takes stream_episode's arguments. Raises what it raises; a
         StreamError then carries the answers so far as `answers`.
         """
         answers = EpisodeAnswers()
+        stream = self.stream_episode(episode, **options)
         try:
-            for response in self.stream_episode(episode, **options):
+            for response in stream:
                 answers.add(response)
         except StreamError as e:
             e.answers = answers
             raise
+        finally:
+            answers.attempts = stream.attempts
+            answers.failures = list(stream.failures)
         return answers
 
 

@@ -36,24 +36,53 @@ class ServerError(WentwrongError):
     """A call to wentwrongd that ended with a gRPC status other than OK.
 
     Attributes: method ("StreamEpisode", "Identify", "ListModels"), target
-    (the server's address), code (a grpc.StatusCode, e.g. NOT_FOUND for an
-    unknown model set) and details (the server's message).
+    (the server's address, the last one tried), code (a grpc.StatusCode,
+    e.g. NOT_FOUND for an unknown model set, UNAUTHENTICATED for a missing
+    or unknown token) and details (the server's message); attempts (how
+    many attempts the call made, 1 when it was not retried), failures (the
+    retry.AttemptFailure of each earlier attempt) and note (why the call
+    was not retried further when a retry was possible, or None).
     """
 
-    def __init__(self, method, target, code, details):
+    def __init__(self, method, target, code, details, *, attempts=1,
+                 failures=(), note=None):
         self.method = method
         self.target = target
         self.code = code
         self.details = details
+        self.attempts = attempts
+        self.failures = list(failures)
+        self.note = note
         name = code.name if isinstance(code, grpc.StatusCode) else str(code)
         super().__init__(f"{method} to {target} failed: {name}: {details}")
+
+    def _retry_text(self):
+        text = ""
+        if self.attempts > 1:
+            text = f" after {self.attempts} attempts"
+            if self.failures:
+                text += " (earlier: " + "; ".join(
+                    str(f) for f in self.failures) + ")"
+        if self.note:
+            text += f"; {self.note}"
+        return text
+
+    def __str__(self):
+        return self.args[0] + self._retry_text()
 
     @classmethod
     def from_rpc_error(cls, method, target, error, **extra):
         """The ServerError of a grpc.RpcError raised by a call."""
-        code = error.code() if hasattr(error, "code") else grpc.StatusCode.UNKNOWN
-        details = error.details() if hasattr(error, "details") else str(error)
-        return cls(method, target, code, details or "(no details)", **extra)
+        code, details = status_of(error)
+        return cls(method, target, code, details, **extra)
+
+
+def status_of(error):
+    """(code, details) of a grpc.RpcError; details "(no details)" when the
+    status carries none."""
+    code = error.code() if hasattr(error, "code") else grpc.StatusCode.UNKNOWN
+    details = error.details() if hasattr(error, "details") else str(error)
+    return code, details or "(no details)"
 
 
 class StreamError(ServerError):
@@ -65,8 +94,8 @@ class StreamError(ServerError):
     """
 
     def __init__(self, method, target, code, details, episode_id="",
-                 last_answered_seq=0):
-        super().__init__(method, target, code, details)
+                 last_answered_seq=0, **retries):
+        super().__init__(method, target, code, details, **retries)
         self.episode_id = episode_id
         self.last_answered_seq = last_answered_seq
         episode = f"episode {episode_id!r}, " if episode_id else ""
