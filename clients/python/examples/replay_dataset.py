@@ -5,6 +5,8 @@ consensus, the detection and the evidence; then a summary, as
 `wentwrong replay` does.
 
     replay_dataset.py --server 127.0.0.1:50051 data/sample [--plan-events]
+    replay_dataset.py --server a:50051,b:50051 --tls-ca ca.pem \
+        --token-file robot.token data/sample    # replicas, TLS, a token
 
 Exit code: 0 every episode streamed and identified at End, 1 a stream
 failed, a request was refused or the data set is malformed, 2 usage.
@@ -115,6 +117,8 @@ def replay(client, episode, args, safe, summary):
     for r in answers.errors:
         print(f"  refused seq {r.seq}: code {r.error.code}, {r.error.field}: "
               f"{r.error.message}")
+    for f in answers.failures:
+        print(f"  stream broke on {f}; resumed after {f.wait:.2f} s")
     if failure is not None:
         print(f"  stream failed: {failure}")
     final = answers.final_identification
@@ -135,7 +139,8 @@ def main(argv=None):
     parser.add_argument("path", help="a data set folder or an "
                         "episodes/<id>.jsonl file inside one")
     parser.add_argument("--server", required=True,
-                        help="wentwrongd's gRPC address HOST:PORT")
+                        help="wentwrongd's gRPC address HOST:PORT, or "
+                        "several comma-separated (replicas tried in turn)")
     parser.add_argument("--model-set", default="",
                         help="model set (default: the server's default)")
     parser.add_argument("--engines", default="",
@@ -152,6 +157,20 @@ def main(argv=None):
                         help="seconds each stream may take (0: no limit)")
     parser.add_argument("--connect-timeout", type=float, default=10,
                         help="seconds to wait for the server (default 10)")
+    parser.add_argument("--max-attempts", type=int, default=5,
+                        help="attempts per stream, the first included "
+                        "(default 5; 1: no retry)")
+    parser.add_argument("--initial-backoff", type=float, default=0.2,
+                        help="seconds before the first retry (default 0.2)")
+    parser.add_argument("--max-backoff", type=float, default=5.0,
+                        help="longest wait between attempts (default 5)")
+    parser.add_argument("--tls-ca", help="speak TLS; the server's "
+                        "certificate must chain to this PEM file")
+    parser.add_argument("--tls-cert", help="client certificate (PEM) for "
+                        "mutual TLS, with --tls-key")
+    parser.add_argument("--tls-key", help="the client certificate's key")
+    parser.add_argument("--token-file", help="a file holding the bearer "
+                        "token sent with every call")
     args = parser.parse_args(argv)
     args.engines = [e for e in args.engines.split(",") if e and e != "all"]
     if not args.speed > 0 or args.deadline < 0 or \
@@ -163,8 +182,23 @@ def main(argv=None):
     except ww.DatasetError as e:
         print(f"replay_dataset.py: {e}", file=sys.stderr)
         return 1
+    try:
+        retry = ww.RetryPolicy(max_attempts=args.max_attempts,
+                               initial_backoff=args.initial_backoff,
+                               max_backoff=args.max_backoff)
+        tls = None
+        if args.tls_ca or args.tls_cert or args.tls_key:
+            tls = ww.Tls(ca=args.tls_ca, cert=args.tls_cert, key=args.tls_key)
+        token = None
+        if args.token_file:
+            with open(args.token_file) as f:
+                token = f.read().strip()
+        client = ww.Client(args.server.split(","), retry=retry, tls=tls,
+                           token=token)
+    except (ValueError, OSError) as e:
+        parser.error(str(e))
     summary = Summary()
-    with ww.Client(args.server) as client:
+    with client:
         try:
             client.wait_until_ready(args.connect_timeout)
         except ww.ServerError as e:

@@ -14,6 +14,7 @@ resilient_stream); TLS and bearer tokens: security.Tls, token=.
 
 import dataclasses
 import random
+import threading
 import time
 
 import grpc
@@ -178,16 +179,20 @@ class Client:
         return self._timeout if timeout is None else timeout
 
     def wait_until_ready(self, timeout=10.0):
-        """Blocks until the channel of the first target is connected (the
+        """Blocks until the channel of one of the targets is connected (the
         TLS handshake done, when TLS is on). Raises ServerError
-        (UNAVAILABLE) when it is not within `timeout` seconds."""
-        try:
-            grpc.channel_ready_future(self._channels[0]).result(
-                timeout=timeout)
-        except grpc.FutureTimeoutError:
-            raise ServerError("connect", self.target,
-                              grpc.StatusCode.UNAVAILABLE,
-                              f"not connected within {timeout:g} s") from None
+        (UNAVAILABLE) when none is within `timeout` seconds."""
+        ready = threading.Event()
+        futures = [grpc.channel_ready_future(c) for c in self._channels]
+        for future in futures:
+            future.add_done_callback(lambda f: ready.set())
+        connected = ready.wait(timeout)
+        for future in futures:
+            future.cancel()
+        if not connected:
+            where = ", ".join(self.targets)
+            raise ServerError("connect", where, grpc.StatusCode.UNAVAILABLE,
+                              f"not connected within {timeout:g} s")
 
     def list_models(self, *, timeout=None):
         """The model sets the server serves: a list of ModelSetSummary.
@@ -252,10 +257,19 @@ class Client:
                 if wait is None:
                     raise ServerError(method, target, code, details,
                                       attempts=len(failures) + 1,
-                                      failures=failures, note=note) from None
+                                      failures=failures,
+                                      note=note or self._auth_note(code)
+                                      ) from None
                 failures.append(AttemptFailure(target, code, details, wait))
             time.sleep(wait)
             index = self._next_target(index)
+
+    def _auth_note(self, code):
+        """The hint of an UNAUTHENTICATED answer to a Client without a
+        token, else None."""
+        if code == grpc.StatusCode.UNAUTHENTICATED and not self._metadata:
+            return "this Client sends no token (Client(token=...))"
+        return None
 
     def _first_target(self):
         """The index of the target a new call starts on: the last one that

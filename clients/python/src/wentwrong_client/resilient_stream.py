@@ -347,6 +347,7 @@ class _Resumption:
         return wait
 
     def _error(self, target, code, details, note=None):
+        note = note or self._client._auth_note(code)
         return StreamError("StreamEpisode", target, code, details,
                            episode_id=self.episode_id,
                            last_answered_seq=self.last_answered_seq,
