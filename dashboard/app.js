@@ -361,6 +361,7 @@
     }
     episode.snapshot = s;
     episode.nextStep = s.steps;
+    $('episode').dataset.stepsBefore = String(s.steps);
     $('episode-title').textContent = s.episodeId;
     $('episode-meta').textContent = s.modelSet + '/' + s.modelVersion + ' · engines ' +
       s.engines.join(', ') + ' · ' + s.steps + ' steps before watching';
@@ -432,14 +433,17 @@
 
   function onMissed(episode, m) {
     episode.missed += m.missed;
+    $('episode').dataset.missed = String(episode.missed);
     const note = $('missed');
     note.hidden = false;
-    note.textContent = episode.missed + ' steps were not shown: this page fell behind the stream.';
+    note.textContent = episode.missed + ' steps were not shown: this page fell behind ' +
+      'the stream' + (Number($('episode').dataset.reconnects) > 0 ? ' or lost it for a while.' : '.');
   }
 
   function onEnd(episode, end) {
     episode.ended = true;
     episode.source.close();
+    if (end.steps != null) $('episode').dataset.endSteps = String(end.steps);
     $('episode-meta').textContent += ' · ended' + (end.steps != null ? ' after ' + end.steps + ' steps' : '');
   }
 
@@ -457,7 +461,10 @@
     stopWatching();
     $('placeholder').hidden = true;
     $('episode').hidden = false;
-    $('episode').dataset.reconnects = '0';
+    // Every step is one of: before watching, shown (a chart's
+    // data-points), missed; the browser test checks they add up.
+    Object.assign($('episode').dataset,
+      { reconnects: '0', stepsBefore: '', missed: '0', endSteps: '' });
     $('episode-title').textContent = id;
     $('episode-meta').textContent = '';
     $('missed').hidden = true;

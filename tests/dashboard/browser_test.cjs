@@ -3,7 +3,11 @@
 // chromium (headless, driven by playwright-core), streams one recorded
 // episode with `wentwrong replay --realtime`, picks it in the list of
 // running episodes and checks that every chart fills and the verdict
-// appears. Saves a screenshot (its path is printed) into --out.
+// appears. The page reaches wentwrongd through a proxy of the test's that
+// cuts the first event stream after a few steps: the page reconnects, and
+// every step of the episode is then either before the page watched, drawn,
+// or reported as missed, exactly once. Saves a screenshot (its path is
+// printed) into --out.
 //
 // With --tokens on, wentwrongd checks bearer tokens (--tokens-file, made
 // here): the page loads without one, asks for one, shows the server's
@@ -19,6 +23,7 @@
 const { spawn, spawnSync } = require('child_process');
 const crypto = require('crypto');
 const fs = require('fs');
+const http = require('http');
 const os = require('os');
 const path = require('path');
 
@@ -65,6 +70,46 @@ function run(program, args, log) {
   return child;
 }
 
+// The first event stream the proxy passes is cut after this many steps.
+const CUT_AFTER_STEPS = 10;
+
+// A proxy on a free loopback port to wentwrongd's HTTP port that passes
+// everything as it is, but cuts the first event stream (both connections)
+// after CUT_AFTER_STEPS step events: a network drop as the page sees it.
+async function startProxy(targetPort) {
+  const proxy = { streams: 0, cuts: 0 };
+  proxy.server = http.createServer((req, res) => {
+    const up = http.request({
+      host: '127.0.0.1', port: targetPort, path: req.url, method: req.method,
+      headers: req.headers,
+    }, (answer) => {
+      res.writeHead(answer.statusCode, answer.headers);
+      const stream = answer.statusCode === 200 && /\/events$/.test(req.url.split('?')[0]);
+      if (!stream || proxy.streams++ > 0) {
+        answer.pipe(res);
+        return;
+      }
+      let steps = 0;
+      answer.on('data', (chunk) => {
+        if (res.destroyed) return;
+        res.write(chunk);
+        steps += (chunk.toString().match(/^event: step$/gm) || []).length;
+        if (steps >= CUT_AFTER_STEPS) {
+          proxy.cuts++;
+          res.destroy();
+          up.destroy();
+        }
+      });
+    });
+    up.on('error', () => res.destroy());
+    res.on('close', () => up.destroy());
+    req.pipe(up);
+  });
+  await new Promise((resolve) => proxy.server.listen(0, '127.0.0.1', resolve));
+  proxy.port = proxy.server.address().port;
+  return proxy;
+}
+
 // The service's error message for a request to `url` with `token` ('':
 // none), checking the status (and, for 401, the challenge).
 async function serverRefusal(url, token, status) {
@@ -81,16 +126,23 @@ async function serverRefusal(url, token, status) {
 }
 
 // A page that records its errors into page.problems. Answers of 401 and
-// 403 are expected while `page.refusalsExpected` holds; any other error
-// fails the test.
+// 403 are expected while `page.refusalsExpected` holds, and an event
+// stream cut short is counted in page.cutStreams (the proxy's cut); any
+// other error fails the test.
 async function newPage(browser) {
   const page = await browser.newPage({ viewport: { width: 1400, height: 1500 } });
   page.problems = [];
   page.refusalsExpected = false;
+  page.cutStreams = 0;
   page.on('pageerror', (error) => page.problems.push('page error: ' + error.message));
   page.on('console', (message) => {
     if (message.type() !== 'error') return;
     if (page.refusalsExpected && /status of 40[13]/.test(message.text())) return;
+    if (/ERR_INCOMPLETE_CHUNKED_ENCODING/.test(message.text()) &&
+        /\/events$/.test(message.location().url)) {
+      page.cutStreams++;
+      return;
+    }
     page.problems.push('console: ' + message.text() + ' (' + message.location().url + ')');
   });
   return page;
@@ -139,7 +191,7 @@ async function pageState(page, error) {
 
 // The tokens part before streaming: returns the page, holding the viewer
 // token, to stream with.
-async function checkTokens(browser, base, tokens) {
+async function checkTokens(browser, base, pageBase, tokens) {
   // The server checks: no data without a token, static files served.
   const missing = await serverRefusal(base + '/v1/episodes', '', 401);
   const unknown = await serverRefusal(base + '/v1/episodes', 'not-a-token', 401);
@@ -156,7 +208,7 @@ async function checkTokens(browser, base, tokens) {
   // are refused with the server's words; the prompt's good token works.
   const first = await newPage(browser);
   first.refusalsExpected = true;
-  await first.goto(base + '/', { waitUntil: 'load' });
+  await first.goto(pageBase + '/', { waitUntil: 'load' });
   await checkPageLoaded(first);
   await waitForPrompt(first, missing, 401);
   await first.fill('#auth-token', 'not-a-token');
@@ -178,14 +230,14 @@ async function checkTokens(browser, base, tokens) {
   // A fragment without the read scope: the server's message.
   const scoped = await newPage(browser);
   scoped.refusalsExpected = true;
-  await scoped.goto(base + '/#token=' + encodeURIComponent(tokens.scraper), { waitUntil: 'load' });
+  await scoped.goto(pageBase + '/#token=' + encodeURIComponent(tokens.scraper), { waitUntil: 'load' });
   await waitForPrompt(scoped, noScope, 403);
   await scoped.close();
 
   // The token in the fragment: taken out of the URL, kept in the tab's
   // sessionStorage, still there after a reload; no refusal at all.
   const page = await newPage(browser);
-  await page.goto(base + '/?x=1#token=' + encodeURIComponent(tokens.viewer) + '&keep=2',
+  await page.goto(pageBase + '/?x=1#token=' + encodeURIComponent(tokens.viewer) + '&keep=2',
     { waitUntil: 'load' });
   await checkPageLoaded(page);
   await waitForLists(page);
@@ -193,7 +245,7 @@ async function checkTokens(browser, base, tokens) {
   if (url.includes('token') || url.includes(tokens.viewer)) {
     throw new Error('the token stayed in the URL: ' + url);
   }
-  if (url !== base + '/?x=1#keep=2') throw new Error('the URL lost more than the token: ' + url);
+  if (url !== pageBase + '/?x=1#keep=2') throw new Error('the URL lost more than the token: ' + url);
   const stored = await page.evaluate(() => sessionStorage.getItem('wentwrong.token'));
   if (stored !== tokens.viewer) throw new Error('sessionStorage holds ' + stored);
   await page.reload({ waitUntil: 'load' });
@@ -244,6 +296,7 @@ async function main() {
   const daemon = run(daemonPath, daemonArgs);
   let browser = null;
   let replay = null;
+  let proxy = null;
   try {
     await waitFor('wentwrongd to get ready', () => daemon.exitCode === null
       ? fs.existsSync(readyFile)
@@ -252,6 +305,8 @@ async function main() {
     const ports = JSON.parse(fs.readFileSync(readyFile, 'utf8'));
     note('wentwrongd ready' + (tokens ? ', checking tokens' : ''));
     const base = 'http://127.0.0.1:' + ports.http_port;
+    proxy = await startProxy(ports.http_port);
+    const pageBase = 'http://127.0.0.1:' + proxy.port;
 
     browser = await launcher.launch({
       executablePath: chromium,
@@ -261,10 +316,10 @@ async function main() {
     note('chromium started');
     let page;
     if (tokens) {
-      page = await checkTokens(browser, base, tokens);
+      page = await checkTokens(browser, base, pageBase, tokens);
     } else {
       page = await newPage(browser);
-      await page.goto(base + '/', { waitUntil: 'load' });
+      await page.goto(pageBase + '/', { waitUntil: 'load' });
       await checkPageLoaded(page);
       await waitForLists(page);
     }
@@ -308,15 +363,31 @@ async function main() {
     // The fleet list gets the final identification too.
     await page.locator('#recent tbody tr[data-episode="' + episodeId + '"][data-trigger="END"]')
       .first().waitFor({ timeout: 10000 });
-    // The stream never broke, and no token was asked for.
-    const reconnects = await page.locator('#episode').getAttribute('data-reconnects');
-    if (reconnects !== '0') throw new Error('the event stream broke ' + reconnects + ' times');
+    // The stream broke once, where the proxy cut it, and the page went on
+    // (with the token again); each step counted once. No token was asked
+    // for.
+    await page.waitForFunction(() => document.getElementById('episode').dataset.endSteps !== '',
+      null, { timeout: 10000 }).catch((error) => pageState(page, error));
+    const steps = await page.$eval('#episode', (e) => ({
+      reconnects: Number(e.dataset.reconnects), before: Number(e.dataset.stepsBefore),
+      missed: Number(e.dataset.missed), end: Number(e.dataset.endSteps),
+      shown: Number(document.getElementById('chart-gripper').dataset.points),
+    }));
+    if (proxy.cuts !== 1 || steps.reconnects !== 1 || page.cutStreams > 1) {
+      throw new Error('the proxy cut ' + proxy.cuts + ' streams, the page reconnected ' +
+        steps.reconnects + ' times; want 1 and 1');
+    }
+    if (steps.before + steps.shown + steps.missed !== steps.end) {
+      throw new Error('steps do not add up: ' + JSON.stringify(steps));
+    }
     if (!(await page.locator('#auth').isHidden())) throw new Error('the page asked for a token');
     if (page.problems.length) throw new Error(page.problems.join('\n'));
 
     const screenshot = path.join(args.out, tokens ? 'dashboard-tokens.png' : 'dashboard.png');
     await page.screenshot({ path: screenshot, fullPage: true });
     console.log('dashboard: ' + charts.map((c) => c.engine + ' ' + c.points).join(', '));
+    console.log('dashboard: ' + steps.before + ' steps before watching + ' + steps.shown +
+      ' shown + ' + steps.missed + ' missed at the reconnection = ' + steps.end);
     console.log('dashboard: verdict ' + verdict + ' for ' + episodeId +
       (tokens ? ' (with tokens)' : ''));
     console.log('dashboard: screenshot ' + screenshot);
@@ -325,6 +396,10 @@ async function main() {
     if (browser) await browser.close();
     note('chromium closed');
     if (replay && replay.exitCode === null) replay.kill('SIGKILL');
+    if (proxy) {
+      proxy.server.closeAllConnections();
+      proxy.server.close();
+    }
     daemon.kill('SIGTERM');
     let timer = null;
     const timeout = new Promise((resolve) => { timer = setTimeout(() => resolve('timeout'), 10000); });
