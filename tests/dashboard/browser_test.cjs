@@ -232,7 +232,13 @@ async function checkTokens(browser, base, pageBase, tokens) {
   scoped.refusalsExpected = true;
   await scoped.goto(pageBase + '/#token=' + encodeURIComponent(tokens.scraper), { waitUntil: 'load' });
   await waitForPrompt(scoped, noScope, 403);
+  // Another token in the fragment of the open page: taken at once.
+  await scoped.evaluate((token) => { location.hash = 'token=' + encodeURIComponent(token); },
+    tokens.viewer);
+  await waitForLists(scoped);
+  if (scoped.url() !== pageBase + '/') throw new Error('the token stayed in the URL: ' + scoped.url());
   await scoped.close();
+  note('fragment: a token without read refused, another one in the fragment taken');
 
   // The token in the fragment: taken out of the URL, kept in the tab's
   // sessionStorage, still there after a reload; no refusal at all.
