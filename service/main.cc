@@ -34,6 +34,11 @@ struct Flags {
   int64_t max_plan_events;
   int64_t max_batch_samples;
   int64_t max_message_bytes;
+  int64_t max_streams_per_connection;
+  int64_t max_streams_per_token;
+  double max_messages_per_second_per_connection;
+  double max_messages_per_second_per_token;
+  double message_burst_seconds;
   double idle_timeout;
   double drain_timeout;
   double reload_every;
@@ -77,6 +82,22 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
              "most raw samples in one raw_batch request");
   set.AddInt("max-message-bytes", &f.max_message_bytes,
              "largest request message (gRPC) or body (HTTP)");
+  set.AddInt("max-streams-per-connection", &f.max_streams_per_connection,
+             "most streams open at once on one connection (0: no limit)");
+  set.AddInt("max-streams-per-token", &f.max_streams_per_token,
+             "most streams open at once with one token, all clients "
+             "together without tokens (0: no limit)");
+  set.AddDouble("max-messages-per-second-per-connection",
+                &f.max_messages_per_second_per_connection,
+                "stream requests and Identify calls a second on one "
+                "connection, on average (0: no limit)");
+  set.AddDouble("max-messages-per-second-per-token",
+                &f.max_messages_per_second_per_token,
+                "stream requests and Identify calls a second with one "
+                "token, on average (0: no limit)");
+  set.AddDouble("message-burst-seconds", &f.message_burst_seconds,
+                "a rate limit lets this many seconds' worth of messages "
+                "come at once");
   set.AddDouble("idle-timeout", &f.idle_timeout,
                 "seconds a stream may go without progress (0: forever)");
   set.AddDouble("drain-timeout", &f.drain_timeout,
@@ -164,6 +185,25 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   if (f.max_message_bytes > INT32_MAX) {
     return absl::InvalidArgumentError("--max-message-bytes: at most 2^31-1");
   }
+  if (f.max_streams_per_connection < 0 ||
+      f.max_streams_per_connection > UINT32_MAX ||
+      f.max_streams_per_token < 0 || f.max_streams_per_token > UINT32_MAX) {
+    return absl::InvalidArgumentError(
+        "--max-streams-per-connection and --max-streams-per-token: want "
+        "0 (no limit) or a count of streams");
+  }
+  if (!(f.max_messages_per_second_per_connection >= 0 &&
+        f.max_messages_per_second_per_connection <= 1e9 &&
+        f.max_messages_per_second_per_token >= 0 &&
+        f.max_messages_per_second_per_token <= 1e9)) {
+    return absl::InvalidArgumentError(
+        "--max-messages-per-second-per-connection and "
+        "--max-messages-per-second-per-token: want 0 (no limit) up to 1e9");
+  }
+  if (!(f.message_burst_seconds > 0 && f.message_burst_seconds <= 86400)) {
+    return absl::InvalidArgumentError(
+        "--message-burst-seconds: want more than 0, at most 86400");
+  }
   if (f.threads < 0 || f.threads > 1024) {
     return absl::InvalidArgumentError("--threads: want 0..1024");
   }
@@ -196,6 +236,15 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   options->model_set = f.model_set;
   options->max_sessions = static_cast<uint32_t>(f.max_sessions);
   options->max_message_bytes = static_cast<uint32_t>(f.max_message_bytes);
+  options->limits.max_streams_per_connection =
+      static_cast<uint32_t>(f.max_streams_per_connection);
+  options->limits.max_streams_per_token =
+      static_cast<uint32_t>(f.max_streams_per_token);
+  options->limits.max_messages_per_second_per_connection =
+      f.max_messages_per_second_per_connection;
+  options->limits.max_messages_per_second_per_token =
+      f.max_messages_per_second_per_token;
+  options->limits.message_burst_seconds = f.message_burst_seconds;
   options->idle_timeout_s = f.idle_timeout;
   options->drain_timeout_s = f.drain_timeout;
   options->reload_every_s = f.reload_every;
@@ -261,6 +310,11 @@ int main(int argc, char** argv) {
           defaults.session.max_plan_events,
           defaults.session.max_batch_samples,
           defaults.max_message_bytes,
+          defaults.limits.max_streams_per_connection,
+          defaults.limits.max_streams_per_token,
+          defaults.limits.max_messages_per_second_per_connection,
+          defaults.limits.max_messages_per_second_per_token,
+          defaults.limits.message_burst_seconds,
           defaults.idle_timeout_s,
           defaults.drain_timeout_s,
           defaults.reload_every_s,

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "service/episode_feed.h"
+#include "service/security/limits.h"
 #include "service/session.h"
 
 namespace wentwrong::service {
@@ -27,6 +28,13 @@ struct ServerOptions {
   // Largest request message, gRPC or HTTP body (--max-message-bytes);
   // larger ones get RESOURCE_EXHAUSTED (HTTP 413).
   uint32_t max_message_bytes = 4 * 1024 * 1024;
+  // Limits against abuse per connection and per token (docs/service.md,
+  // "Limits"): --max-streams-per-connection, --max-streams-per-token,
+  // --max-messages-per-second-per-connection,
+  // --max-messages-per-second-per-token (0: none, the default of each) and
+  // --message-burst-seconds (60); a token's own limits in the tokens file
+  // win over the per-token flags.
+  security::LimitsOptions limits;
   // A stream without a request for this long ends with DEADLINE_EXCEEDED
   // (--idle-timeout, seconds; 0 never).
   double idle_timeout_s = 60;
