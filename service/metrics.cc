@@ -181,6 +181,19 @@ Metrics::Metrics()
                          .Help("Streams ended with a status other than OK, "
                                "by gRPC code.")
                          .Register(*registry_)),
+      streams_resumed_(BuildCounter()
+                           .Name("wentwrong_streams_resumed_total")
+                           .Help("Streams started with Start.options.resume "
+                                 "(a client resuming a broken stream).")
+                           .Register(*registry_)
+                           .Add({})),
+      answers_suppressed_(
+          BuildCounter()
+              .Name("wentwrong_resume_answers_suppressed_total")
+              .Help("Answers resumed streams made but did not send (the "
+                    "client had them from an earlier stream).")
+              .Register(*registry_)
+              .Add({})),
       requests_refused_(BuildCounter()
                             .Name("wentwrong_requests_refused_total")
                             .Help("Requests answered with a RequestError, "
@@ -254,6 +267,12 @@ void Metrics::EpisodeEnded(EpisodeOutcome outcome) {
 
 void Metrics::StreamError(int code) {
   stream_errors_.Add({{"code", GrpcCodeName(code)}}).Increment();
+}
+
+void Metrics::StreamResumed() { streams_resumed_.Increment(); }
+
+void Metrics::AnswersSuppressed(uint64_t n) {
+  answers_suppressed_.Increment(static_cast<double>(n));
 }
 
 void Metrics::LimitRefused(const std::string& limit) {

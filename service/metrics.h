@@ -4,6 +4,7 @@
 // the sets served), never episode ids.
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -47,6 +48,11 @@ class Metrics {
   void EpisodeEnded(EpisodeOutcome outcome);
   // A stream ended with the non-OK gRPC `code`.
   void StreamError(int code);
+  // A stream started with Start.options.resume (wentwrong_streams_resumed_
+  // total), and answers such a stream made but did not send because the
+  // client had them (wentwrong_resume_answers_suppressed_total).
+  void StreamResumed();
+  void AnswersSuppressed(uint64_t n);
   // A limit per connection or per token refused a stream, a message or an
   // Identify call (wentwrong_limit_refusals_total{limit}; `limit` is
   // security::LimitName's).
@@ -75,6 +81,8 @@ class Metrics {
   prometheus::Family<prometheus::Histogram>& identification_latency_;
   prometheus::Family<prometheus::Counter>& detections_;
   prometheus::Family<prometheus::Counter>& stream_errors_;
+  prometheus::Counter& streams_resumed_;
+  prometheus::Counter& answers_suppressed_;
   prometheus::Family<prometheus::Counter>& requests_refused_;
   prometheus::Family<prometheus::Counter>& limit_refusals_;
   prometheus::Family<prometheus::Gauge>& model_info_;

@@ -190,30 +190,75 @@ void EpisodeReactor::OnReadDone(bool ok) {
 std::vector<v1::EpisodeResponse> EpisodeReactor::Handle(
     std::optional<grpc::Status>* finish) {
   last_seq_ = request_.seq();
-  std::vector<v1::EpisodeResponse> answers;
   if (session_ == nullptr) {
     if (request_.kind_case() != v1::EpisodeRequest::kStart) {
       *finish = grpc::Status(
           grpc::StatusCode::FAILED_PRECONDITION,
           absl::StrFormat("seq %d: the first request must be Start, got %s",
                           request_.seq(), KindName(request_)));
-      return answers;
+      return {};
     }
-    absl::StatusOr<std::unique_ptr<Session>> session =
-        core_->StartSession(request_.start(), observer_.get(), &slot_);
-    if (!session.ok()) {
-      *finish = ToGrpcStatus(session.status());
-      return answers;
-    }
-    session_ = *std::move(session);
-    v1::EpisodeResponse& info = answers.emplace_back();
-    info.set_seq(request_.seq());
-    *info.mutable_session() = session_->info();
-    return answers;
+    return HandleStart(finish);
   }
+  std::vector<v1::EpisodeResponse> answers;
   session_->Handle(request_, &answers);
+  Suppress(&answers);
   if (session_->ended()) *finish = grpc::Status::OK;
   return answers;
+}
+
+std::vector<v1::EpisodeResponse> EpisodeReactor::HandleStart(
+    std::optional<grpc::Status>* finish) {
+  std::vector<v1::EpisodeResponse> answers;
+  const v1::Start& start = request_.start();
+  const bool resume = start.options().has_resume();
+  if (resume && start.options().resume().model_version().empty()) {
+    *finish = grpc::Status(
+        grpc::StatusCode::INVALID_ARGUMENT,
+        absl::StrFormat("seq %d: start.options.resume.model_version is "
+                        "required: the SessionInfo.model_version of the "
+                        "stream being resumed",
+                        request_.seq()));
+    return answers;
+  }
+  absl::StatusOr<std::unique_ptr<Session>> session =
+      core_->StartSession(start, observer_.get(), &slot_);
+  if (!session.ok()) {
+    *finish = ToGrpcStatus(session.status());
+    return answers;
+  }
+  if (resume) {
+    const std::string& served = (*session)->info().model_version();
+    const std::string& wanted = start.options().resume().model_version();
+    if (served != wanted) {
+      *finish = grpc::Status(
+          grpc::StatusCode::FAILED_PRECONDITION,
+          absl::StrFormat(
+              "seq %d: cannot resume: start.options.resume.model_version is "
+              "%s but model set %s is served at version %s here, whose "
+              "answers could differ; start the episode anew",
+              request_.seq(), wanted, (*session)->info().model_set(), served));
+      session->reset();
+      slot_.Release();
+      return answers;
+    }
+    to_suppress_ = start.options().resume().answers_received();
+    core_->metrics().StreamResumed();
+  }
+  session_ = *std::move(session);
+  v1::EpisodeResponse& info = answers.emplace_back();
+  info.set_seq(request_.seq());
+  *info.mutable_session() = session_->info();
+  return answers;
+}
+
+void EpisodeReactor::Suppress(std::vector<v1::EpisodeResponse>* answers) {
+  if (to_suppress_ == 0 || answers->empty()) return;
+  const size_t n =
+      static_cast<size_t>(std::min<uint64_t>(to_suppress_, answers->size()));
+  answers->erase(answers->begin(), answers->begin() + n);
+  to_suppress_ -= n;
+  core_->metrics().AnswersSuppressed(n);
 }
 
 std::vector<v1::EpisodeResponse> EpisodeReactor::HandleHalfClose(
@@ -229,6 +274,7 @@ std::vector<v1::EpisodeResponse> EpisodeReactor::HandleHalfClose(
   end.set_seq(last_seq_ + 1);
   end.mutable_end();
   session_->Handle(end, &answers);
+  Suppress(&answers);
   *finish = grpc::Status::OK;
   return answers;
 }

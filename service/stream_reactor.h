@@ -60,8 +60,11 @@ class StreamRegistry {
 // One StreamEpisode call. Requests are read one at a time and handled in
 // order; answers are queued and written one at a time in order. Reading
 // pauses while more than kMaxQueuedResponses answers wait to be written, so
-// a client that does not read cannot grow the server's memory. Created by
-// the service, deleted by itself in OnDone.
+// a client that does not read cannot grow the server's memory. A Start with
+// options.resume (service.proto, Resume) is refused unless its
+// model_version is the session's; then SessionInfo is sent and the first
+// answers_received answers the session makes are dropped, not queued.
+// Created by the service, deleted by itself in OnDone.
 class EpisodeReactor final
     : public grpc::ServerBidiReactor<v1::EpisodeRequest, v1::EpisodeResponse> {
  public:
@@ -91,6 +94,12 @@ class EpisodeReactor final
   // Handles request_ (the first must be Start) and returns the answers;
   // sets *finish when the stream is to end (OK after End).
   std::vector<v1::EpisodeResponse> Handle(std::optional<grpc::Status>* finish);
+  // Starts the session for request_ (a Start), checking options.resume;
+  // returns SessionInfo or sets *finish.
+  std::vector<v1::EpisodeResponse> HandleStart(
+      std::optional<grpc::Status>* finish);
+  // Drops from `answers` those a resuming client already has.
+  void Suppress(std::vector<v1::EpisodeResponse>* answers);
   // The client closed its side: answers as if End came.
   std::vector<v1::EpisodeResponse> HandleHalfClose(
       std::optional<grpc::Status>* finish);
@@ -117,6 +126,7 @@ class EpisodeReactor final
   std::unique_ptr<Session> session_;
   ServiceCore::Slot slot_;
   uint64_t last_seq_ = 0;
+  uint64_t to_suppress_ = 0;  // answers of a resumed stream still to drop
 
   std::mutex mu_;
   std::deque<v1::EpisodeResponse> queue_ ABSL_GUARDED_BY(mu_);
