@@ -282,9 +282,9 @@ class _Resumption:
             feed.attach(call)
             try:
                 for response in call:
+                    if response.HasField("session"):
+                        client._worked(index)  # the next stream starts here
                     if self._take(response, target, resumed=start is not None):
-                        if response.HasField("session"):
-                            client._worked(index)
                         yield response
                 if self._journal.problem is not None:
                     raise self._journal.problem
