@@ -182,7 +182,7 @@ absl::StatusOr<Limits::Lease> Limits::Acquire(std::string_view connection,
         "limit --max-streams-per-token (%d%s) reached for token '%s'",
         token->max_streams,
         principal.limits.max_streams > 0
-            ? ", the token's own from the tokens file"
+            ? ": the token's max_streams in the tokens file"
             : "",
         principal.name));
   }
@@ -221,9 +221,9 @@ absl::Status Limits::BytesRefused(const std::string& token, uint32_t limit,
                                   size_t bytes) const {
   Refused(Limit::kMessageBytesPerToken);
   return absl::ResourceExhaustedError(absl::StrFormat(
-      "limit --max-message-bytes (%d for token '%s', from the tokens file) "
-      "exceeded by a message of %d bytes",
-      limit, token, bytes));
+      "limit --max-message-bytes (%d: the token's max_message_bytes in the "
+      "tokens file) exceeded by a message of %d bytes for token '%s'",
+      limit, bytes, token));
 }
 
 absl::Status Limits::ChargeBuckets(Entry* connection, Entry* token) {
@@ -249,7 +249,7 @@ absl::Status Limits::ChargeBuckets(Entry* connection, Entry* token) {
         "reached for token '%s'",
         rate,
         token->overridden.load(std::memory_order_relaxed)
-            ? ", the token's own from the tokens file"
+            ? ": the token's max_messages_per_second in the tokens file"
             : "",
         std::max(1.0, rate * options_.message_burst_seconds), token->key));
   }

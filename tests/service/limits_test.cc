@@ -112,8 +112,9 @@ TEST_F(LimitsTest, StreamsPerTokenSpanConnectionsAndTheTokensOwnLimitWins) {
   absl::StatusOr<Limits::Lease> fourth = limits_->Acquire("c9", b);
   ASSERT_FALSE(fourth.ok());
   EXPECT_THAT(fourth.status().message(),
-              HasSubstr("limit --max-streams-per-token (3, the token's own "
-                        "from the tokens file) reached for token 'fleet-b'"));
+              HasSubstr("limit --max-streams-per-token (3: the token's "
+                        "max_streams in the tokens file) reached for token "
+                        "'fleet-b'"));
   EXPECT_EQ(Refusals(Limit::kStreamsPerToken), 2);
 }
 
@@ -206,9 +207,9 @@ TEST_F(LimitsTest, ATokensRefusalGivesTheConnectionsMessageBack) {
   absl::Status refused;
   EXPECT_EQ(ChargeUntilRefused(*slow, 100, &refused), 5);
   EXPECT_THAT(refused.message(),
-              HasSubstr("limit --max-messages-per-second-per-token (5, the "
-                        "token's own from the tokens file, bursts of 5) "
-                        "reached for token 'slow'"));
+              HasSubstr("limit --max-messages-per-second-per-token (5: the "
+                        "token's max_messages_per_second in the tokens file, "
+                        "bursts of 5) reached for token 'slow'"));
   EXPECT_EQ(ChargeUntilRefused(*slow, 100, &refused), 0);
   // The connection's bucket lost only the five taken.
   EXPECT_EQ(ChargeUntilRefused(*other, 100, &refused), 5);
@@ -232,8 +233,9 @@ TEST_F(LimitsTest, BytesPerMessageOnlyWhereTheTokenSetsThem) {
   absl::Status refused = small->Charge(101);
   EXPECT_EQ(refused.code(), absl::StatusCode::kResourceExhausted);
   EXPECT_EQ(refused.message(),
-            "limit --max-message-bytes (100 for token 'small', from the "
-            "tokens file) exceeded by a message of 101 bytes");
+            "limit --max-message-bytes (100: the token's max_message_bytes "
+            "in the tokens file) exceeded by a message of 101 bytes for "
+            "token 'small'");
   // The same outside a stream.
   EXPECT_FALSE(
       limits_->Charge("c", Token("small", {.max_message_bytes = 100}), 101)
