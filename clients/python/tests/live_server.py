@@ -22,19 +22,21 @@ READY_SECONDS = 30
 
 
 class LiveServer:
-    """wentwrongd on 127.0.0.1 with free gRPC and HTTP ports.
+    """wentwrongd on 127.0.0.1 with free gRPC and HTTP ports, serving
+    `models` (default: the shipped models/).
 
     start() returns once the ready file is written (or raises
     RuntimeError with the server's log); stop() drains it with SIGTERM
     and removes the temp folder; kill() ends it with SIGKILL at once.
     """
 
-    def __init__(self, *extra_flags):
+    def __init__(self, *extra_flags, models=MODELS_DIR):
         self.binary = os.environ.get("WENTWRONGD")
         if not self.binary or not os.access(self.binary, os.X_OK):
             raise RuntimeError(f"$WENTWRONGD ({self.binary!r}) is not an "
                                "executable wentwrongd")
         self.extra_flags = list(extra_flags)
+        self.models = models
         self.process = None
         self.folder = None
         self.grpc_port = self.http_port = None
@@ -49,7 +51,7 @@ class LiveServer:
         ready = os.path.join(self.folder, "ready.json")
         self.log = open(os.path.join(self.folder, "wentwrongd.log"), "w+b")
         self.process = subprocess.Popen(
-            [self.binary, f"--models={MODELS_DIR}",
+            [self.binary, f"--models={self.models}",
              "--grpc-address=127.0.0.1:0", "--http-address=127.0.0.1:0",
              f"--ready-file={ready}", "--threads=2"] + self.extra_flags,
             stdout=self.log, stderr=subprocess.STDOUT)

@@ -3,8 +3,11 @@ drained mid-episode and the stream resumed on the other, the caller seeing
 every answer of an uninterrupted run exactly once; bounded retries when
 every target is dead; statuses that are not retried."""
 
+import os
 import re
+import shutil
 import socket
+import tempfile
 import unittest
 import urllib.request
 
@@ -12,6 +15,7 @@ import grpc
 
 import wentwrong_client as ww
 from live_server import LiveServer
+from live_server import MODELS_DIR
 from live_server import SAMPLE_DIR
 from wentwrong.v1 import service_pb2
 
@@ -168,6 +172,34 @@ class FailoverTest(unittest.TestCase):
         self.assertIn("draining", failure.details)
         # The server's grpc-retry-pushback-ms (1000) beats the backoff.
         self.assertGreaterEqual(failure.wait, 1.0)
+
+    def test_a_replica_with_another_model_version(self):
+        # The shipped model set copied under another version name: the
+        # answers could differ, so the resumed Start is refused.
+        folder = tempfile.mkdtemp(prefix="wentwrong-py-models-")
+        self.addCleanup(shutil.rmtree, folder)
+        (version,) = os.listdir(os.path.join(MODELS_DIR, "default"))
+        copy = os.path.join(folder, "default", "29991231T000000.000Z")
+        shutil.copytree(os.path.join(MODELS_DIR, "default", version), copy)
+        manifest = os.path.join(copy, "MANIFEST")
+        with open(manifest) as f:
+            text = f.read().replace(version, "29991231T000000.000Z")
+        with open(manifest, "w") as f:
+            f.write(text)
+        (first,) = servers(self, 1)
+        second = LiveServer(models=folder).start()
+        self.addCleanup(second.stop)
+        with ww.Client([first.target, second.target], timeout=30,
+                       retry=FAST) as client:
+            with self.assertRaises(ww.StreamError) as caught:
+                self.stream_and_kill(client, SAMPLE.episodes[0], first, 20,
+                                     "kill")
+        error = caught.exception
+        self.assertEqual(error.code, grpc.StatusCode.FAILED_PRECONDITION)
+        self.assertEqual(error.attempts, 2)
+        self.assertEqual(error.target, second.target)
+        self.assertIn(version, error.details)
+        self.assertIn("29991231T000000.000Z", error.details)
 
     def test_every_target_dead(self):
         dead = [f"127.0.0.1:{free_port()}", f"127.0.0.1:{free_port()}"]
