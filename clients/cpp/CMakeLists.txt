@@ -1,9 +1,11 @@
 # The C++ client library: stream recorded episodes to wentwrongd and collect
-# the answers; the asynchronous load generator behind `wentwrong load`.
+# the answers (resumed on another target when a stream breaks); the
+# asynchronous load generator behind `wentwrong load`.
 add_library(wentwrong_client
   episode_client.cc
   episode_requests.cc
-  load_generator.cc)
+  load_generator.cc
+  resilient_stream.cc)
 target_link_libraries(wentwrong_client
   PUBLIC wentwrong_service_proto wentwrong_data gRPC::grpc++ absl::status
          absl::statusor

@@ -17,3 +17,7 @@ target_compile_options(shipped_models_test PRIVATE -Wno-maybe-uninitialized)
 ww_test(load_generator_test load_generator_test.cc
   LIBS wentwrong_client wentwrong_server wentwrong_test_models)
 target_compile_options(load_generator_test PRIVATE -Wno-maybe-uninitialized)
+# Streams resumed across replicas: two real servers on loopback ports.
+ww_test(resilient_stream_test resilient_stream_test.cc
+  LIBS wentwrong_client wentwrong_server_test_util)
+target_compile_options(resilient_stream_test PRIVATE -Wno-maybe-uninitialized)
