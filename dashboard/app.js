@@ -67,6 +67,10 @@
     return true;
   }
 
+  // Whether a header can carry `token`: a tokens file's tokens are
+  // printable ASCII without spaces.
+  function sendable(token) { return /^[\x21-\x7e]*$/.test(token); }
+
   function authHeaders() {
     return auth.token ? { Authorization: 'Bearer ' + auth.token } : {};
   }
@@ -96,11 +100,8 @@
     } else {
       text = 'The server refused this token: ' + said + '.';
     }
-    auth.waiting = true;
-    $('auth-message').textContent = text;
-    $('auth').dataset.status = String(status);
-    $('auth').hidden = false;
-    $('status').textContent = status === 401 ? 'token needed' : 'token refused';
+    askForToken(text, String(status));
+    if (status === 403) $('status').textContent = 'token refused';
     const input = $('auth-token');
     if (document.activeElement !== input) {
       input.value = '';
@@ -108,8 +109,23 @@
     }
   }
 
+  // Asks for a token saying `text` (e.g. why the last one was not sent).
+  function askForToken(text, status) {
+    auth.waiting = true;
+    $('auth-message').textContent = text;
+    $('auth').dataset.status = status;
+    $('auth').hidden = false;
+    $('status').textContent = 'token needed';
+  }
+
   // A new token (from the prompt or the fragment): every view asks again.
+  // A token no header can carry is not sent.
   function tokenChanged() {
+    if (!sendable(auth.token)) {
+      storeToken('');
+      askForToken('A token is printable ASCII without spaces; that one is not.', 'invalid');
+      return;
+    }
     auth.waiting = false;
     $('auth').hidden = true;
     $('auth').dataset.status = '';
@@ -537,7 +553,7 @@
   });
 
   loadToken();
-  takeTokenFromFragment();
+  if (takeTokenFromFragment() && !sendable(auth.token)) tokenChanged();
   window.addEventListener('hashchange', () => {
     if (takeTokenFromFragment()) tokenChanged();
   });

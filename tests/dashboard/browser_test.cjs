@@ -204,13 +204,17 @@ async function checkTokens(browser, base, pageBase, tokens) {
     }
   }
 
-  // No token: the page asks; an unknown one and one without the read scope
-  // are refused with the server's words; the prompt's good token works.
+  // No token: the page asks; one no header can hold is not sent; an
+  // unknown one and one without the read scope are refused with the
+  // server's words; the prompt's good token works.
   const first = await newPage(browser);
   first.refusalsExpected = true;
   await first.goto(pageBase + '/', { waitUntil: 'load' });
   await checkPageLoaded(first);
   await waitForPrompt(first, missing, 401);
+  await first.fill('#auth-token', 'two words \u2713');  // no header holds it
+  await first.press('#auth-token', 'Enter');
+  await waitForPrompt(first, 'printable ASCII', 'invalid');
   await first.fill('#auth-token', 'not-a-token');
   await first.press('#auth-token', 'Enter');
   await waitForPrompt(first, unknown, 401);
