@@ -10,6 +10,7 @@ add_executable(wentwrong
   detector_flags.cc
   sound_training.cc
   replay_command.cc
+  replay_failover.cc
   raw_agreement.cc
   load_command.cc)
 target_link_libraries(wentwrong PRIVATE

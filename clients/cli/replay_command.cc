@@ -22,8 +22,10 @@
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
 #include "clients/cli/raw_agreement.h"
+#include "clients/cli/replay_failover.h"
 #include "clients/cpp/episode_client.h"
 #include "clients/cpp/episode_requests.h"
+#include "clients/cpp/resilient_stream.h"
 #include "engine/data/dataset.h"
 #include "engine/data/raw_stream.h"
 
@@ -47,12 +49,19 @@ struct ReplayFlags {
   double raw_batch_seconds = client::kRawBatchSeconds;
   bool compare_raw = false;
   std::string models = "models";
+  RetryFlags retry;
+  std::string answers_out;
 };
 
 void AddFlags(FlagSet& flags, ReplayFlags* f) {
   flags.AddString("server", &f->server,
-                  "wentwrongd's gRPC address HOST:PORT (not with "
-                  "--compare-raw)");
+                  "wentwrongd's gRPC address HOST:PORT, or several "
+                  "comma-separated: a broken stream is resumed on the next "
+                  "(not with --compare-raw)");
+  AddRetryFlags(flags, &f->retry);
+  flags.AddString("answers-out", &f->answers_out,
+                  "write one JSON line per answer received to this file "
+                  "(episode, seq, kind, step or cause, attempt)");
   flags.AddString("model-set", &f->model_set,
                   "model set to use (empty: the server's default)");
   flags.AddString("engines", &f->engines,
@@ -142,6 +151,7 @@ absl::StatusOr<Dataset> LoadEpisodes(const fs::path& path) {
 
 struct Outcome {
   absl::StatusOr<client::EpisodeAnswers> answers;
+  std::vector<client::StreamAttempt> attempts;  // the streams it took
   bool failed() const {
     return !answers.ok() || !answers->status.ok() || !answers->errors.empty() ||
            answers->final_identification() == nullptr;
@@ -255,6 +265,14 @@ void PrintEpisode(const Episode& e, const Outcome& outcome,
                 static_cast<unsigned long long>(r.seq()), r.error().code(),
                 r.error().field().c_str(), r.error().message().c_str());
   }
+  for (size_t i = 0; i + 1 < outcome.attempts.size(); ++i) {
+    const client::StreamAttempt& broken = outcome.attempts[i];
+    std::printf(
+        "  stream %zu to %s broke after %llu answers (%d: %s)%s\n", i + 1,
+        broken.target.c_str(), static_cast<unsigned long long>(broken.answers),
+        broken.status.error_code(), broken.status.error_message().c_str(),
+        i + 2 < outcome.attempts.size() || a.status.ok() ? "; resumed" : "");
+  }
   if (!a.status.ok()) {
     std::printf("  stream failed (%d): %s\n", a.status.error_code(),
                 a.status.error_message().c_str());
@@ -300,11 +318,9 @@ void PrintSummary(const Summary& s) {
 
 // Streams every episode on `parallel` threads and hands each outcome to
 // `print` in data set order as soon as it and those before it are done.
-template <typename Requests, typename Print>
-void StreamAll(v1::AnomalyService::Stub& stub, const Dataset& dataset,
-               Requests requests_of,
-               const client::StreamOptions& stream_options, int parallel,
-               Print print) {
+template <typename Requests, typename Stream, typename Print>
+void StreamAll(const Dataset& dataset, Requests requests_of, Stream stream,
+               int parallel, Print print) {
   const size_t n = dataset.episodes.size();
   std::vector<std::optional<Outcome>> outcomes(n);
   std::mutex mu;
@@ -320,10 +336,8 @@ void StreamAll(v1::AnomalyService::Stub& stub, const Dataset& dataset,
       }
       absl::StatusOr<std::vector<v1::EpisodeRequest>> requests =
           requests_of(dataset.episodes[i]);
-      Outcome outcome{
-          requests.ok()
-              ? client::StreamEpisode(stub, *requests, stream_options)
-              : absl::StatusOr<client::EpisodeAnswers>(requests.status())};
+      Outcome outcome = requests.ok() ? stream(dataset.episodes[i], *requests)
+                                      : Outcome{requests.status(), {}};
       std::lock_guard<std::mutex> lock(mu);
       outcomes[i] = std::move(outcome);
       cv.notify_all();
@@ -426,16 +440,36 @@ int RunReplay(const Args& args) {
     agreement.requests = RequestOptions(f);
     return RunRawAgreement(*dataset, dir, agreement);
   }
-  const std::shared_ptr<grpc::Channel> channel = client::MakeChannel(f.server);
-  if (!channel->WaitForConnected(std::chrono::system_clock::now() +
-                                 std::chrono::milliseconds(static_cast<int64_t>(
-                                     f.connect_timeout * 1000)))) {
+  absl::StatusOr<client::RetryOptions> retry =
+      ToRetryOptions(f.server, f.retry, f.connect_timeout);
+  if (!retry.ok()) return Usage(flags, std::string(retry.status().message()));
+  std::unique_ptr<AnswersLog> answers_log;
+  if (!f.answers_out.empty()) {
+    absl::StatusOr<std::unique_ptr<AnswersLog>> opened =
+        AnswersLog::Open(f.answers_out);
+    if (!opened.ok()) {
+      std::fprintf(stderr, "wentwrong replay: %s\n",
+                   std::string(opened.status().message()).c_str());
+      return 1;
+    }
+    answers_log = *std::move(opened);
+  }
+  // Some target must take a connection before anything is streamed.
+  bool connected = false;
+  for (const std::string& target : retry->targets) {
+    if (client::MakeChannel(target)->WaitForConnected(
+            std::chrono::system_clock::now() +
+            std::chrono::milliseconds(
+                static_cast<int64_t>(f.connect_timeout * 1000)))) {
+      connected = true;
+      break;
+    }
+  }
+  if (!connected) {
     std::fprintf(stderr, "wentwrong replay: cannot connect to %s within %g s\n",
                  f.server.c_str(), f.connect_timeout);
     return 1;
   }
-  const std::unique_ptr<v1::AnomalyService::Stub> stub =
-      v1::AnomalyService::NewStub(channel);
   client::StreamOptions stream_options;
   stream_options.realtime = f.realtime;
   stream_options.speed = f.speed;
@@ -454,13 +488,36 @@ int RunReplay(const Args& args) {
     if (!raw.ok()) return raw.status();
     return client::RawEpisodeRequests(e, *raw, request_options);
   };
-  StreamAll(*stub, *dataset, requests_of, stream_options,
-            static_cast<int>(f.parallel),
+  const auto stream = [&](const Episode& e,
+                          const std::vector<v1::EpisodeRequest>& requests) {
+    const std::string& id = requests.front().start().episode_id().empty()
+                                ? e.info.id()
+                                : requests.front().start().episode_id();
+    client::ResilientStream::AnswerCallback log;
+    if (answers_log != nullptr) {
+      log = [&](const v1::EpisodeResponse& answer, int attempt) {
+        answers_log->Write(id, answer, attempt);
+      };
+    }
+    absl::StatusOr<client::ResilientAnswers> answers =
+        client::StreamEpisodeResilient(requests, stream_options, *retry, log);
+    if (!answers.ok()) return Outcome{answers.status(), {}};
+    return Outcome{std::move(answers->answers), std::move(answers->attempts)};
+  };
+  StreamAll(*dataset, requests_of, stream, static_cast<int>(f.parallel),
             [&](const Episode& e, const Outcome& outcome) {
               PrintEpisode(e, outcome, safe, summary);
               std::fflush(stdout);
             });
   PrintSummary(summary);
+  if (answers_log != nullptr) {
+    absl::Status closed = answers_log->Close();
+    if (!closed.ok()) {
+      std::fprintf(stderr, "wentwrong replay: %s\n",
+                   std::string(closed.message()).c_str());
+      return 1;
+    }
+  }
   return summary.failed > 0 ? 1 : 0;
 }
 

@@ -204,12 +204,22 @@ bool ResilientStream::SleepFor(double seconds) {
       [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return cancelled_; });
 }
 
-std::shared_ptr<grpc::Channel> ResilientStream::ChannelFor(
+absl::StatusOr<std::shared_ptr<grpc::Channel>> ResilientStream::ChannelFor(
     const std::string& target) {
   std::shared_ptr<grpc::Channel>& channel = channels_[target];
-  if (channel == nullptr) {
+  if (channel != nullptr) return channel;
+  if (!options_.make_channel) {
     channel = MakeChannel(target, options_.max_message_bytes);
+    return channel;
   }
+  absl::StatusOr<std::shared_ptr<grpc::Channel>> made =
+      options_.make_channel(target);
+  if (!made.ok()) return made.status();
+  if (*made == nullptr) {
+    return absl::InternalError(
+        absl::StrCat("RetryOptions.make_channel gave no channel for ", target));
+  }
+  channel = *std::move(made);
   return channel;
 }
 
@@ -317,7 +327,12 @@ void ResilientStream::Run() {
 
 grpc::Status ResilientStream::Attempt(const std::string& target, int attempt,
                                       int64_t* pushback_ms) {
-  std::shared_ptr<grpc::Channel> channel = ChannelFor(target);
+  absl::StatusOr<std::shared_ptr<grpc::Channel>> made = ChannelFor(target);
+  if (!made.ok()) {
+    return grpc::Status(static_cast<grpc::StatusCode>(made.status().code()),
+                        std::string(made.status().message()));
+  }
+  const std::shared_ptr<grpc::Channel> channel = *std::move(made);
   absl::Status connected = Connect(*channel, target);
   if (!connected.ok()) {
     return grpc::Status(grpc::StatusCode::UNAVAILABLE,

@@ -65,6 +65,13 @@ struct RetryOptions {
   // The message size limit of the channels (wentwrongd's
   // --max-message-bytes default).
   int max_message_bytes = 4 << 20;
+  // Makes the channel to a target (once per target and stream), e.g. with
+  // TLS and a token. Default null: MakeChannel(target, max_message_bytes),
+  // plaintext. An error ends the episode with its code and message, not
+  // retried.
+  std::function<absl::StatusOr<std::shared_ptr<grpc::Channel>>(
+      const std::string& target)>
+      make_channel;
 };
 
 // Whether a stream that ended with `status` is retried (on the next
@@ -169,7 +176,8 @@ class ResilientStream {
   // Drops written requests past options_.max_kept_requests.
   void Evict() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::Status Connect(grpc::Channel& channel, const std::string& target);
-  std::shared_ptr<grpc::Channel> ChannelFor(const std::string& target);
+  absl::StatusOr<std::shared_ptr<grpc::Channel>> ChannelFor(
+      const std::string& target);
   double Backoff(int retry);      // the wait before retry 1, 2, ...
   bool SleepFor(double seconds);  // false when cancelled meanwhile
 

@@ -2,7 +2,7 @@
 # by Debian's python3 against this build's wentwrongd and wentwrong and the
 # tools install-deps.sh installs (nginx, promtool, yamllint, kubectl). No
 # container engine is needed. Each script is one ctest test.
-set(WW_DEPLOY_TESTS container compose k8s metrics nginx)
+set(WW_DEPLOY_TESTS container compose k8s metrics nginx failover)
 foreach(name ${WW_DEPLOY_TESTS})
   add_test(NAME deploy_${name}_test
     COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/${name}_test.py -v
