@@ -201,6 +201,37 @@ class FailoverTest(unittest.TestCase):
         self.assertIn(version, error.details)
         self.assertIn("29991231T000000.000Z", error.details)
 
+    def test_a_target_that_never_answers_the_connection(self):
+        # A socket that listens but never speaks: TCP connects, HTTP/2
+        # never does; the attempt gives up after connect_timeout.
+        silent = socket.socket()
+        self.addCleanup(silent.close)
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(8)
+        black_hole = f"127.0.0.1:{silent.getsockname()[1]}"
+        (live,) = servers(self, 1)
+        policy = ww.RetryPolicy(connect_timeout=0.3, initial_backoff=0.01)
+        episode = SAMPLE.episodes[0]
+        with ww.Client([black_hole, live.target], timeout=30,
+                       retry=policy) as client:
+            answers = client.run_episode(episode)
+            self.assertEqual(answers.attempts, 2)
+            (failure,) = answers.failures
+            self.assertEqual(failure.target, black_hole)
+            self.assertEqual(failure.code, grpc.StatusCode.UNAVAILABLE)
+            self.assertEqual(failure.details, f"not connected to {black_hole} "
+                             "within 0.3 s (RetryPolicy.connect_timeout)")
+            self.assertEqual(answers.final_identification.cause,
+                             episode.info.cause)
+        with ww.Client(black_hole, timeout=30, retry=ww.RetryPolicy(
+                max_attempts=2, connect_timeout=0.2,
+                initial_backoff=0.01)) as client:
+            with self.assertRaises(ww.ServerError) as caught:
+                client.list_models()
+            self.assertEqual(caught.exception.attempts, 2)
+            self.assertIn("within 0.2 s (RetryPolicy.connect_timeout)",
+                          str(caught.exception))
+
     def test_every_target_dead(self):
         dead = [f"127.0.0.1:{free_port()}", f"127.0.0.1:{free_port()}"]
         policy = ww.RetryPolicy(max_attempts=3, initial_backoff=0.01,

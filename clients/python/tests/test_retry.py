@@ -43,8 +43,9 @@ class RetryPolicyTest(unittest.TestCase):
         p = ww.RetryPolicy()
         self.assertEqual((p.max_attempts, p.initial_backoff, p.max_backoff,
                           p.multiplier, p.jitter, p.retry_codes,
-                          p.max_kept_requests),
-                         (5, 0.2, 5.0, 2.0, 0.2, (UNAVAILABLE,), 200_000))
+                          p.connect_timeout, p.max_kept_requests),
+                         (5, 0.2, 5.0, 2.0, 0.2, (UNAVAILABLE,), 5.0,
+                          110_000))
         self.assertEqual(ww.NO_RETRY.max_attempts, 1)
 
     def test_bad_values_name_the_field(self):
@@ -57,6 +58,8 @@ class RetryPolicyTest(unittest.TestCase):
                 ({"multiplier": 0.5}, "multiplier must be a number >= 1"),
                 ({"jitter": 1.0}, r"jitter must be in \[0, 1\)"),
                 ({"retry_codes": (14,)}, "retry_codes must be grpc"),
+                ({"connect_timeout": 0}, "connect_timeout must be a number "
+                 "> 0 or None"),
                 ({"max_kept_requests": 0}, "max_kept_requests must be")):
             with self.subTest(kwargs=kwargs):
                 with self.assertRaisesRegex(ValueError, "RetryPolicy." +
@@ -99,10 +102,14 @@ class RetryPolicyTest(unittest.TestCase):
         self.assertTrue(p.retries(grpc.StatusCode.INTERNAL,
                                   "Received RST_STREAM with error code 2"))
         self.assertTrue(p.retries(grpc.StatusCode.UNKNOWN, "Stream removed"))
+        # A deadline a proxy imposed; the call's own one ends it in decide.
+        self.assertTrue(p.retries(grpc.StatusCode.DEADLINE_EXCEEDED,
+                                  "Deadline Exceeded"))
         for code, details in (
                 (grpc.StatusCode.INTERNAL, "session failed"),
-                (grpc.StatusCode.DEADLINE_EXCEEDED, "Deadline Exceeded"),
-                (grpc.StatusCode.DEADLINE_EXCEEDED, "idle for 60 s"),
+                (grpc.StatusCode.DEADLINE_EXCEEDED,
+                 "idle for 60 s (--idle-timeout)"),
+                (grpc.StatusCode.CANCELLED, "Socket closed"),
                 (grpc.StatusCode.NOT_FOUND, "model set"),
                 (grpc.StatusCode.FAILED_PRECONDITION, "socket closed"),
                 (grpc.StatusCode.UNAUTHENTICATED, "unknown token"),
@@ -126,6 +133,10 @@ class RetryPolicyTest(unittest.TestCase):
         wait, note = p.decide(1, UNAVAILABLE, "x", -1.0, None)
         self.assertIsNone(wait)
         self.assertIn("the server asked not to retry", note)
+        wait, note = p.decide(1, grpc.StatusCode.DEADLINE_EXCEEDED,
+                              "Deadline Exceeded", None, time.monotonic())
+        self.assertEqual((wait, note), (None, "no time left for another "
+                                        "attempt within the timeout"))
         wait, note = p.decide(1, UNAVAILABLE, "x", 10.0,
                               time.monotonic() + 5)
         self.assertEqual((wait, note), (None, "no time left for another "

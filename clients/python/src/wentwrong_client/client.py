@@ -21,6 +21,7 @@ import grpc
 
 from wentwrong_client import episode_requests as _requests
 from wentwrong_client.dataset import Episode
+from wentwrong_client.errors import NotConnected
 from wentwrong_client.errors import ServerError
 from wentwrong_client.errors import StreamError
 from wentwrong_client.errors import status_of
@@ -32,6 +33,14 @@ from wentwrong_client.retry import RetryPolicy
 from wentwrong_client.retry import pushback_of
 from wentwrong_client.security import Tls
 from wentwrong_client.security import token_metadata
+
+try:  # grpcio's own table (Debian bookworm's 1.51 has it)
+    from grpc._common import \
+        CYGRPC_CONNECTIVITY_STATE_TO_CHANNEL_CONNECTIVITY as _CONNECTIVITY
+except ImportError:  # pragma: no cover - then gRPC's connect timeout
+    _CONNECTIVITY = {}
+_NOT_SETTLED = (grpc.ChannelConnectivity.IDLE,
+                grpc.ChannelConnectivity.CONNECTING)
 
 # Default of Client(max_receive_message_bytes=...): an IdentifyResponse
 # with include_steps holds every step's probabilities.
@@ -244,12 +253,13 @@ class Client:
             left = None if deadline is None else max(
                 deadline - time.monotonic(), 0.001)
             try:
+                self._connect(index, deadline)
                 response = getattr(stub, method)(
                     request, timeout=left, metadata=self._metadata,
                     wait_for_ready=self._wait_for_ready)
                 self._worked(index)
                 return response
-            except grpc.RpcError as e:
+            except (grpc.RpcError, NotConnected) as e:
                 code, details = status_of(e)
                 wait, note = self.retry.decide(len(failures) + 1, code,
                                                details, pushback_of(e),
@@ -263,6 +273,31 @@ class Client:
                 failures.append(AttemptFailure(target, code, details, wait))
             time.sleep(wait)
             index = self._next_target(index)
+
+    def _connect(self, index, deadline):
+        """Waits up to RetryPolicy.connect_timeout (and the deadline) for
+        target `index`'s channel to connect or to fail (then the call
+        fails at once, with gRPC's reason); raises NotConnected when it
+        does neither in time."""
+        timeout = self.retry.connect_timeout
+        # The channel's state is watched in this thread through grpcio's
+        # cygrpc channel (Channel.subscribe would poll it from a thread of
+        # its own that outlives the call); a channel without it (one
+        # given with interceptors) gets gRPC's own connect timeout.
+        raw = getattr(self._channels[index], "_channel", None)
+        if timeout is None or self._wait_for_ready or not hasattr(
+                raw, "watch_connectivity_state"):
+            return
+        if deadline is not None:
+            timeout = min(timeout, max(deadline - time.monotonic(), 0.001))
+        end = time.monotonic() + timeout
+        state = raw.check_connectivity_state(True)
+        while _CONNECTIVITY.get(state) in _NOT_SETTLED:
+            left = end - time.monotonic()
+            if left <= 0:
+                raise NotConnected(self.targets[index], timeout)
+            raw.watch_connectivity_state(state, time.time() + min(left, 0.5))
+            state = raw.check_connectivity_state(True)
 
     def _auth_note(self, code):
         """The hint of an UNAUTHENTICATED answer to a Client without a

@@ -85,6 +85,23 @@ def status_of(error):
     return code, details or "(no details)"
 
 
+class NotConnected(Exception):
+    """An attempt whose target did not connect within
+    RetryPolicy.connect_timeout (handled as an UNAVAILABLE status: the
+    code() and details() of a grpc.RpcError)."""
+
+    def __init__(self, target, timeout):
+        super().__init__(target, timeout)
+        self._details = (f"not connected to {target} within {timeout:g} s "
+                         "(RetryPolicy.connect_timeout)")
+
+    def code(self):
+        return grpc.StatusCode.UNAVAILABLE
+
+    def details(self):
+        return self._details
+
+
 class StreamError(ServerError):
     """A StreamEpisode stream the server (or the transport) ended early.
 

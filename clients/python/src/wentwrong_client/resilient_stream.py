@@ -20,6 +20,7 @@ import time
 
 import grpc
 
+from wentwrong_client.errors import NotConnected
 from wentwrong_client.errors import RequestRefusedError
 from wentwrong_client.errors import StreamError
 from wentwrong_client.errors import status_of
@@ -113,16 +114,26 @@ class _Pacer:
         set."""
         if not self._realtime:
             return
-        kind = request.WhichOneof("kind")
-        if kind not in ("observation", "plan", "raw"):
+        t = _request_time(request)
+        if t is None:
             return
-        t = getattr(request, kind).t
         now = time.monotonic()
         if self._origin is None:
             self._origin = now - t / self._speed
         delay = self._origin + t / self._speed - now
         if delay > 0:
             interrupted.wait(delay)
+
+
+def _request_time(request):
+    """The recorded time a request is paced at (a raw batch: its last
+    sample's, as the C++ client paces it), or None."""
+    kind = request.WhichOneof("kind")
+    if kind in ("observation", "plan", "raw"):
+        return getattr(request, kind).t
+    if kind == "raw_batch" and request.raw_batch.samples:
+        return request.raw_batch.samples[-1].t
+    return None
 
 
 class _AttemptFeed:
@@ -275,6 +286,12 @@ class _Resumption:
                                        self.answers_received,
                                        self.session.model_version)
                 replay = self._journal.count
+            try:
+                client._connect(index, self._deadline)
+            except NotConnected as e:
+                time.sleep(self._retry_wait(target, e))
+                index = client._next_target(index)
+                continue
             feed = _AttemptFeed(self._journal, self._pacer, start, replay)
             call = stub.StreamEpisode(
                 feed, timeout=self._time_left(), metadata=client._metadata,

@@ -1,15 +1,19 @@
 """When and how soon a failed call is tried again (RetryPolicy), and what
 each failed attempt was (AttemptFailure).
 
-A call is retried when it ended with a code of RetryPolicy.retry_codes
-(default: UNAVAILABLE, which is what a server that is gone, restarting or
-draining answers, and what a connection refused or reset shows as) or when
-the transport broke under it (INTERNAL or UNKNOWN whose message says the
-HTTP/2 stream or the socket went away: see is_connection_break). Statuses
-a server chose for a reason of its own are never retried: NOT_FOUND,
-INVALID_ARGUMENT, FAILED_PRECONDITION, RESOURCE_EXHAUSTED,
-UNAUTHENTICATED, PERMISSION_DENIED, DEADLINE_EXCEEDED (the caller's
-deadline is spent, or the server ended an idle stream) and the rest.
+A call is retried (as the C++ client's IsRetryable decides) when it ended
+with a code of RetryPolicy.retry_codes (default: UNAVAILABLE, which is
+what a server that is gone, restarting or draining answers, and what a
+connection refused or reset shows as), when the transport broke under it
+(INTERNAL or UNKNOWN whose message says the HTTP/2 stream or the socket
+went away: see is_connection_break), or with DEADLINE_EXCEEDED that is not
+the server ending an idle stream ("idle for ... (--idle-timeout)": the
+client stopped sending, and a resend would stall the same way) and not
+the call's own deadline (that bounds every attempt: no time is left).
+Statuses a server chose for a reason of its own are never retried:
+NOT_FOUND, INVALID_ARGUMENT, FAILED_PRECONDITION (a model version changed
+under a resume), RESOURCE_EXHAUSTED, UNAUTHENTICATED, PERMISSION_DENIED,
+CANCELLED and the rest.
 """
 
 import dataclasses
@@ -26,7 +30,9 @@ RETRY_PUSHBACK_KEY = "grpc-retry-pushback-ms"
 # Messages gRPC core gives a call whose connection broke under it with a
 # code other than UNAVAILABLE.
 _BREAK_MARKERS = ("rst_stream", "stream removed", "socket closed",
-                  "connection reset", "broken pipe", "goaway")
+                  "connection reset", "broken pipe", "goaway",
+                  "stream refused", "connection aborted", "failed to connect",
+                  "transport closed")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,9 +48,14 @@ class RetryPolicy:
       [1 - jitter, 1 + jitter] (default 0.2, i.e. +-20 %), so that clients
       broken by the same failure do not all come back at once.
     retry_codes: the status codes retried (default UNAVAILABLE only).
+    connect_timeout: seconds an attempt waits for its target's connection
+      before it fails with UNAVAILABLE (default 5; None: gRPC's own,
+      about 20 s). A target that refuses the connection fails the attempt
+      at once. Not applied when the Client has wait_for_ready.
     max_kept_requests: how many requests of a stream are kept to replay it
-      on another connection (default 200,000: the server's --max-steps
-      default of 100,000 observations, with room for as many plan events).
+      on another connection (default 110,000: the server's --max-steps
+      default of 100,000 observations, with room for plan events; the C++
+      client's default).
       A stream that has sent more can no longer be resumed: a break then
       raises StreamError saying so. A kept request is the EpisodeRequest
       object itself (an observation of the sample set: about 0.3 KB
@@ -64,7 +75,8 @@ class RetryPolicy:
     multiplier: float = 2.0
     jitter: float = 0.2
     retry_codes: tuple = (grpc.StatusCode.UNAVAILABLE,)
-    max_kept_requests: int = 200_000
+    connect_timeout: float = 5.0
+    max_kept_requests: int = 110_000
 
     def __post_init__(self):
         def check(name, ok, want):
@@ -86,6 +98,9 @@ class RetryPolicy:
         check("retry_codes", all(isinstance(c, grpc.StatusCode)
                                  for c in self.retry_codes),
               "grpc.StatusCode values")
+        check("connect_timeout", self.connect_timeout is None or (
+            _number(self.connect_timeout) and self.connect_timeout > 0),
+              "a number > 0 or None")
         check("max_kept_requests", isinstance(self.max_kept_requests, int)
               and self.max_kept_requests >= 1, "an int >= 1")
         object.__setattr__(self, "retry_codes", tuple(self.retry_codes))
@@ -93,7 +108,10 @@ class RetryPolicy:
     def retries(self, code, details):
         """Whether a call that ended with (code, details) is tried again
         (attempts and pushback aside)."""
-        return code in self.retry_codes or is_connection_break(code, details)
+        if code in self.retry_codes or is_connection_break(code, details):
+            return True
+        return (code == grpc.StatusCode.DEADLINE_EXCEEDED and
+                not (details or "").startswith("idle for "))
 
     def decide(self, attempts, code, details, pushback, deadline,
                rng=random):
