@@ -44,6 +44,7 @@ target_link_libraries(wentwrong_server
          prometheus-cpp::core PkgConfig::HTTPLIB
   PRIVATE gRPC::grpc++_reflection absl::strings absl::str_format
           nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(wentwrong_server PUBLIC wentwrong_limits)
 
 add_executable(wentwrongd main.cc)
 target_link_libraries(wentwrongd PRIVATE wentwrong_server wentwrong_cli_flags)

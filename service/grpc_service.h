@@ -3,6 +3,7 @@
 #pragma once
 
 #include "grpcpp/grpcpp.h"
+#include "service/security/limits.h"
 #include "service/service_core.h"
 #include "service/stream_reactor.h"
 #include "wentwrong/v1/service.grpc.pb.h"
@@ -11,10 +12,13 @@ namespace wentwrong::service {
 
 class AnomalyServiceImpl final : public v1::AnomalyService::CallbackService {
  public:
-  // `core` and `streams` must outlive the gRPC server this is registered
-  // with.
-  AnomalyServiceImpl(ServiceCore* core, StreamRegistry* streams)
-      : core_(core), streams_(streams) {}
+  // `core`, `streams` and `limits` must outlive the gRPC server this is
+  // registered with. A stream takes its lease under `limits` before it
+  // begins (refused: it ends at once with RESOURCE_EXHAUSTED naming the
+  // limit); an Identify is charged one message.
+  AnomalyServiceImpl(ServiceCore* core, StreamRegistry* streams,
+                     security::Limits* limits)
+      : core_(core), streams_(streams), limits_(limits) {}
 
   grpc::ServerBidiReactor<v1::EpisodeRequest, v1::EpisodeResponse>*
   StreamEpisode(grpc::CallbackServerContext* context) override;
@@ -33,6 +37,7 @@ class AnomalyServiceImpl final : public v1::AnomalyService::CallbackService {
  private:
   ServiceCore* const core_;
   StreamRegistry* const streams_;
+  security::Limits* const limits_;
 };
 
 }  // namespace wentwrong::service

@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "google/protobuf/util/json_util.h"
 #include "service/status_codes.h"
@@ -123,6 +124,17 @@ void HttpServer::Route() {
                });
   server_->Post("/v1/identify", [this](const httplib::Request& req,
                                        httplib::Response& res) {
+    if (options_.limits != nullptr) {
+      security::Principal anonymous;  // every caller, until tokens
+      anonymous.name = "anonymous";
+      if (absl::Status limited = options_.limits->Charge(
+              absl::StrCat(req.remote_addr, ":", req.remote_port), anonymous,
+              req.body.size());
+          !limited.ok()) {
+        SetError(limited, res);
+        return;
+      }
+    }
     v1::IdentifyRequest request;
     google::protobuf::util::Status parsed =
         google::protobuf::util::JsonStringToMessage(req.body, &request);

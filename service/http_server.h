@@ -28,6 +28,7 @@
 #include <thread>
 
 #include "absl/status/statusor.h"
+#include "service/security/limits.h"
 #include "service/service_core.h"
 
 namespace httplib {
@@ -49,6 +50,10 @@ struct HttpServerOptions {
   // How often an idle event stream gets a comment line, which is how a
   // watcher that went away is noticed (milliseconds).
   uint32_t event_keepalive_ms = 1000;
+  // Charged one message by each POST /v1/identify (keyed by the remote
+  // address:port and the caller's token; refused: 429 naming the limit);
+  // null: no limits. Must outlive the server.
+  security::Limits* limits = nullptr;
 };
 
 class HttpServer {

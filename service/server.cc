@@ -78,12 +78,16 @@ void AddConnectionArgs(const ServerOptions& options,
 
 Server::Server(ServerOptions options)
     : options_(std::move(options)),
+      limits_(options_.limits,
+              [this](security::Limit limit) {
+                metrics_.LimitRefused(security::LimitName(limit));
+              }),
       models_(RegistryOptions(options_)),
       feed_(options_.dashboard),
       core_(&models_, &metrics_, options_.max_sessions, options_.session,
             &feed_),
       streams_(options_.idle_timeout_s),
-      service_(&core_, &streams_) {}
+      service_(&core_, &streams_, &limits_) {}
 
 Server::~Server() { Shutdown(); }
 
@@ -107,6 +111,7 @@ absl::StatusOr<Server::Ports> Server::Start() {
                    options_.dashboard.max_watchers;
     http.max_body_bytes = options_.max_message_bytes;
     http.dashboard_dir = options_.dashboard_dir;
+    http.limits = &limits_;
     http_ = std::make_unique<HttpServer>(&core_, http);
     absl::StatusOr<int> port = http_->Start();
     if (!port.ok()) return port.status();

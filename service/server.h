@@ -16,6 +16,7 @@
 #include "service/grpc_service.h"
 #include "service/http_server.h"
 #include "service/metrics.h"
+#include "service/security/limits.h"
 #include "service/server_options.h"
 #include "service/service_core.h"
 #include "service/serving_models.h"
@@ -75,6 +76,7 @@ class Server {
 
   const ServerOptions options_;
   Metrics metrics_;
+  security::Limits limits_;  // counts refusals in metrics_
   ModelRegistry models_;
   EpisodeFeed feed_;
   ServiceCore core_;

@@ -125,12 +125,14 @@ void StreamRegistry::ReapLoop() {
 // EpisodeReactor
 
 EpisodeReactor::EpisodeReactor(grpc::CallbackServerContext* context,
-                               ServiceCore* core, StreamRegistry* registry)
+                               ServiceCore* core, StreamRegistry* registry,
+                               security::Limits::Lease lease)
     : context_(context),
       core_(core),
       registry_(registry),
       observer_(core->NewSessionObserver()),
-      last_progress_ns_(NowNs()) {
+      last_progress_ns_(NowNs()),
+      lease_(std::move(lease)) {
   registry_->Add(this);
   std::lock_guard<std::mutex> lock(mu_);
   StartRead(&request_);  // reading_ starts true
@@ -159,7 +161,14 @@ void EpisodeReactor::OnReadDone(bool ok) {
   std::optional<grpc::Status> finish;
   std::vector<v1::EpisodeResponse> answers;
   if (ok) {
-    answers = Handle(&finish);
+    // Over a limit, the stream ends: the request is not handled.
+    if (absl::Status charged =
+            lease_.Charge(lease_.checks_bytes() ? request_.ByteSizeLong() : 0);
+        charged.ok()) {
+      answers = Handle(&finish);
+    } else {
+      finish = ToGrpcStatus(charged);
+    }
   } else if (context_->IsCancelled()) {
     finish = grpc::Status(grpc::StatusCode::CANCELLED, "cancelled");
   } else {
@@ -375,6 +384,7 @@ void EpisodeReactor::OnDone() {
   if (code != 0) core_->metrics().StreamError(code);
   session_.reset();
   slot_.Release();
+  lease_.Release();
   Unref();
 }
 

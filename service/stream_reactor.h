@@ -15,6 +15,7 @@
 #include "absl/base/thread_annotations.h"
 #include "grpcpp/grpcpp.h"
 #include "service/metrics.h"
+#include "service/security/limits.h"
 #include "service/service_core.h"
 #include "service/session.h"
 #include "wentwrong/v1/service.grpc.pb.h"
@@ -70,8 +71,13 @@ class EpisodeReactor final
  public:
   static constexpr size_t kMaxQueuedResponses = 8;
 
+  // `lease`: its place under the limits per connection and per token,
+  // taken before; each request read is charged to it, and one over a
+  // limit ends the stream with RESOURCE_EXHAUSTED naming the limit (not a
+  // RequestError, so that a session's answers do not depend on the
+  // client's pace).
   EpisodeReactor(grpc::CallbackServerContext* context, ServiceCore* core,
-                 StreamRegistry* registry);
+                 StreamRegistry* registry, security::Limits::Lease lease);
 
   void OnReadDone(bool ok) override;
   void OnWriteDone(bool ok) override;
@@ -125,6 +131,7 @@ class EpisodeReactor final
   v1::EpisodeRequest request_;
   std::unique_ptr<Session> session_;
   ServiceCore::Slot slot_;
+  security::Limits::Lease lease_;
   uint64_t last_seq_ = 0;
   uint64_t to_suppress_ = 0;  // answers of a resumed stream still to drop
 

@@ -27,6 +27,8 @@ ww_test(serving_models_test serving_models_test.cc LIBS wentwrong_test_models
 
 # Limits per connection and per token, on a clock the test moves.
 ww_test(limits_test limits_test.cc LIBS wentwrong_limits absl::strings)
+# The same through the server over TCP (gRPC and HTTP).
+ww_test(limits_server_test limits_server_test.cc LIBS wentwrong_server_test_util)
 
 # Sessions, the registry and the metrics shared by threads (no gRPC in
 # between, so that ThreadSanitizer sees every synchronisation).
