@@ -13,6 +13,9 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// Attempt's *pushback_ms when the server said not to retry.
+constexpr int64_t kNoRetry = -2;
+
 absl::Status CheckOptions(const RetryOptions& o, double deadline_s) {
   auto bad = [](const std::string& what) {
     return absl::InvalidArgumentError(absl::StrCat("RetryOptions.", what));
@@ -292,7 +295,7 @@ void ResilientStream::Run() {
       status = grpc::Status(grpc::StatusCode::CANCELLED, "cancelled");
       break;
     }
-    if (!IsRetryable(status)) break;
+    if (!IsRetryable(status) || pushback_ms == kNoRetry) break;
     if (deadline_.has_value() &&
         std::chrono::system_clock::now() >= *deadline_) {
       break;
@@ -388,12 +391,16 @@ grpc::Status ResilientStream::Attempt(const std::string& target, int attempt,
   grpc::Status status = stream->Finish();
   const auto& trailers = context.GetServerTrailingMetadata();
   auto hint = trailers.find(kRetryPushbackKey);
-  int64_t ms = 0;
-  if (hint != trailers.end() &&
-      absl::SimpleAtoi(
-          absl::string_view(hint->second.data(), hint->second.size()), &ms) &&
-      ms >= 0) {
-    *pushback_ms = ms;
+  if (hint != trailers.end()) {
+    // As gRPC's retry policy reads it: a negative or unreadable hint says
+    // not to retry.
+    int64_t ms = 0;
+    *pushback_ms =
+        absl::SimpleAtoi(
+            absl::string_view(hint->second.data(), hint->second.size()), &ms) &&
+                ms >= 0
+            ? ms
+            : kNoRetry;
   }
   std::lock_guard<std::mutex> lock(mu_);
   context_ = nullptr;

@@ -46,7 +46,9 @@ struct RetryOptions {
   // previous one times `multiplier`, at most `max_backoff_s`. Then it is
   // scaled by a random factor in [1 - jitter, 1 + jitter], and raised to
   // the server's retry pushback (kRetryPushbackKey) when the broken
-  // attempt carried one. Defaults 0.2 s, 5 s, 2, 0.2 (+-20 %).
+  // attempt carried one; a negative or unreadable pushback means "do not
+  // retry" (as in gRPC's retry policy). Defaults 0.2 s, 5 s, 2, 0.2
+  // (+-20 %).
   double initial_backoff_s = 0.2;
   double max_backoff_s = 5;
   double multiplier = 2;
