@@ -2,6 +2,7 @@
 set replayed, one episode file, and the exit codes of its failures."""
 
 import os
+import socket
 import subprocess
 import sys
 import unittest
@@ -51,6 +52,22 @@ class ReplayExampleTest(unittest.TestCase):
                       "(step 48)", run.stdout)
         self.assertIn("  consensus  DIS (agrees)", run.stdout)
         self.assertNotIn("lstm", run.stdout)
+
+    def test_replicas_the_first_dead(self):
+        with socket.socket() as s:  # a port nothing listens on
+            s.bind(("127.0.0.1", 0))
+            dead = f"127.0.0.1:{s.getsockname()[1]}"
+        run = replay("--server", f"{dead},{SERVER.target}",
+                     "--initial-backoff", "0.01", os.path.join(
+                         SAMPLE_DIR, "episodes", "ep004-dis-pick.jsonl"))
+        self.assertEqual(run.returncode, 0, run.stderr)
+        self.assertIn(f"  stream broke on {dead} UNAVAILABLE: ", run.stdout)
+        self.assertIn("  consensus  DIS (agrees)", run.stdout)
+        run = replay("--server", SERVER.target, "--max-attempts", "0",
+                     SAMPLE_DIR)
+        self.assertEqual(run.returncode, 2)
+        self.assertIn("RetryPolicy.max_attempts must be an int >= 1",
+                      run.stderr)
 
     def test_failures(self):
         run = replay("--server", SERVER.target, "--model-set", "nope",
