@@ -2,7 +2,9 @@
 // a fixed rate (or, with --raw, their raw sensor streams in real time);
 // reports throughput, step latency, errors and, for a server on this
 // machine, its CPU time per observation and per robot-second and memory per
-// session.
+// session. For a soak it mixes in idle, reconnecting and misbehaving
+// clients, reports figures every few seconds (a CSV) and writes a JSON
+// summary.
 #include <unistd.h>
 
 #include <cstdio>
@@ -38,6 +40,17 @@ struct LoadFlags {
   bool raw = false;
   double raw_batch_seconds = client::kRawBatchSeconds;
   double raw_check_hz = 100;
+  double report_every = 0;
+  std::string report_csv;
+  std::string summary_json;
+  double idle_fraction = 0;
+  double misbehave_fraction = 0;
+  double reconnect_fraction = 0;
+  bool resume = false;
+  double misbehave_pause = 1;
+  double give_up_seconds = 120;
+  double not_reading_seconds = 70;
+  int64_t server_max_message_bytes = 4 << 20;
 };
 
 void AddFlags(FlagSet& flags, LoadFlags* f) {
@@ -68,6 +81,37 @@ void AddFlags(FlagSet& flags, LoadFlags* f) {
   flags.AddDouble("raw-check-hz", &f->raw_check_hz,
                   "--raw: how often a second each robot writes the requests "
                   "that are due");
+  flags.AddDouble("report-every", &f->report_every,
+                  "seconds between interval reports (latency of the "
+                  "interval, counters so far; 0: none)");
+  flags.AddString("report-csv", &f->report_csv,
+                  "--report-every: write the intervals to this CSV file "
+                  "(empty: print them)");
+  flags.AddString("summary-json", &f->summary_json,
+                  "write the final figures to this JSON file (empty: none)");
+  flags.AddDouble("idle-fraction", &f->idle_fraction,
+                  "fraction of the robots that open a stream and go silent "
+                  "until the server's idle timeout ends it");
+  flags.AddDouble("misbehave-fraction", &f->misbehave_fraction,
+                  "fraction of the robots that send bad requests, checking "
+                  "each gets its error");
+  flags.AddDouble("reconnect-fraction", &f->reconnect_fraction,
+                  "fraction of the robots that cut each episode's stream "
+                  "mid-way and open it again, checking its answers");
+  flags.AddBool("resume", &f->resume,
+                "reconnecting robots resume (StartOptions.resume) instead "
+                "of starting the episode over");
+  flags.AddDouble("misbehave-pause", &f->misbehave_pause,
+                  "seconds a misbehaving client waits between its streams");
+  flags.AddDouble("give-up-seconds", &f->give_up_seconds,
+                  "seconds an idle or non-reading client waits for the "
+                  "server to end its stream (set above --idle-timeout)");
+  flags.AddDouble("not-reading-seconds", &f->not_reading_seconds,
+                  "seconds the misbehaving client that does not read waits "
+                  "before it reads (set above --idle-timeout)");
+  flags.AddInt("server-max-message-bytes", &f->server_max_message_bytes,
+               "the server's --max-message-bytes (the oversize misbehaviour "
+               "exceeds it)");
 }
 
 // A process's CPU seconds (user + system) and resident memory.
@@ -159,6 +203,113 @@ void PrintReport(const client::LoadReport& r, bool raw) {
       static_cast<unsigned long long>(r.late_ticks));
 }
 
+// The reconnecting robots and the mixed-in clients, when there were any.
+void PrintMix(const client::LoadReport& r) {
+  if (r.reconnects > 0 || r.resumed > 0) {
+    std::printf(
+        "reconnects     %llu streams cut and reopened (%llu resumed, %llu "
+        "resumes refused for another model version): %llu checked "
+        "complete, %llu failed\n",
+        static_cast<unsigned long long>(r.reconnects),
+        static_cast<unsigned long long>(r.resumed),
+        static_cast<unsigned long long>(r.resume_refused),
+        static_cast<unsigned long long>(r.reconnects_checked),
+        static_cast<unsigned long long>(r.reconnect_failures));
+  }
+  const client::MixReport& m = r.mix;
+  if (m.idle_streams > 0 || m.misbehaved_total() > 0 || m.unexpected > 0) {
+    std::printf(
+        "idle clients   %llu streams ended by the server, %llu told "
+        "why (--idle-timeout)\n",
+        static_cast<unsigned long long>(m.idle_streams),
+        static_cast<unsigned long long>(m.idle_told_why));
+    std::printf("misbehaving    %llu streams got their expected error:",
+                static_cast<unsigned long long>(m.misbehaved_total()));
+    for (const auto& [name, count] : m.misbehaved) {
+      std::printf(" %s %llu", name.c_str(),
+                  static_cast<unsigned long long>(count));
+    }
+    std::printf("\nunexpected     %llu mixed-in client outcomes\n",
+                static_cast<unsigned long long>(m.unexpected));
+    for (const std::string& e : m.unexpected_examples) {
+      std::printf("               %s\n", e.c_str());
+    }
+  }
+}
+
+constexpr char kIntervalHeader[] =
+    "t_s,interval_s,answered,p50_ms,p99_ms,max_ms,open_streams,"
+    "episodes_completed,request_errors,stream_errors,skipped_ticks,"
+    "late_ticks,reconnects,reconnect_failures,idle_streams,idle_told_why,"
+    "misbehaved,mix_unexpected";
+
+std::string IntervalLine(const client::LoadInterval& i) {
+  return absl::StrFormat(
+      "%.1f,%.2f,%d,%.3f,%.3f,%.3f,%d,%d,%d,%d,%d,%d,%d,%d,%d,%d,%d,%d",
+      i.t_seconds, i.seconds, i.answered, i.latency_p50_seconds * 1e3,
+      i.latency_p99_seconds * 1e3, i.latency_max_seconds * 1e3, i.open_streams,
+      i.episodes_completed, i.request_errors, i.stream_errors, i.skipped_ticks,
+      i.late_ticks, i.reconnects, i.reconnect_failures, i.mix.idle_streams,
+      i.mix.idle_told_why, i.mix.misbehaved_total(), i.mix.unexpected);
+}
+
+std::string JsonString(const std::string& text) {
+  std::string out = "\"";
+  for (const char c : text) {
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += c;
+    } else if (static_cast<unsigned char>(c) < 0x20) {
+      out += absl::StrFormat("\\u%04x", c);
+    } else {
+      out += c;
+    }
+  }
+  return out + "\"";
+}
+
+// The final figures as one JSON object (the soak script reads it).
+std::string SummaryJson(const client::LoadReport& r) {
+  std::string examples;
+  for (const std::string& e : r.error_examples) {
+    absl::StrAppend(&examples, examples.empty() ? "" : ", ", JsonString(e));
+  }
+  std::string mix_examples;
+  for (const std::string& e : r.mix.unexpected_examples) {
+    absl::StrAppend(&mix_examples, mix_examples.empty() ? "" : ", ",
+                    JsonString(e));
+  }
+  std::string misbehaved;
+  for (const auto& [name, count] : r.mix.misbehaved) {
+    absl::StrAppend(&misbehaved, misbehaved.empty() ? "" : ", ",
+                    JsonString(name), ": ", count);
+  }
+  return absl::StrCat(
+      "{\"elapsed_seconds\": ", r.elapsed_seconds,
+      ", \"observations_sent\": ", r.observations_sent,
+      ", \"observations_answered\": ", r.observations_answered,
+      ", \"observations_per_second\": ", r.observations_per_second,
+      ", \"latency_p50_ms\": ", r.latency_p50_seconds * 1e3,
+      ", \"latency_p99_ms\": ", r.latency_p99_seconds * 1e3,
+      ", \"latency_max_ms\": ", r.latency_max_seconds * 1e3,
+      ", \"episodes_started\": ", r.episodes_started,
+      ", \"episodes_completed\": ", r.episodes_completed,
+      ", \"request_errors\": ", r.request_errors,
+      ", \"stream_errors\": ", r.stream_errors,
+      ", \"skipped_ticks\": ", r.skipped_ticks,
+      ", \"late_ticks\": ", r.late_ticks,
+      ", \"open_streams_at_end\": ", r.open_streams_at_end,
+      ", \"reconnects\": ", r.reconnects, ", \"resumed\": ", r.resumed,
+      ", \"resume_refused\": ", r.resume_refused,
+      ", \"reconnects_checked\": ", r.reconnects_checked,
+      ", \"reconnect_failures\": ", r.reconnect_failures,
+      ", \"idle_streams\": ", r.mix.idle_streams,
+      ", \"idle_told_why\": ", r.mix.idle_told_why, ", \"misbehaved\": {",
+      misbehaved, "}", ", \"mix_unexpected\": ", r.mix.unexpected,
+      ", \"unexpected\": ", r.unexpected(), ", \"error_examples\": [", examples,
+      "], \"mix_unexpected_examples\": [", mix_examples, "]}\n");
+}
+
 int Usage(const FlagSet& flags, const std::string& problem) {
   std::fprintf(stderr, "wentwrong load: %s\n\n%s", problem.c_str(),
                flags.Usage().c_str());
@@ -188,6 +339,31 @@ absl::Status CheckFlags(const LoadFlags& f) {
   if (f.server_pid < 0) {
     return absl::InvalidArgumentError("--server-pid: must be >= 0");
   }
+  if (!(f.report_every >= 0)) {
+    return absl::InvalidArgumentError("--report-every: must be >= 0");
+  }
+  for (const auto& [name, value] :
+       {std::pair{"--idle-fraction", f.idle_fraction},
+        std::pair{"--misbehave-fraction", f.misbehave_fraction},
+        std::pair{"--reconnect-fraction", f.reconnect_fraction}}) {
+    if (!(value >= 0 && value <= 1)) {
+      return absl::InvalidArgumentError(absl::StrCat(name, ": must be 0 .. 1"));
+    }
+  }
+  if (!(f.misbehave_pause >= 0)) {
+    return absl::InvalidArgumentError("--misbehave-pause: must be >= 0");
+  }
+  if (!(f.not_reading_seconds >= 0)) {
+    return absl::InvalidArgumentError("--not-reading-seconds: must be >= 0");
+  }
+  if (!(f.give_up_seconds > 0)) {
+    return absl::InvalidArgumentError("--give-up-seconds: must be > 0");
+  }
+  if (f.server_max_message_bytes < 1 ||
+      f.server_max_message_bytes > (1 << 30)) {
+    return absl::InvalidArgumentError(
+        "--server-max-message-bytes: must be 1 .. 2^30");
+  }
   return absl::OkStatus();
 }
 
@@ -204,6 +380,15 @@ client::LoadOptions Options(const LoadFlags& f) {
   o.max_queued_writes = static_cast<int>(f.max_queued);
   o.raw_batch_seconds = f.raw_batch_seconds;
   o.raw_check_hz = f.raw_check_hz;
+  o.report_every_seconds = f.report_every;
+  o.idle_fraction = f.idle_fraction;
+  o.misbehave_fraction = f.misbehave_fraction;
+  o.reconnect_fraction = f.reconnect_fraction;
+  o.resume = f.resume;
+  o.mix.misbehave_pause_seconds = f.misbehave_pause;
+  o.mix.give_up_seconds = f.give_up_seconds;
+  o.mix.not_reading_seconds = f.not_reading_seconds;
+  o.mix.server_max_message_bytes = static_cast<int>(f.server_max_message_bytes);
   return o;
 }
 
@@ -214,7 +399,8 @@ int RunLoad(const Args& args) {
   FlagSet flags(
       "wentwrong load --server HOST:PORT --robots N --rate HZ --duration S "
       "[flags]\n\nDrives N robots streaming episodes at HZ observations per "
-      "second each.\nExit code: 0 no errors, 1 errors or nothing answered, "
+      "second each.\nExit code: 0 no errors, 1 errors (any client's unexpected "
+      "outcome) or nothing answered, "
       "2 usage.");
   AddFlags(flags, &f);
   absl::Status s = flags.Parse(args);
@@ -235,6 +421,25 @@ int RunLoad(const Args& args) {
   if (f.server_pid > 0) {
     options.on_start = [&] { start = SampleProcess(f.server_pid); };
     options.on_end = [&](int) { end = SampleProcess(f.server_pid); };
+  }
+  std::FILE* csv = nullptr;
+  if (f.report_every > 0) {
+    if (!f.report_csv.empty()) {
+      csv = std::fopen(f.report_csv.c_str(), "w");
+      if (csv == nullptr) {
+        std::fprintf(stderr, "wentwrong load: cannot write %s\n",
+                     f.report_csv.c_str());
+        return 1;
+      }
+    }
+    std::FILE* out = csv != nullptr ? csv : stdout;
+    std::fprintf(out, "%s%s\n", csv != nullptr ? "" : "interval       ",
+                 kIntervalHeader);
+    options.on_interval = [csv, out](const client::LoadInterval& i) {
+      std::fprintf(out, "%s%s\n", csv != nullptr ? "" : "interval       ",
+                   IntervalLine(i).c_str());
+      std::fflush(out);
+    };
   }
   std::vector<std::vector<v1::RawSample>> raw;
   if (f.raw) {
@@ -268,12 +473,23 @@ int RunLoad(const Args& args) {
   absl::StatusOr<client::LoadReport> report =
       f.raw ? client::RunRawLoad(f.server, dataset->episodes, raw, options)
             : client::RunLoad(f.server, dataset->episodes, options);
+  if (csv != nullptr) std::fclose(csv);
   if (!report.ok()) {
     std::fprintf(stderr, "wentwrong load: %s\n",
                  std::string(report.status().message()).c_str());
     return 1;
   }
   PrintReport(*report, f.raw);
+  PrintMix(*report);
+  if (!f.summary_json.empty()) {
+    std::ofstream json(f.summary_json);
+    json << SummaryJson(*report);
+    if (!json.good()) {
+      std::fprintf(stderr, "wentwrong load: cannot write %s\n",
+                   f.summary_json.c_str());
+      return 1;
+    }
+  }
   if (f.server_pid > 0) {
     if (start.has_value() && end.has_value()) {
       PrintServer(*start, *end, *report, f.robots);
@@ -282,7 +498,7 @@ int RunLoad(const Args& args) {
                   static_cast<long long>(f.server_pid));
     }
   }
-  const bool errors = report->request_errors > 0 || report->stream_errors > 0;
+  const bool errors = report->unexpected() > 0;
   return errors || report->observations_answered == 0 ? 1 : 0;
 }
 

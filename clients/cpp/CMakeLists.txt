@@ -5,6 +5,7 @@ add_library(wentwrong_client
   episode_client.cc
   episode_requests.cc
   load_generator.cc
+  load_generator_mix.cc
   resilient_stream.cc)
 target_link_libraries(wentwrong_client
   PUBLIC wentwrong_service_proto wentwrong_data gRPC::grpc++ absl::status

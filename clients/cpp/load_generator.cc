@@ -5,11 +5,14 @@
 #include <chrono>
 #include <cmath>
 #include <deque>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <thread>
+#include <utility>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "clients/cpp/episode_client.h"
 #include "clients/cpp/episode_requests.h"
@@ -66,7 +69,25 @@ struct CallStats {
   uint64_t skipped_ticks = 0;
   bool completed = false;
   std::vector<float> latencies;  // seconds
+  std::vector<float> interval;   // those not yet taken by an interval report
   std::vector<std::string> error_examples;
+  // Answers but SessionInfo (what Resume.answers_received counts), the
+  // session's model version, the End identification's cause, and (when the
+  // call tracks them) the seqs of the step and error answers.
+  uint64_t answers = 0;
+  std::string model_version;
+  std::string end_cause;
+  std::vector<uint64_t> answered_seqs;
+};
+
+// How a call runs beyond the plain stream: cancelled once `cancel_at`
+// requests (Start included) have been queued (0: never); resuming, with
+// the first `replay` requests (Start included) written at once on the
+// first tick; tracking the seqs answered.
+struct CallPlan {
+  size_t cancel_at = 0;
+  size_t replay = 0;
+  bool track = false;
 };
 
 // One episode on one stream. The pacing thread calls Advance() once per
@@ -76,12 +97,14 @@ struct CallStats {
 class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
  public:
   EpisodeCall(v1::AnomalyService::Stub* stub, const EpisodeStream* stream,
-              Request start, const std::atomic<bool>* measuring, int max_queued)
+              Request start, const std::atomic<bool>* measuring, int max_queued,
+              CallPlan plan = {})
       : requests_(&stream->requests),
         due_(&stream->due),
         start_(std::move(start)),
         measuring_(measuring),
-        max_queued_(static_cast<size_t>(max_queued)) {
+        max_queued_(static_cast<size_t>(max_queued)),
+        plan_(plan) {
     stub->async()->StreamEpisode(&context_, this);  // binds the stream
     AddHold();                                      // (needs the bound stream)
     StartRead(&response_);
@@ -92,17 +115,31 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
   // first tick; End, as the last write, after the last observation); with
   // due times (the raw load), every request due by `now` instead, the
   // stream's time starting at its first tick.
+  //
+  // A planned cancel happens on the tick that would queue request
+  // plan.cancel_at; a resumed call queues its replay on its first tick.
   void Advance(Clock::time_point now) {
     const Request* write = nullptr;
     bool last = false;
     {
       std::lock_guard<std::mutex> lock(mu_);
-      if (writes_closed_ || next_ > requests_->size()) return;
+      if (writes_closed_ || cut_ || next_ > requests_->size()) return;
+      if (plan_.cancel_at > 0 && next_ >= plan_.cancel_at) {
+        cut_ = true;
+        context_.TryCancel();
+        return;
+      }
       if (queue_.size() >= max_queued_) {
         ++stats_.skipped_ticks;
         return;
       }
-      if (next_ == 0) queue_.push_back(&start_), ++next_, started_ = now;
+      if (next_ == 0) {
+        queue_.push_back(&start_), ++next_, started_ = now;
+        // A resumed stream resends what the broken one had sent, at once.
+        while (next_ < plan_.replay && next_ < requests_->size()) {
+          queue_.push_back(&(*requests_)[next_++]);
+        }
+      }
       if (due_->empty()) {
         if (next_ < requests_->size()) queue_.push_back(&(*requests_)[next_]);
         ++next_;
@@ -124,9 +161,23 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
 
   void Cancel() { context_.TryCancel(); }
   bool done() const { return done_.load(std::memory_order_acquire); }
-  // Valid once done().
+  // Valid once done(): the status, and whether the call was cut by its
+  // plan (CallPlan.cancel_at) and how many requests it had queued then.
   const grpc::Status& status() const { return status_; }
+  bool cut() const { return cut_; }
+  size_t queued() const { return next_; }
   CallStats& stats() { return stats_; }
+
+  // Moves the latencies timed since the last call into *out, and adds the
+  // refused requests and skipped ticks so far to the counters.
+  void TakeInterval(std::vector<float>* out, uint64_t* request_errors,
+                    uint64_t* skipped_ticks) {
+    std::lock_guard<std::mutex> lock(mu_);
+    out->insert(out->end(), stats_.interval.begin(), stats_.interval.end());
+    stats_.interval.clear();
+    *request_errors += stats_.request_errors;
+    *skipped_ticks += stats_.skipped_ticks;
+  }
 
   void OnWriteDone(bool ok) override {
     const Request* write = nullptr;
@@ -215,11 +266,18 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
     const Clock::time_point now = Clock::now();
     const bool measuring = measuring_->load(std::memory_order_relaxed);
     std::lock_guard<std::mutex> lock(mu_);
+    if (response.has_session()) {
+      stats_.model_version = response.session().model_version();
+      return;
+    }
+    ++stats_.answers;
     if (response.has_identification() && response.identification().trigger() ==
                                              v1::Identification::TRIGGER_END) {
       stats_.completed = true;
+      stats_.end_cause = response.identification().cause();
     }
     if (!response.has_step() && !response.has_error()) return;
+    if (plan_.track) stats_.answered_seqs.push_back(response.seq());
     if (response.has_error()) {
       ++stats_.request_errors;
       if (stats_.error_examples.size() < kMaxErrorExamples) {
@@ -235,8 +293,10 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
     if (pending_.empty() || pending_.front().seq != response.seq()) return;
     if (measuring && response.has_step()) {
       ++stats_.observations_answered;
-      stats_.latencies.push_back(
-          std::chrono::duration<float>(now - pending_.front().written).count());
+      const float latency =
+          std::chrono::duration<float>(now - pending_.front().written).count();
+      stats_.latencies.push_back(latency);
+      stats_.interval.push_back(latency);
     }
   }
 
@@ -246,6 +306,8 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
   const Request start_;
   const std::atomic<bool>* const measuring_;
   const size_t max_queued_;
+  const CallPlan plan_;
+  bool cut_ = false;   // the pacing thread's only
   Response response_;  // the read in flight
   std::atomic<bool> done_{false};
   grpc::Status status_;
@@ -266,8 +328,15 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
 struct Totals {
   LoadReport report;
   std::vector<float> latencies;
+  std::vector<float> interval;  // of streams done since the last report
+  // Per episode, the End cause of its first uninterrupted stream; empty
+  // until one ended.
+  std::vector<std::string> causes;
 
-  void Add(CallStats& stats, const grpc::Status& status, bool cancelled) {
+  // `cancelled`: the generator cut the stream (CANCELLED is not an error);
+  // `expected`: the status is one the caller handles.
+  void Add(CallStats& stats, const grpc::Status& status, bool cancelled,
+           bool expected = false) {
     report.observations_sent += stats.observations_sent;
     report.requests_sent += stats.requests_sent;
     report.raw_samples_sent += stats.raw_samples_sent;
@@ -277,10 +346,13 @@ struct Totals {
     if (stats.completed) ++report.episodes_completed;
     latencies.insert(latencies.end(), stats.latencies.begin(),
                      stats.latencies.end());
+    interval.insert(interval.end(), stats.interval.begin(),
+                    stats.interval.end());
+    stats.interval.clear();
     for (std::string& e : stats.error_examples) AddExample(std::move(e));
     const bool ours =
         cancelled && status.error_code() == grpc::StatusCode::CANCELLED;
-    if (!status.ok() && !ours) {
+    if (!status.ok() && !ours && !expected) {
       ++report.stream_errors;
       AddExample(absl::StrCat("stream: ", status.error_code(), " ",
                               status.error_message()));
@@ -293,18 +365,66 @@ struct Totals {
   }
 };
 
+// The request index (Start is 0) at which a reconnecting robot cuts its
+// stream: between a quarter and three quarters of the episode, spread by
+// robot and stream.
+size_t CutPoint(size_t requests, int robot, uint64_t stream) {
+  const uint64_t h =
+      (static_cast<uint64_t>(robot) * 2654435761u + stream * 40503u) % 1000;
+  const size_t lo = std::max<size_t>(2, requests / 4);
+  const size_t span = std::max<size_t>(1, requests / 2);
+  return std::min(requests - 1, lo + static_cast<size_t>(h * span / 1000));
+}
+
+// Why a reopened episode's answers are not complete; empty when they are:
+// the stream ended OK with the End identification, every observation of
+// `stream` answered exactly once in `seqs`, the cause `reference` (when
+// known).
+std::string CheckComplete(const EpisodeStream& stream,
+                          std::vector<uint64_t> seqs, const CallStats& stats,
+                          const grpc::Status& status,
+                          const std::string& reference) {
+  if (!status.ok() || !stats.completed) {
+    return absl::StrCat("the reopened stream ended with status ",
+                        status.error_code(), " \"", status.error_message(),
+                        "\"", stats.completed ? "" : " before End");
+  }
+  std::vector<uint64_t> want;
+  for (const Request& r : stream.requests) {
+    if (r.has_observation()) want.push_back(r.seq());
+  }
+  std::sort(seqs.begin(), seqs.end());
+  if (seqs != want) {
+    size_t duplicates = 0;
+    for (size_t i = 1; i < seqs.size(); ++i)
+      duplicates += seqs[i] == seqs[i - 1];
+    return absl::StrCat(seqs.size(), " step answers for ", want.size(),
+                        " observations (", duplicates, " duplicated)");
+  }
+  if (!reference.empty() && stats.end_cause != reference) {
+    return absl::StrCat("cause ", stats.end_cause,
+                        ", uninterrupted: ", reference);
+  }
+  return "";
+}
+
 // One robot: its streams one after another, driven by the pacing thread
-// only (which alone creates, advances and deletes its calls).
+// only (which alone creates, advances and deletes its calls). A
+// reconnecting robot cuts each episode's stream once and reopens it
+// (LoadOptions.reconnect_fraction).
 class Robot {
  public:
   Robot(int index, v1::AnomalyService::Stub* stub,
         const std::vector<EpisodeStream>* episodes,
-        const std::atomic<bool>* measuring, int max_queued)
+        const std::atomic<bool>* measuring, int max_queued,
+        bool reconnecting = false, bool resume = false)
       : index_(index),
         stub_(stub),
         episodes_(episodes),
         measuring_(measuring),
-        max_queued_(max_queued) {}
+        max_queued_(max_queued),
+        reconnecting_(reconnecting),
+        resume_(resume) {}
 
   void Tick(Totals& totals, Clock::time_point now) {
     if (call_ != nullptr && call_->done()) Harvest(totals);
@@ -321,23 +441,125 @@ class Robot {
   void Finish(Totals& totals) {
     if (call_ != nullptr) Harvest(totals);
   }
+  // EpisodeCall::TakeInterval of the open call.
+  void TakeInterval(std::vector<float>* out, uint64_t* request_errors,
+                    uint64_t* skipped_ticks) {
+    if (call_ != nullptr)
+      call_->TakeInterval(out, request_errors, skipped_ticks);
+  }
 
  private:
+  // A cut episode to reopen: the broken stream's answers.
+  struct Reopen {
+    size_t which = 0;
+    std::string episode_id;
+    bool resume = false;
+    uint64_t answers = 0;
+    std::string model_version;
+    std::vector<uint64_t> seqs;
+    size_t queued = 0;
+    bool open = false;  // its reopened stream is running
+  };
+
   void Harvest(Totals& totals) {
-    totals.Add(call_->stats(), call_->status(), cancelled_);
+    CallStats& stats = call_->stats();
+    const grpc::Status& status = call_->status();
+    if (!reconnecting_ || cancelled_) {
+      if (!reconnecting_ && stats.completed && totals.causes[which_].empty()) {
+        totals.causes[which_] = stats.end_cause;
+      }
+      totals.Add(stats, status, cancelled_);
+      call_.reset();
+      return;
+    }
+    if (call_->cut() && !reopen_.has_value()) {  // the planned cut: reopen
+      ++totals.report.reconnects;
+      Reopen r;
+      r.which = which_;
+      r.episode_id = episode_id_;
+      r.model_version = stats.model_version;
+      r.resume = resume_ && !r.model_version.empty();
+      r.answers = stats.answers;
+      r.seqs = std::move(stats.answered_seqs);
+      r.queued = call_->queued();
+      reopen_ = std::move(r);
+      totals.Add(stats, status, /*cancelled=*/true);
+      call_.reset();
+      return;
+    }
+    if (!reopen_.has_value()) {  // failed before its cut
+      totals.Add(stats, status, false);
+      call_.reset();
+      return;
+    }
+    if (reopen_->resume &&
+        status.error_code() == grpc::StatusCode::FAILED_PRECONDITION &&
+        absl::StrContains(status.error_message(), "version")) {
+      // A reload swapped the model version: start the episode over.
+      ++totals.report.resume_refused;
+      totals.Add(stats, status, false, /*expected=*/true);
+      reopen_->resume = false;
+      reopen_->open = false;
+      call_.reset();
+      return;
+    }
+    std::vector<uint64_t> seqs = std::move(stats.answered_seqs);
+    if (reopen_->resume) {
+      seqs.insert(seqs.end(), reopen_->seqs.begin(), reopen_->seqs.end());
+    }
+    const std::string wrong =
+        CheckComplete((*episodes_)[which_], std::move(seqs), stats, status,
+                      totals.causes[which_]);
+    if (wrong.empty()) {
+      ++totals.report.reconnects_checked;
+    } else {
+      ++totals.report.reconnect_failures;
+      totals.AddExample(
+          absl::StrCat("reconnect: ", reopen_->episode_id, ": ", wrong));
+    }
+    totals.Add(stats, status, false, /*expected=*/!wrong.empty());
+    reopen_.reset();
     call_.reset();
   }
 
   void StartNext(Totals& totals) {
-    const size_t which = (index_ + streams_) % episodes_->size();
-    const EpisodeStream& stream = (*episodes_)[which];
+    if (reopen_.has_value()) {
+      which_ = reopen_->which;
+      const EpisodeStream& stream = (*episodes_)[which_];
+      Request start = stream.requests.front();
+      CallPlan plan;
+      plan.track = true;
+      if (reopen_->resume) {
+        start.mutable_start()->set_episode_id(reopen_->episode_id);
+        v1::Resume* resume =
+            start.mutable_start()->mutable_options()->mutable_resume();
+        resume->set_answers_received(reopen_->answers);
+        resume->set_model_version(reopen_->model_version);
+        plan.replay = reopen_->queued;
+        ++totals.report.resumed;
+      } else {
+        start.mutable_start()->set_episode_id(reopen_->episode_id + "-again");
+      }
+      reopen_->open = true;
+      call_ = std::make_unique<EpisodeCall>(stub_, &stream, std::move(start),
+                                            measuring_, max_queued_, plan);
+      return;
+    }
+    which_ = (index_ + streams_) % episodes_->size();
+    const EpisodeStream& stream = (*episodes_)[which_];
     Request start = stream.requests.front();
-    start.mutable_start()->set_episode_id(absl::StrCat(
-        "robot", index_, "-", streams_, "-", start.start().episode_id()));
+    episode_id_ = absl::StrCat("robot", index_, "-", streams_, "-",
+                               start.start().episode_id());
+    start.mutable_start()->set_episode_id(episode_id_);
+    CallPlan plan;
+    if (reconnecting_) {
+      plan.cancel_at = CutPoint(stream.requests.size(), index_, streams_);
+      plan.track = true;
+    }
     ++streams_;
     ++totals.report.episodes_started;
     call_ = std::make_unique<EpisodeCall>(stub_, &stream, std::move(start),
-                                          measuring_, max_queued_);
+                                          measuring_, max_queued_, plan);
   }
 
   const int index_;
@@ -345,10 +567,20 @@ class Robot {
   const std::vector<EpisodeStream>* const episodes_;
   const std::atomic<bool>* const measuring_;
   const int max_queued_;
+  const bool reconnecting_;
+  const bool resume_;
   std::unique_ptr<EpisodeCall> call_;
+  size_t which_ = 0;        // the episode of call_
+  std::string episode_id_;  // its Start.episode_id
+  std::optional<Reopen> reopen_;
   uint64_t streams_ = 0;
   bool cancelled_ = false;
 };
+
+// Whole clients for a fraction of the robots.
+int MixCount(int robots, double fraction) {
+  return static_cast<int>(std::lround(robots * fraction));
+}
 
 absl::Status ValidateOptions(const std::vector<Episode>& episodes,
                              const LoadOptions& o) {
@@ -378,6 +610,34 @@ absl::Status ValidateOptions(const std::vector<Episode>& episodes,
   }
   if (!(o.connect_timeout_seconds > 0)) {
     return bad("connect_timeout_seconds", o.connect_timeout_seconds, "> 0");
+  }
+  for (const auto& [field, value] :
+       {std::pair{"idle_fraction", o.idle_fraction},
+        std::pair{"misbehave_fraction", o.misbehave_fraction},
+        std::pair{"reconnect_fraction", o.reconnect_fraction}}) {
+    if (!(value >= 0 && value <= 1)) return bad(field, value, "in 0..1");
+  }
+  if (MixCount(o.robots, o.idle_fraction) +
+          MixCount(o.robots, o.misbehave_fraction) >=
+      o.robots) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("LoadOptions.idle_fraction ", o.idle_fraction,
+                     " and misbehave_fraction ", o.misbehave_fraction,
+                     " leave none of ", o.robots, " robots streaming"));
+  }
+  if (!(o.report_every_seconds >= 0) ||
+      !std::isfinite(o.report_every_seconds)) {
+    return bad("report_every_seconds", o.report_every_seconds, ">= 0");
+  }
+  if (!(o.mix.misbehave_pause_seconds >= 0)) {
+    return bad("mix.misbehave_pause_seconds", o.mix.misbehave_pause_seconds,
+               ">= 0");
+  }
+  if (!(o.mix.not_reading_seconds >= 0)) {
+    return bad("mix.not_reading_seconds", o.mix.not_reading_seconds, ">= 0");
+  }
+  if (!(o.mix.give_up_seconds > 0)) {
+    return bad("mix.give_up_seconds", o.mix.give_up_seconds, "> 0");
   }
   return absl::OkStatus();
 }
@@ -418,8 +678,12 @@ double Quantile(std::vector<float>& values, double q) {
 // Ticks the robots in turn, `rate` times a second each (one slot of
 // 1 / (robots * rate) seconds each), until the run's end. Returns the
 // seconds it ran.
-double Pace(std::vector<Robot>& robots, double rate, const LoadOptions& o,
-            Totals& totals) {
+// With report_every_seconds, `report(t0, now)` runs at the end of each
+// interval.
+double Pace(
+    std::vector<Robot>& robots, double rate, const LoadOptions& o,
+    Totals& totals,
+    const std::function<void(Clock::time_point, Clock::time_point)>& report) {
   using Seconds = std::chrono::duration<double>;
   const auto slot = std::chrono::duration_cast<Clock::duration>(
       Seconds(1.0 / (rate * robots.size())));
@@ -429,9 +693,16 @@ double Pace(std::vector<Robot>& robots, double rate, const LoadOptions& o,
   const Clock::time_point end =
       t0 +
       std::chrono::duration_cast<Clock::duration>(Seconds(o.duration_seconds));
+  const auto every = std::chrono::duration_cast<Clock::duration>(
+      Seconds(o.report_every_seconds));
+  Clock::time_point next_report = t0 + every;
   uint64_t s = 0;
   Clock::time_point now = t0;
   while (now < end) {
+    if (o.report_every_seconds > 0 && now >= next_report) {
+      report(t0, now);
+      next_report += every;
+    }
     for (Clock::time_point due = t0 + static_cast<int64_t>(s) * slot;
          due <= now && now < end; due = t0 + static_cast<int64_t>(s) * slot) {
       if (now - due > period) ++totals.report.late_ticks;
@@ -439,39 +710,102 @@ double Pace(std::vector<Robot>& robots, double rate, const LoadOptions& o,
       ++s;
       now = Clock::now();
     }
-    const Clock::time_point next = t0 + static_cast<int64_t>(s) * slot;
-    std::this_thread::sleep_until(std::min(next, end));
+    Clock::time_point next = std::min(t0 + static_cast<int64_t>(s) * slot, end);
+    if (o.report_every_seconds > 0) next = std::min(next, next_report);
+    std::this_thread::sleep_until(next);
     now = Clock::now();
   }
   return Seconds(now - t0).count();
 }
 
 // The run over prepared streams, ticking each robot `rate` times a second.
+// The figures of the interval that ends `now`.
+LoadInterval Interval(std::vector<Robot>& robots, Totals& totals,
+                      const MixClients* mix, Clock::time_point t0,
+                      Clock::time_point last, Clock::time_point now) {
+  LoadInterval interval;
+  interval.t_seconds = std::chrono::duration<double>(now - t0).count();
+  interval.seconds = std::chrono::duration<double>(now - last).count();
+  std::vector<float> latencies = std::move(totals.interval);
+  totals.interval.clear();
+  interval.request_errors = totals.report.request_errors;
+  interval.skipped_ticks = totals.report.skipped_ticks;
+  for (Robot& r : robots) {
+    r.TakeInterval(&latencies, &interval.request_errors,
+                   &interval.skipped_ticks);
+    interval.open_streams += r.open();
+  }
+  interval.answered = latencies.size();
+  interval.latency_p50_seconds = Quantile(latencies, 0.5);
+  interval.latency_p99_seconds = Quantile(latencies, 0.99);
+  interval.latency_max_seconds = Quantile(latencies, 1.0);
+  interval.episodes_completed = totals.report.episodes_completed;
+  interval.stream_errors = totals.report.stream_errors;
+  interval.late_ticks = totals.report.late_ticks;
+  interval.reconnects = totals.report.reconnects;
+  interval.reconnect_failures = totals.report.reconnect_failures;
+  if (mix != nullptr) interval.mix = mix->report();
+  return interval;
+}
+
 absl::StatusOr<LoadReport> Run(const std::string& target,
+                               const std::vector<Episode>& episodes,
                                const std::vector<EpisodeStream>& requests,
                                double rate, const LoadOptions& options) {
   auto stubs = ConnectStubs(target, options);
   if (!stubs.ok()) return stubs.status();
 
+  MixOptions mix_options = options.mix;
+  mix_options.idle_clients = MixCount(options.robots, options.idle_fraction);
+  mix_options.misbehaving_clients =
+      MixCount(options.robots, options.misbehave_fraction);
+  mix_options.model_set = options.model_set;
+  mix_options.engines = options.engines;
+  std::unique_ptr<MixClients> mix;
+  if (mix_options.idle_clients + mix_options.misbehaving_clients > 0) {
+    mix = std::make_unique<MixClients>(target, &episodes, mix_options);
+  }
+  const int streaming = options.robots - mix_options.idle_clients -
+                        mix_options.misbehaving_clients;
+  // Reconnecting robots spread evenly among the others.
+  const int reconnecting =
+      std::min(streaming, MixCount(options.robots, options.reconnect_fraction));
+
   std::atomic<bool> measuring{true};
   std::vector<Robot> robots;
-  robots.reserve(options.robots);
-  for (int i = 0; i < options.robots; ++i) {
+  robots.reserve(streaming);
+  for (int i = 0; i < streaming; ++i) {
+    const bool reconnects =
+        static_cast<int64_t>(i + 1) * reconnecting / streaming >
+        static_cast<int64_t>(i) * reconnecting / streaming;
     robots.emplace_back(i, (*stubs)[i % stubs->size()].get(), &requests,
-                        &measuring, options.max_queued_writes);
+                        &measuring, options.max_queued_writes, reconnects,
+                        options.resume);
   }
   Totals totals;
+  totals.causes.resize(requests.size());
+  Clock::time_point last = Clock::now();
+  const auto report_interval = [&](Clock::time_point t0,
+                                   Clock::time_point now) {
+    const LoadInterval interval =
+        Interval(robots, totals, mix.get(), t0, last, now);
+    last = now;
+    if (options.on_interval) options.on_interval(interval);
+  };
   if (options.on_start) options.on_start();
-  const double elapsed = Pace(robots, rate, options, totals);
+  if (mix != nullptr) mix->Start();
+  const double elapsed = Pace(robots, rate, options, totals, report_interval);
   measuring.store(false);
   for (const Robot& r : robots) totals.report.open_streams_at_end += r.open();
   if (options.on_end) options.on_end(totals.report.open_streams_at_end);
 
+  if (mix != nullptr) mix->Stop();
   for (Robot& r : robots) r.Cancel();
   for (Robot& r : robots) {
     while (r.open()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
     r.Finish(totals);
   }
+  if (mix != nullptr) totals.report.mix = mix->report();
   LoadReport report = std::move(totals.report);
   report.elapsed_seconds = elapsed;
   report.observations_per_second = report.observations_answered / elapsed;
@@ -501,7 +835,7 @@ absl::StatusOr<LoadReport> RunLoad(const std::string& target,
   for (const Episode& e : episodes) {
     requests.push_back({EpisodeRequests(e, request_options), {}});
   }
-  return Run(target, requests, options.rate_hz, options);
+  return Run(target, episodes, requests, options.rate_hz, options);
 }
 
 absl::StatusOr<LoadReport> RunRawLoad(
@@ -515,13 +849,17 @@ absl::StatusOr<LoadReport> RunRawLoad(
         absl::StrCat("RunRawLoad: ", raw.size(), " raw streams for ",
                      episodes.size(), " episodes"));
   }
+  if (options.reconnect_fraction > 0) {
+    return absl::InvalidArgumentError(
+        "RunRawLoad: reconnect_fraction is for the fused load only");
+  }
   const EpisodeRequestOptions request_options = RequestOptions(options);
   std::vector<EpisodeStream> requests;
   for (size_t i = 0; i < episodes.size(); ++i) {
     requests.push_back(
         Timed(RawEpisodeRequests(episodes[i], raw[i], request_options)));
   }
-  return Run(target, requests, options.raw_check_hz, options);
+  return Run(target, episodes, requests, options.raw_check_hz, options);
 }
 
 }  // namespace wentwrong::client

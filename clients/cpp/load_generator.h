@@ -10,10 +10,32 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "clients/cpp/load_generator_mix.h"
 #include "engine/data/dataset.h"
 #include "wentwrong/v1/raw.pb.h"
 
 namespace wentwrong::client {
+
+// The figures of one reporting interval (LoadOptions.report_every_seconds):
+// latencies of the answers received in it; counters since the run started.
+struct LoadInterval {
+  double t_seconds = 0;   // since the first tick, at the interval's end
+  double seconds = 0;     // the interval's length
+  uint64_t answered = 0;  // StepResults timed in the interval
+  double latency_p50_seconds = 0;
+  double latency_p99_seconds = 0;
+  double latency_max_seconds = 0;
+  int open_streams = 0;  // robots' streams open at the interval's end
+  // Since the start: as in LoadReport (streams count once they are done).
+  uint64_t episodes_completed = 0;
+  uint64_t request_errors = 0;
+  uint64_t stream_errors = 0;
+  uint64_t skipped_ticks = 0;
+  uint64_t late_ticks = 0;
+  uint64_t reconnects = 0;
+  uint64_t reconnect_failures = 0;
+  MixReport mix;
+};
 
 struct LoadOptions {
   // Robots streaming at the same time (>= 1). Default 10.
@@ -48,6 +70,31 @@ struct LoadOptions {
   // Seconds to wait for every channel to connect before the run (> 0).
   // Default 5.
   double connect_timeout_seconds = 5;
+  // The mix of a soak. Fractions of `robots` (each 0..1, rounded to whole
+  // clients; the idle and misbehaving ones are taken from the robots, at
+  // least one robot must be left): idle and misbehaving clients
+  // (load_generator_mix.h, MixOptions: their other options come from
+  // `mix`), and reconnecting robots, which stream like the others but
+  // cancel each episode's stream at a point between a quarter and three
+  // quarters of its requests and open it again: with `resume`, resending
+  // every request written so far with StartOptions.resume (answers already
+  // received, the model version), otherwise starting the episode over. The
+  // reopened episode's answers are checked complete: every observation
+  // answered exactly once over the streams (with `resume`; the new stream
+  // alone otherwise), the End identification, its cause that of an
+  // uninterrupted stream of the same episode in this run (once one ended).
+  // A resume refused because the server serves another model version now
+  // (FAILED_PRECONDITION naming it) starts the episode over, counted in
+  // LoadReport.resume_refused. Defaults 0, 0, 0, false.
+  double idle_fraction = 0;
+  double misbehave_fraction = 0;
+  double reconnect_fraction = 0;
+  bool resume = false;
+  MixOptions mix;
+  // Every this many seconds (0: never, the default) on_interval is called
+  // on the pacing thread with the interval's figures.
+  double report_every_seconds = 0;
+  std::function<void(const LoadInterval&)> on_interval;
   // Called on the pacing thread just before the first robot starts and
   // just after the last tick (before the streams still running are
   // cancelled), with the number of streams open then. May be empty.
@@ -83,8 +130,27 @@ struct LoadReport {
   uint64_t skipped_ticks = 0;
   uint64_t late_ticks = 0;
   int open_streams_at_end = 0;
-  // The first few error messages, "seq N: message" or "stream: status".
+  // The first few error messages, "seq N: message" or "stream: status",
+  // and reconnection check failures, "reconnect: ...".
   std::vector<std::string> error_examples;
+  // Reconnecting robots (LoadOptions.reconnect_fraction): streams cancelled
+  // mid-episode and reopened; of the reopened, those that resumed, those
+  // whose resume was refused for another model version (started over),
+  // those whose answers were checked complete, and those that failed the
+  // check (each an error).
+  uint64_t reconnects = 0;
+  uint64_t resumed = 0;
+  uint64_t resume_refused = 0;
+  uint64_t reconnects_checked = 0;
+  uint64_t reconnect_failures = 0;
+  // The idle and misbehaving clients.
+  MixReport mix;
+
+  // Everything that should not have happened: request and stream errors of
+  // the robots, reconnection check failures, unexpected mix outcomes.
+  uint64_t unexpected() const {
+    return request_errors + stream_errors + reconnect_failures + mix.unexpected;
+  }
 };
 
 // Runs the load against `target` (HOST:PORT): robot i streams the episodes
@@ -92,10 +158,12 @@ struct LoadReport {
 // one observation per tick, End), its first tick i / (robots * rate_hz)
 // seconds into the run, so that starts spread over the first period; it
 // opens its next stream at the first tick after the previous one closed.
-// After duration_seconds every stream still open is cancelled and the
-// figures are returned. InvalidArgument naming the option out of range or
-// for no episodes; Unavailable when a channel does not connect in time.
-// Stream failures are counted, not returned.
+// The idle and misbehaving clients (LoadOptions.idle_fraction, ...) run
+// from the first tick to the last on threads of their own and take their
+// robots' places. After duration_seconds every stream still open is
+// cancelled and the figures are returned. InvalidArgument naming the option out
+// of range or for no episodes; Unavailable when a channel does not connect in
+// time. Stream failures are counted, not returned.
 [[nodiscard]] absl::StatusOr<LoadReport> RunLoad(
     const std::string& target, const std::vector<Episode>& episodes,
     const LoadOptions& options);

@@ -21,3 +21,6 @@ target_compile_options(load_generator_test PRIVATE -Wno-maybe-uninitialized)
 ww_test(resilient_stream_test resilient_stream_test.cc
   LIBS wentwrong_client wentwrong_server_test_util)
 target_compile_options(resilient_stream_test PRIVATE -Wno-maybe-uninitialized)
+ww_test(load_generator_mix_test load_generator_mix_test.cc
+  LIBS wentwrong_client wentwrong_server wentwrong_test_models)
+target_compile_options(load_generator_mix_test PRIVATE -Wno-maybe-uninitialized)
