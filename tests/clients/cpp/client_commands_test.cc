@@ -1,6 +1,9 @@
 // `wentwrong replay` and `wentwrong load` end to end, against a wentwrongd
 // process serving the shared test model set.
 #include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "gmock/gmock.h"
@@ -98,6 +101,63 @@ TEST_F(ClientCommandsTest, ReplayUsageAndFailures) {
       "replay --server 127.0.0.1:1 --connect-timeout 0.2 '", Sample(), "'"));
   EXPECT_EQ(unreachable.exit_code, 1);
   EXPECT_THAT(unreachable.err, HasSubstr("cannot connect"));
+}
+
+TEST_F(ClientCommandsTest, ReplayGoesOnToTheNextServerAndLogsEveryAnswer) {
+  // Nothing listens on port 1: the first attempt fails, the second goes to
+  // the server.
+  const fs::path log = *scratch_ / "answers.jsonl";
+  const CommandResult r = Run(absl::StrCat(
+      "replay --server 127.0.0.1:1,", server_->address(),
+      " --connect-timeout 2 --initial-backoff 0.01 --answers-out '",
+      log.string(), "' '", Sample(), "/episodes/ep004-dis-pick.jsonl'"));
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_THAT(r.out, HasSubstr("stream 1 to 127.0.0.1:1 broke after 0 "
+                               "answers"));
+  EXPECT_THAT(r.out, HasSubstr("consensus"));
+  std::ifstream in(log);
+  std::string line;
+  std::vector<std::string> lines;
+  while (std::getline(in, line)) lines.push_back(line);
+  const Episode* episode = nullptr;
+  for (const Episode& e : wentwrong::testing::SampleEpisodes().episodes) {
+    if (e.info.id() == "ep004-dis-pick") episode = &e;
+  }
+  ASSERT_NE(episode, nullptr);
+  // SessionInfo, every step once in order, the detection's and the final
+  // identification.
+  ASSERT_EQ(lines.size(), 1 + episode->steps.size() + 2) << r.out;
+  EXPECT_THAT(lines.front(),
+              HasSubstr("{\"episode\":\"ep004-dis-pick\",\"seq\":1,"
+                        "\"kind\":\"session\""));
+  for (size_t i = 0; i < episode->steps.size(); ++i) {
+    EXPECT_THAT(lines,
+                ::testing::Contains(HasSubstr(absl::StrCat(
+                    "\"kind\":\"step\",\"step\":", i, ",\"attempt\":2}"))))
+        << i;
+  }
+  EXPECT_THAT(lines.back(),
+              HasSubstr("\"kind\":\"identification\",\"trigger\":\"end\","
+                        "\"cause\":\"DIS\""));
+  for (const std::string& l : lines)
+    EXPECT_THAT(l, HasSubstr("\"attempt\":2}"));
+}
+
+TEST_F(ClientCommandsTest, ReplayRetryFlagsAreChecked) {
+  const std::string episode = Sample() + "/episodes/ep004-dis-pick.jsonl'";
+  const CommandResult attempts = Run(absl::StrCat(
+      "replay --server ", server_->address(), " --max-attempts 0 '", episode));
+  EXPECT_EQ(attempts.exit_code, 2);
+  EXPECT_THAT(attempts.err, HasSubstr("--max-attempts"));
+  const CommandResult backoff =
+      Run(absl::StrCat("replay --server ", server_->address(),
+                       " --initial-backoff 2 --max-backoff 1 '", episode));
+  EXPECT_EQ(backoff.exit_code, 2);
+  EXPECT_THAT(backoff.err, HasSubstr("--max-backoff"));
+  const CommandResult empty =
+      Run(absl::StrCat("replay --server ", server_->address(), ", '", episode));
+  EXPECT_EQ(empty.exit_code, 2);
+  EXPECT_THAT(empty.err, HasSubstr("empty target"));
 }
 
 // A small data set with raw streams (simulate --raw), made once.
