@@ -379,12 +379,14 @@ void EpisodeReactor::OnDone() {
     code = finish_.has_value() ? static_cast<int>(finish_->error_code())
                                : static_cast<int>(grpc::StatusCode::CANCELLED);
   }
+  // Before the registry forgets the stream: once a server counts a stream
+  // gone (Server::open_streams), its place under the limits is free.
+  lease_.Release();
   registry_->Remove(this);
   core_->metrics().EpisodeEnded(outcome);
   if (code != 0) core_->metrics().StreamError(code);
   session_.reset();
   slot_.Release();
-  lease_.Release();
   Unref();
 }
 

@@ -5,8 +5,10 @@
 // gRPC and HTTP (429) is charged one message, and each refusal is counted
 // in wentwrong_limit_refusals_total{limit}. Without a tokens file every
 // caller is the token "anonymous".
+#include <chrono>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "gmock/gmock.h"
@@ -69,6 +71,14 @@ grpc::Status Close(OpenStream& open, uint64_t seq) {
   return open.stream->Finish();
 }
 
+// Waits (up to 30 s) until the server counts `n` open streams.
+bool WaitForOpenStreams(service::Server& server, size_t n) {
+  for (int i = 0; i < 3000 && server.open_streams() != n; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return server.open_streams() == n;
+}
+
 std::string Metrics(service::Server& server) {
   return server.metrics().Serialize();
 }
@@ -124,9 +134,11 @@ TEST(LimitsServerTest, OneStreamTooManyOnAConnectionIsRefusedNamingTheLimit) {
   OpenStream elsewhere = Open(*other, requests.front());
   EXPECT_TRUE(Close(elsewhere, 2).ok());
 
-  // A stream that ended gives its place back.
+  // A stream that ended gives its place back (by the time the server no
+  // longer counts it: the client may see the status before that).
   ASSERT_TRUE(Close(open.back(), 2).ok());
   open.pop_back();
+  ASSERT_TRUE(WaitForOpenStreams(*tcp.server, 2));
   OpenStream again = Open(*stub, requests.front());
   EXPECT_TRUE(Close(again, 2).ok());
   for (OpenStream& stream : open) EXPECT_TRUE(Close(stream, 2).ok());
