@@ -95,6 +95,24 @@ TEST_F(LoadMixTest, EveryMixedInClientGetsWhatItShould) {
   EXPECT_LE(answered, report->observations_answered);
 }
 
+TEST_F(LoadMixTest, ReconnectingRobotsResumeAndGetEveryAnswerOnce) {
+  LoadOptions load = Mix();
+  load.idle_fraction = 0;
+  load.misbehave_fraction = 0;
+  load.reconnect_fraction = 0.5;
+  load.resume = true;
+  load.duration_seconds = 8;
+  absl::StatusOr<LoadReport> report = RunLoad(target_, Episodes(), load);
+  ASSERT_TRUE(report.ok()) << report.status();
+  EXPECT_EQ(report->unexpected(), 0u)
+      << ::testing::PrintToString(report->error_examples);
+  EXPECT_GT(report->reconnects, 0u);
+  EXPECT_EQ(report->resumed, report->reconnects);
+  EXPECT_EQ(report->resume_refused, 0u);  // no reload: one version
+  EXPECT_GT(report->reconnects_checked, 0u);
+  EXPECT_EQ(report->reconnect_failures, 0u);
+}
+
 TEST_F(LoadMixTest, MixOptionsOutOfRangeAreNamed) {
   LoadOptions bad = Mix();
   bad.idle_fraction = 1.5;
