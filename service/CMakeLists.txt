@@ -1,6 +1,7 @@
 # wentwrongd: sessions (protobuf only), the gRPC and HTTP server around them,
 # and the thin main.cc.
 find_package(prometheus-cpp CONFIG REQUIRED)
+add_subdirectory(security)
 
 # Sessions and the model sets they serve: no gRPC, so Identify, the stream
 # and the HTTP endpoint share one implementation.
@@ -40,8 +41,8 @@ add_library(wentwrong_server
   status_codes.cc
   stream_reactor.cc)
 target_link_libraries(wentwrong_server
-  PUBLIC wentwrong_session wentwrong_service_proto gRPC::grpc++
-         prometheus-cpp::core PkgConfig::HTTPLIB
+  PUBLIC wentwrong_session wentwrong_service_proto wentwrong_security
+         gRPC::grpc++ prometheus-cpp::core PkgConfig::HTTPLIB
   PRIVATE gRPC::grpc++_reflection absl::strings absl::str_format
           nlohmann_json::nlohmann_json Threads::Threads)
 target_link_libraries(wentwrong_server PUBLIC wentwrong_limits)

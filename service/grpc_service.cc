@@ -1,19 +1,14 @@
 #include "service/grpc_service.h"
 
+#include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
 
 #include "service/status_codes.h"
 
 namespace wentwrong::service {
 namespace {
-
-// Every caller, until credentials are checked.
-security::Principal Anonymous() {
-  security::Principal anonymous;
-  anonymous.name = "anonymous";
-  return anonymous;
-}
 
 // A stream refused before it began: finishes with the refusal, reads
 // nothing.
@@ -26,19 +21,44 @@ class RefusedStream final
 
 }  // namespace
 
+absl::StatusOr<security::Principal> AnomalyServiceImpl::Authorize(
+    const grpc::CallbackServerContext& context, security::Scope scope) const {
+  const auto& metadata = context.client_metadata();
+  std::optional<std::string_view> authorization;
+  if (const auto it = metadata.find("authorization"); it != metadata.end()) {
+    authorization = std::string_view(it->second.data(), it->second.size());
+  }
+  return gate_->Check(security::Transport::kGrpc, authorization, scope);
+}
+
 grpc::ServerBidiReactor<v1::EpisodeRequest, v1::EpisodeResponse>*
 AnomalyServiceImpl::StreamEpisode(grpc::CallbackServerContext* context) {
+  absl::StatusOr<security::Principal> principal =
+      Authorize(*context, security::Scope::kStream);
+  if (!principal.ok()) {
+    return new RefusedStream(ToGrpcStatus(principal.status()));
+  }
   absl::StatusOr<security::Limits::Lease> lease =
-      limits_->Acquire(context->peer(), Anonymous());
+      limits_->Acquire(context->peer(), *principal);
   if (!lease.ok()) return new RefusedStream(ToGrpcStatus(lease.status()));
-  return new EpisodeReactor(context, core_, streams_, *std::move(lease));
+  return new EpisodeReactor(context, core_, streams_, *std::move(principal),
+                            *std::move(lease));
 }
 
 grpc::ServerUnaryReactor* AnomalyServiceImpl::Identify(
     grpc::CallbackServerContext* context, const v1::IdentifyRequest* request,
     v1::IdentifyResponse* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  if (absl::Status limited = limits_->Charge(context->peer(), Anonymous(), 0);
+  absl::StatusOr<security::Principal> principal =
+      Authorize(*context, security::Scope::kStream);
+  if (!principal.ok()) {
+    reactor->Finish(ToGrpcStatus(principal.status()));
+    return reactor;
+  }
+  if (absl::Status limited = limits_->Charge(
+          context->peer(), *principal,
+          principal->limits.max_message_bytes != 0 ? request->ByteSizeLong()
+                                                   : 0);
       !limited.ok()) {
     reactor->Finish(ToGrpcStatus(limited));
     return reactor;
@@ -59,6 +79,12 @@ grpc::ServerUnaryReactor* AnomalyServiceImpl::ListModels(
     const v1::ListModelsRequest* /*request*/,
     v1::ListModelsResponse* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  if (absl::StatusOr<security::Principal> principal =
+          Authorize(*context, security::Scope::kRead);
+      !principal.ok()) {
+    reactor->Finish(ToGrpcStatus(principal.status()));
+    return reactor;
+  }
   *response = core_->ListModels();
   reactor->Finish(grpc::Status::OK);
   return reactor;

@@ -1,8 +1,12 @@
 // The gRPC AnomalyService (callback API): StreamEpisode through one
 // EpisodeReactor per stream, Identify and ListModels as unary reactors.
+// Each call's `authorization: Bearer <token>` metadata is checked first
+// (StreamEpisode and Identify need scope stream, ListModels read): a
+// refused call ends at once with UNAUTHENTICATED or PERMISSION_DENIED.
 #pragma once
 
 #include "grpcpp/grpcpp.h"
+#include "service/security/gate.h"
 #include "service/security/limits.h"
 #include "service/service_core.h"
 #include "service/stream_reactor.h"
@@ -12,13 +16,13 @@ namespace wentwrong::service {
 
 class AnomalyServiceImpl final : public v1::AnomalyService::CallbackService {
  public:
-  // `core`, `streams` and `limits` must outlive the gRPC server this is
-  // registered with. A stream takes its lease under `limits` before it
-  // begins (refused: it ends at once with RESOURCE_EXHAUSTED naming the
-  // limit); an Identify is charged one message.
+  // `core`, `streams`, `gate` and `limits` must outlive the gRPC server
+  // this is registered with. A stream takes its lease under `limits`
+  // before it begins (refused: it ends at once with RESOURCE_EXHAUSTED
+  // naming the limit); an Identify is charged one message.
   AnomalyServiceImpl(ServiceCore* core, StreamRegistry* streams,
-                     security::Limits* limits)
-      : core_(core), streams_(streams), limits_(limits) {}
+                     const security::Gate* gate, security::Limits* limits)
+      : core_(core), streams_(streams), gate_(gate), limits_(limits) {}
 
   grpc::ServerBidiReactor<v1::EpisodeRequest, v1::EpisodeResponse>*
   StreamEpisode(grpc::CallbackServerContext* context) override;
@@ -35,8 +39,13 @@ class AnomalyServiceImpl final : public v1::AnomalyService::CallbackService {
       v1::ListModelsResponse* response) override;
 
  private:
+  // The caller's principal if it may use `scope`, else the refusal.
+  absl::StatusOr<security::Principal> Authorize(
+      const grpc::CallbackServerContext& context, security::Scope scope) const;
+
   ServiceCore* const core_;
   StreamRegistry* const streams_;
+  const security::Gate* const gate_;
   security::Limits* const limits_;
 };
 

@@ -61,16 +61,24 @@ void SetMessage(const google::protobuf::Message& message,
   res.set_content(json, kJson);
 }
 
+std::unique_ptr<httplib::Server> NewServer(const HttpServerOptions& options) {
+  if (options.tls_cert.empty()) return std::make_unique<httplib::Server>();
+  const std::string ca = options.tls_client_ca.string();
+  return std::make_unique<httplib::SSLServer>(
+      options.tls_cert.c_str(), options.tls_key.c_str(),
+      ca.empty() ? nullptr : ca.c_str());
+}
+
 // "host:port" (the host may be [v6]); InvalidArgument without a port.
 absl::StatusOr<std::pair<std::string, int>> SplitAddress(
-    const std::string& address) {
+    const std::string& address, const std::string& flag) {
   const size_t colon = address.rfind(':');
   int port = -1;
   if (colon == std::string::npos ||
       !absl::SimpleAtoi(address.substr(colon + 1), &port) || port < 0 ||
       port > 65535) {
     return absl::InvalidArgumentError(absl::StrFormat(
-        "--http-address \"%s\": want host:port (port 0 picks one)", address));
+        "--%s \"%s\": want host:port (port 0 picks one)", flag, address));
   }
   std::string host = address.substr(0, colon);
   if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {
@@ -82,21 +90,73 @@ absl::StatusOr<std::pair<std::string, int>> SplitAddress(
 }  // namespace
 
 HttpServer::HttpServer(ServiceCore* core, HttpServerOptions options)
-    : core_(core),
-      options_(std::move(options)),
-      server_(std::make_unique<httplib::Server>()) {
+    : core_(core), options_(std::move(options)), server_(NewServer(options_)) {
   const size_t threads = std::max<uint32_t>(1, options_.threads);
   server_->new_task_queue = [threads] {
     return new httplib::ThreadPool(threads);
   };
   server_->set_payload_max_length(options_.max_body_bytes);
   Route();
-  RouteDashboard();
+  if (options_.serve_api) RouteDashboard();
 }
 
 HttpServer::~HttpServer() { Stop(); }
 
+std::function<void(const httplib::Request&, httplib::Response&)>
+HttpServer::Guarded(security::Scope scope, Handler handler) const {
+  const security::Gate* const gate = options_.gate;
+  return [gate, scope, handler = std::move(handler)](
+             const httplib::Request& req, httplib::Response& res) {
+    if (gate == nullptr) {
+      handler(req, res,
+              security::Principal{"anonymous", security::kAllScopes, {}});
+      return;
+    }
+    std::optional<std::string_view> authorization;
+    if (req.has_header("Authorization")) {
+      // Valid while req lives: a reference into its headers.
+      const auto it = req.headers.find("Authorization");
+      authorization = it->second;
+    }
+    absl::StatusOr<security::Principal> principal =
+        gate->Check(security::Transport::kHttp, authorization, scope);
+    if (!principal.ok()) {
+      if (absl::IsUnauthenticated(principal.status())) {
+        res.set_header("WWW-Authenticate", "Bearer");
+      }
+      SetError(principal.status(), res);
+      return;
+    }
+    handler(req, res, *principal);
+  };
+}
+
 void HttpServer::Route() {
+  if (options_.serve_metrics) {
+    server_->Get("/metrics",
+                 Guarded(security::Scope::kMetrics,
+                         [this](const httplib::Request&, httplib::Response& res,
+                                const security::Principal&) {
+                           res.set_content(core_->metrics().Serialize(),
+                                           "text/plain; version=0.0.4");
+                         }));
+  }
+  const uint32_t max_body = options_.max_body_bytes;
+  server_->set_error_handler(
+      [max_body](const httplib::Request&, httplib::Response& res) {
+        if (!res.body.empty()) return;
+        if (res.status == 413) {
+          res.set_content(
+              ErrorJson("RESOURCE_EXHAUSTED",
+                        absl::StrFormat("the body is larger than %d bytes "
+                                        "(--max-message-bytes)",
+                                        max_body)),
+              kJson);
+        } else if (res.status == 404) {
+          res.set_content(ErrorJson("NOT_FOUND", "no such endpoint"), kJson);
+        }
+      });
+  if (!options_.serve_api) return;
   server_->Get("/healthz", [](const httplib::Request&, httplib::Response& res) {
     res.set_content("ok\n", "text/plain");
   });
@@ -114,59 +174,45 @@ void HttpServer::Route() {
     res.status = reason.empty() ? 200 : 503;
     res.set_content(reason.empty() ? "ready\n" : reason + "\n", "text/plain");
   });
-  server_->Get("/metrics", [this](const httplib::Request&,
-                                  httplib::Response& res) {
-    res.set_content(core_->metrics().Serialize(), "text/plain; version=0.0.4");
-  });
   server_->Get("/v1/models",
-               [this](const httplib::Request&, httplib::Response& res) {
-                 SetMessage(core_->ListModels(), res);
-               });
-  server_->Post("/v1/identify", [this](const httplib::Request& req,
-                                       httplib::Response& res) {
-    if (options_.limits != nullptr) {
-      security::Principal anonymous;  // every caller, until tokens
-      anonymous.name = "anonymous";
-      if (absl::Status limited = options_.limits->Charge(
-              absl::StrCat(req.remote_addr, ":", req.remote_port), anonymous,
-              req.body.size());
-          !limited.ok()) {
-        SetError(limited, res);
-        return;
-      }
-    }
-    v1::IdentifyRequest request;
-    google::protobuf::util::Status parsed =
-        google::protobuf::util::JsonStringToMessage(req.body, &request);
-    if (!parsed.ok()) {
-      SetError(absl::InvalidArgumentError(
-                   "the body is not an IdentifyRequest in JSON: " +
-                   std::string(parsed.message())),
-               res);
-      return;
-    }
-    absl::StatusOr<v1::IdentifyResponse> answer = core_->Identify(request);
-    if (!answer.ok()) {
-      SetError(answer.status(), res);
-      return;
-    }
-    SetMessage(*answer, res);
-  });
-  const uint32_t max_body = options_.max_body_bytes;
-  server_->set_error_handler(
-      [max_body](const httplib::Request&, httplib::Response& res) {
-        if (!res.body.empty()) return;
-        if (res.status == 413) {
-          res.set_content(
-              ErrorJson("RESOURCE_EXHAUSTED",
-                        absl::StrFormat("the body is larger than %d bytes "
-                                        "(--max-message-bytes)",
-                                        max_body)),
-              kJson);
-        } else if (res.status == 404) {
-          res.set_content(ErrorJson("NOT_FOUND", "no such endpoint"), kJson);
-        }
-      });
+               Guarded(security::Scope::kRead,
+                       [this](const httplib::Request&, httplib::Response& res,
+                              const security::Principal&) {
+                         SetMessage(core_->ListModels(), res);
+                       }));
+  server_->Post(
+      "/v1/identify",
+      Guarded(security::Scope::kStream,
+              [this](const httplib::Request& req, httplib::Response& res,
+                     const security::Principal& principal) {
+                if (options_.limits != nullptr) {
+                  if (absl::Status limited = options_.limits->Charge(
+                          absl::StrCat(req.remote_addr, ":", req.remote_port),
+                          principal, req.body.size());
+                      !limited.ok()) {
+                    SetError(limited, res);
+                    return;
+                  }
+                }
+                v1::IdentifyRequest request;
+                google::protobuf::util::Status parsed =
+                    google::protobuf::util::JsonStringToMessage(req.body,
+                                                                &request);
+                if (!parsed.ok()) {
+                  SetError(absl::InvalidArgumentError(
+                               "the body is not an IdentifyRequest in JSON: " +
+                               std::string(parsed.message())),
+                           res);
+                  return;
+                }
+                absl::StatusOr<v1::IdentifyResponse> answer =
+                    core_->Identify(request);
+                if (!answer.ok()) {
+                  SetError(answer.status(), res);
+                  return;
+                }
+                SetMessage(*answer, res);
+              }));
 }
 
 void HttpServer::RouteDashboard() {
@@ -180,19 +226,25 @@ void HttpServer::RouteDashboard() {
   EpisodeFeed* const feed = core_->feed();
   if (feed == nullptr) return;
   server_->Get("/v1/episodes",
-               [feed](const httplib::Request&, httplib::Response& res) {
-                 res.set_content(feed->ActiveJson(), kJson);
-               });
+               Guarded(security::Scope::kRead,
+                       [feed](const httplib::Request&, httplib::Response& res,
+                              const security::Principal&) {
+                         res.set_content(feed->ActiveJson(), kJson);
+                       }));
   server_->Get("/v1/identifications",
-               [feed](const httplib::Request&, httplib::Response& res) {
-                 res.set_content(feed->RecentJson(), kJson);
-               });
+               Guarded(security::Scope::kRead,
+                       [feed](const httplib::Request&, httplib::Response& res,
+                              const security::Principal&) {
+                         res.set_content(feed->RecentJson(), kJson);
+                       }));
   const auto keepalive = std::chrono::milliseconds(
       std::max<uint32_t>(1, options_.event_keepalive_ms));
   server_->Get(
       R"(/v1/episodes/([^/]+)/events)",
-      [this, feed, keepalive](const httplib::Request& req,
-                              httplib::Response& res) {
+      Guarded(security::Scope::kRead, [this, feed, keepalive](
+                                          const httplib::Request& req,
+                                          httplib::Response& res,
+                                          const security::Principal&) {
         absl::StatusOr<std::unique_ptr<FeedWatcher>> watched =
             feed->Watch(req.matches[1]);
         if (!watched.ok()) {
@@ -223,13 +275,22 @@ void HttpServer::RouteDashboard() {
               if (!more) sink.done();
               return true;
             });
-      });
+      }));
 }
 
 absl::StatusOr<int> HttpServer::Start() {
   absl::StatusOr<std::pair<std::string, int>> address =
-      SplitAddress(options_.address);
+      SplitAddress(options_.address, options_.address_flag);
   if (!address.ok()) return address.status();
+  if (!server_->is_valid()) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "cannot serve HTTPS on %s (--%s) with --tls-cert %s, --tls-key %s%s",
+        options_.address, options_.address_flag, options_.tls_cert.string(),
+        options_.tls_key.string(),
+        options_.tls_client_ca.empty()
+            ? ""
+            : ", --tls-client-ca " + options_.tls_client_ca.string()));
+  }
   const auto& [host, port] = *address;
   int bound = port;
   if (port == 0) {
@@ -239,7 +300,7 @@ absl::StatusOr<int> HttpServer::Start() {
   }
   if (bound <= 0) {
     return absl::UnavailableError(absl::StrFormat(
-        "cannot listen on %s (--http-address)", options_.address));
+        "cannot listen on %s (--%s)", options_.address, options_.address_flag));
   }
   thread_ = std::thread([this] { server_->listen_after_bind(); });
   return bound;

@@ -19,21 +19,31 @@
 // Errors answer {"error":{"code":"INVALID_ARGUMENT","message":"..."}} with
 // the HTTP status of the code (status_codes.h); bad JSON is 400, a body
 // over the limit 413.
+//
+// With tokens (HttpServerOptions.gate), every endpoint but /healthz,
+// /readyz and the dashboard's files needs `Authorization: Bearer <token>`
+// with its scope: /v1/identify stream; /v1/models, /v1/episodes...,
+// /v1/identifications read; /metrics metrics. No or an unknown token: 401
+// with `WWW-Authenticate: Bearer`; a token without the scope: 403.
 #pragma once
 
 #include <atomic>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <thread>
 
 #include "absl/status/statusor.h"
+#include "service/security/gate.h"
 #include "service/security/limits.h"
 #include "service/service_core.h"
 
 namespace httplib {
 class Server;
-}
+struct Request;
+struct Response;
+}  // namespace httplib
 
 namespace wentwrong::service {
 
@@ -50,6 +60,21 @@ struct HttpServerOptions {
   // How often an idle event stream gets a comment line, which is how a
   // watcher that went away is noticed (milliseconds).
   uint32_t event_keepalive_ms = 1000;
+  // The flag `address` came from, for errors. Default "http-address".
+  std::string address_flag = "http-address";
+  // Which endpoints are served: everything but /metrics (serve_api), and
+  // /metrics (serve_metrics). Default both.
+  bool serve_api = true;
+  bool serve_metrics = true;
+  // HTTPS with this certificate chain and key (PEM files, checked before:
+  // security/tls_files.h); empty: plain HTTP. With tls_client_ca, clients
+  // must present a certificate a CA in that file signed.
+  std::filesystem::path tls_cert;
+  std::filesystem::path tls_key;
+  std::filesystem::path tls_client_ca;
+  // The credential check; null: none (every caller is anonymous). Must
+  // outlive the server.
+  const security::Gate* gate = nullptr;
   // Charged one message by each POST /v1/identify (keyed by the remote
   // address:port and the caller's token; refused: 429 naming the limit);
   // null: no limits. Must outlive the server.
@@ -74,6 +99,11 @@ class HttpServer {
   void Stop();
 
  private:
+  using Handler = std::function<void(
+      const httplib::Request&, httplib::Response&, const security::Principal&)>;
+  // `handler` behind the credential check for `scope`.
+  std::function<void(const httplib::Request&, httplib::Response&)> Guarded(
+      security::Scope scope, Handler handler) const;
   void Route();
   void RouteDashboard();
 

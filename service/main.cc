@@ -60,6 +60,12 @@ struct Flags {
   double max_connection_idle;
   double max_connection_age;
   double max_connection_age_grace;
+  std::string tls_cert;
+  std::string tls_key;
+  std::string tls_client_ca;
+  std::string tokens_file;
+  double tokens_reload_every;
+  std::string metrics_address;
 };
 
 void Register(wentwrong::cli::FlagSet& set, Flags& f) {
@@ -72,7 +78,7 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
                 "the model set of a Start without model_set");
   set.AddString("ready-file", &f.ready_file,
                 "written when serving: {\"grpc_port\":N,\"http_port\":M,"
-                "\"pid\":P} (empty: none)");
+                "\"pid\":P,\"metrics_port\":K} (empty: none)");
   set.AddInt("max-sessions", &f.max_sessions, "most sessions open at once");
   set.AddInt("max-steps", &f.max_steps, "most observations per episode");
   set.AddInt("max-objects", &f.max_objects, "most objects per observation");
@@ -149,6 +155,23 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
   set.AddDouble("max-connection-age-grace", &f.max_connection_age_grace,
                 "seconds calls may run on a connection past its age before "
                 "they are cut (0: forever)");
+  set.AddString("tls-cert", &f.tls_cert,
+                "PEM certificate chain: gRPC and HTTP serve TLS (needs "
+                "--tls-key; empty: plaintext)");
+  set.AddString("tls-key", &f.tls_key,
+                "PEM private key of --tls-cert (unencrypted)");
+  set.AddString("tls-client-ca", &f.tls_client_ca,
+                "PEM CA certificates: clients must present a certificate "
+                "one of them signed (mutual TLS; empty: none asked for)");
+  set.AddString("tokens-file", &f.tokens_file,
+                "bearer tokens, one '<name> <token> <scopes>' a line "
+                "(docs/security.md; empty: no token checked)");
+  set.AddDouble("tokens-reload-every", &f.tokens_reload_every,
+                "seconds between looks at the tokens file for a change "
+                "(0: never)");
+  set.AddString("metrics-address", &f.metrics_address,
+                "host:port serving /metrics alone (then not on "
+                "--http-address; empty: on --http-address)");
 }
 
 // <dir of this binary>/../dashboard when it exists, else empty.
@@ -223,6 +246,19 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
         "--max-connection-age and --max-connection-age-grace must be >= 0, "
         "--keepalive-timeout > 0");
   }
+  if (f.tls_cert.empty() != f.tls_key.empty()) {
+    return absl::InvalidArgumentError(
+        f.tls_key.empty()
+            ? "--tls-cert needs --tls-key (the certificate's private key)"
+            : "--tls-key needs --tls-cert (the key's certificate)");
+  }
+  if (!f.tls_client_ca.empty() && f.tls_cert.empty()) {
+    return absl::InvalidArgumentError(
+        "--tls-client-ca needs --tls-cert and --tls-key");
+  }
+  if (!(f.tokens_reload_every >= 0)) {
+    return absl::InvalidArgumentError("--tokens-reload-every must be >= 0");
+  }
   if (!(f.raw_max_wait >= 0 && f.raw_max_wait <= 60)) {
     return absl::InvalidArgumentError("--raw-max-wait: want 0..60 seconds");
   }
@@ -268,6 +304,12 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   options->max_connection_idle_s = f.max_connection_idle;
   options->max_connection_age_s = f.max_connection_age;
   options->max_connection_age_grace_s = f.max_connection_age_grace;
+  options->tls_cert = f.tls_cert;
+  options->tls_key = f.tls_key;
+  options->tls_client_ca = f.tls_client_ca;
+  options->tokens_file = f.tokens_file;
+  options->tokens_reload_every_s = f.tokens_reload_every;
+  options->metrics_address = f.metrics_address;
   options->dashboard_dir = f.dashboard_dir;
   options->dashboard.max_watchers =
       static_cast<uint32_t>(f.dashboard_max_watchers);
@@ -282,8 +324,10 @@ absl::Status WriteReadyFile(const std::string& path, const Server::Ports& p) {
   const std::string tmp = path + ".tmp";
   {
     std::ofstream out(tmp);
-    out << absl::StrFormat("{\"grpc_port\":%d,\"http_port\":%d,\"pid\":%d}\n",
-                           p.grpc, p.http, static_cast<int>(getpid()));
+    out << absl::StrFormat(
+        "{\"grpc_port\":%d,\"http_port\":%d,\"pid\":%d,\"metrics_port\":%d}"
+        "\n",
+        p.grpc, p.http, static_cast<int>(getpid()), p.metrics);
     if (!out.good()) return absl::UnavailableError("cannot write " + tmp);
   }
   std::error_code error;
@@ -335,7 +379,13 @@ int main(int argc, char** argv) {
           defaults.min_ping_interval_s,
           defaults.max_connection_idle_s,
           defaults.max_connection_age_s,
-          defaults.max_connection_age_grace_s};
+          defaults.max_connection_age_grace_s,
+          defaults.tls_cert.string(),
+          defaults.tls_key.string(),
+          defaults.tls_client_ca.string(),
+          defaults.tokens_file.string(),
+          defaults.tokens_reload_every_s,
+          defaults.metrics_address};
   wentwrong::cli::FlagSet flags("wentwrongd [--flag value]...");
   Register(flags, f);
   ServerOptions options;
@@ -365,7 +415,12 @@ int main(int argc, char** argv) {
   absl::StatusOr<Server::Ports> ports = server.Start();
   if (!ports.ok()) {
     std::cerr << "wentwrongd: " << ports.status().message() << "\n";
-    return 1;
+    // A file the flags name that cannot be used is a usage error (2); an
+    // address that cannot be bound is not (1).
+    return absl::IsInvalidArgument(ports.status()) ||
+                   absl::IsNotFound(ports.status())
+               ? 2
+               : 1;
   }
   if (!f.ready_file.empty()) {
     if (absl::Status s = WriteReadyFile(f.ready_file, *ports); !s.ok()) {

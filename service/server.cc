@@ -3,6 +3,7 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
 
+#include <algorithm>
 #include <chrono>
 #include <climits>
 #include <iostream>
@@ -74,10 +75,27 @@ void AddConnectionArgs(const ServerOptions& options,
                               Millis(options.max_connection_age_grace_s));
 }
 
+// Removes the reflection service, which InitProtoReflectionServerBuilderPlugin
+// adds to every server of the process, from one server.
+class WithoutReflection final : public grpc::ServerBuilderOption {
+ public:
+  void UpdateArguments(grpc::ChannelArguments*) override {}
+  void UpdatePlugins(std::vector<std::unique_ptr<grpc::ServerBuilderPlugin>>*
+                         plugins) override {
+    plugins->erase(
+        std::remove_if(plugins->begin(), plugins->end(),
+                       [](const std::unique_ptr<grpc::ServerBuilderPlugin>& p) {
+                         return p->name() == "proto_server_reflection";
+                       }),
+        plugins->end());
+  }
+};
+
 }  // namespace
 
 Server::Server(ServerOptions options)
     : options_(std::move(options)),
+      gate_(*metrics_.registry()),
       limits_(options_.limits,
               [this](security::Limit limit) {
                 metrics_.LimitRefused(security::LimitName(limit));
@@ -87,7 +105,7 @@ Server::Server(ServerOptions options)
       core_(&models_, &metrics_, options_.max_sessions, options_.session,
             &feed_),
       streams_(options_.idle_timeout_s),
-      service_(&core_, &streams_, &limits_) {}
+      service_(&core_, &streams_, &gate_, &limits_) {}
 
 Server::~Server() { Shutdown(); }
 
@@ -97,32 +115,110 @@ absl::StatusOr<Server::Ports> Server::Start() {
     if (started_) return absl::FailedPreconditionError("started twice");
     started_ = true;
   }
+  if (absl::Status status = StartSecurity(); !status.ok()) return status;
   (void)Reload();
   Ports ports;
   if (absl::Status status = StartGrpc(&ports); !status.ok()) return status;
-  if (!options_.http_address.empty()) {
-    HttpServerOptions http;
-    http.address = options_.http_address;
-    // Each open event stream holds a worker: the dashboard's watchers get
-    // workers of their own beyond --threads.
-    http.threads = (options_.threads > 0
-                        ? options_.threads
-                        : std::max(2u, std::thread::hardware_concurrency())) +
-                   options_.dashboard.max_watchers;
-    http.max_body_bytes = options_.max_message_bytes;
-    http.dashboard_dir = options_.dashboard_dir;
-    http.limits = &limits_;
-    http_ = std::make_unique<HttpServer>(&core_, http);
-    absl::StatusOr<int> port = http_->Start();
-    if (!port.ok()) return port.status();
-    ports.http = *port;
-  }
+  if (absl::Status status = StartHttp(&ports); !status.ok()) return status;
   if (options_.reload_every_s > 0) {
     reloader_ = std::thread([this] { ReloadLoop(); });
   }
-  Log(absl::StrFormat("listening: gRPC port %d, HTTP port %d", ports.grpc,
-                      ports.http));
+  Log(absl::StrFormat(
+      "listening: gRPC port %d, HTTP port %d%s (%s, %s)", ports.grpc,
+      ports.http,
+      ports.metrics > 0 ? absl::StrFormat(", metrics port %d", ports.metrics)
+                        : "",
+      !tls_.has_value()                ? "plaintext"
+      : options_.tls_client_ca.empty() ? "TLS"
+                                       : "mutual TLS",
+      gate_.tokens_enabled()
+          ? absl::StrFormat("%d bearer tokens", gate_.store().size())
+          : "no tokens checked"));
   return ports;
+}
+
+absl::Status Server::StartSecurity() {
+  const bool cert = !options_.tls_cert.empty();
+  const bool key = !options_.tls_key.empty();
+  if (cert != key) {
+    return absl::InvalidArgumentError(
+        cert ? "--tls-cert needs --tls-key (the certificate's private key)"
+             : "--tls-key needs --tls-cert (the key's certificate)");
+  }
+  if (!cert && !options_.tls_client_ca.empty()) {
+    return absl::InvalidArgumentError(
+        "--tls-client-ca needs --tls-cert and --tls-key (client "
+        "certificates are checked in a TLS handshake)");
+  }
+  if (cert) {
+    absl::StatusOr<security::TlsFiles> files = security::ReadTlsFiles(
+        options_.tls_cert, options_.tls_key, options_.tls_client_ca);
+    if (!files.ok()) return files.status();
+    tls_ = *std::move(files);
+  }
+  security::TokenStoreOptions tokens;
+  tokens.path = options_.tokens_file;
+  tokens.reload_every_s = options_.tokens_reload_every_s;
+  tokens.log = Log;
+  if (absl::Status status = gate_.Open(std::move(tokens)); !status.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("--tokens-file: %s", status.message()));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Server::StartHttp(Ports* ports) {
+  HttpServerOptions http;
+  // Each open event stream holds a worker: the dashboard's watchers get
+  // workers of their own beyond --threads.
+  http.threads = (options_.threads > 0
+                      ? options_.threads
+                      : std::max(2u, std::thread::hardware_concurrency())) +
+                 options_.dashboard.max_watchers;
+  http.max_body_bytes = options_.max_message_bytes;
+  http.dashboard_dir = options_.dashboard_dir;
+  http.gate = &gate_;
+  http.limits = &limits_;
+  if (tls_.has_value()) {
+    http.tls_cert = tls_->cert_path;
+    http.tls_key = tls_->key_path;
+    http.tls_client_ca = tls_->client_ca_path;
+  }
+  const bool own_metrics = !options_.metrics_address.empty();
+  if (!options_.http_address.empty()) {
+    HttpServerOptions main = http;
+    main.address = options_.http_address;
+    main.serve_metrics = !own_metrics;
+    http_ = std::make_unique<HttpServer>(&core_, main);
+    absl::StatusOr<int> port = http_->Start();
+    if (!port.ok()) return port.status();
+    ports->http = *port;
+  }
+  if (own_metrics) {
+    HttpServerOptions metrics = http;
+    metrics.address = options_.metrics_address;
+    metrics.address_flag = "metrics-address";
+    metrics.serve_api = false;
+    metrics.threads = 2;
+    metrics.dashboard_dir.clear();
+    metrics_http_ = std::make_unique<HttpServer>(&core_, metrics);
+    absl::StatusOr<int> port = metrics_http_->Start();
+    if (!port.ok()) return port.status();
+    ports->metrics = *port;
+  }
+  return absl::OkStatus();
+}
+
+std::shared_ptr<grpc::ServerCredentials> Server::GrpcCredentials() const {
+  if (!tls_.has_value()) return grpc::InsecureServerCredentials();
+  grpc::SslServerCredentialsOptions ssl(
+      tls_->client_ca_pem.empty()
+          ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
+          : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY);
+  ssl.pem_root_certs = tls_->client_ca_pem;
+  ssl.pem_key_cert_pairs.push_back(
+      {tls_->private_key_pem, tls_->cert_chain_pem});
+  return grpc::SslServerCredentials(ssl);
 }
 
 absl::Status Server::StartGrpc(Ports* ports) {
@@ -131,12 +227,16 @@ absl::Status Server::StartGrpc(Ports* ports) {
   grpc::ServerBuilder builder;
   int port = 0;
   if (!options_.grpc_address.empty()) {
-    builder.AddListeningPort(options_.grpc_address,
-                             grpc::InsecureServerCredentials(), &port);
+    builder.AddListeningPort(options_.grpc_address, GrpcCredentials(), &port);
   }
   builder.SetMaxReceiveMessageSize(
       static_cast<int>(options_.max_message_bytes));
   AddConnectionArgs(options_, &builder);
+  // Reflection answers without a credential: not offered when tokens are
+  // checked (docs/security.md).
+  if (gate_.tokens_enabled()) {
+    builder.SetOption(std::make_unique<WithoutReflection>());
+  }
   builder.RegisterService(&service_);
   grpc_ = builder.BuildAndStart();
   if (grpc_ == nullptr || (!options_.grpc_address.empty() && port == 0)) {
@@ -229,6 +329,7 @@ void Server::Shutdown() {
   }
   feed_.Shutdown();  // ends the event streams, which hold HTTP workers
   if (http_ != nullptr) http_->Stop();
+  if (metrics_http_ != nullptr) metrics_http_->Stop();
   Log("stopped");
 }
 

@@ -6,6 +6,7 @@
 #include <condition_variable>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 #include "absl/base/thread_annotations.h"
@@ -16,7 +17,9 @@
 #include "service/grpc_service.h"
 #include "service/http_server.h"
 #include "service/metrics.h"
+#include "service/security/gate.h"
 #include "service/security/limits.h"
+#include "service/security/tls_files.h"
 #include "service/server_options.h"
 #include "service/service_core.h"
 #include "service/serving_models.h"
@@ -27,8 +30,9 @@ namespace wentwrong::service {
 class Server {
  public:
   struct Ports {
-    int grpc = 0;  // 0: no network port (in-process only)
-    int http = 0;  // 0: no HTTP server
+    int grpc = 0;     // 0: no network port (in-process only)
+    int http = 0;     // 0: no HTTP server
+    int metrics = 0;  // 0: no metrics server of its own (--metrics-address)
   };
 
   explicit Server(ServerOptions options);
@@ -36,11 +40,13 @@ class Server {
   Server& operator=(const Server&) = delete;
   ~Server();  // Shutdown()
 
-  // Loads the model sets, then serves gRPC and HTTP. Returns the ports
-  // bound (the chosen ones for port 0). A model load failure is logged and
-  // counted, and does not stop the server (/readyz answers 503 until a
-  // reload loads the default set). Unavailable when an address cannot be
-  // bound; FailedPrecondition when called twice.
+  // Reads the TLS files and the tokens file (InvalidArgument / NotFound
+  // naming the file and problem), loads the model sets, then serves gRPC,
+  // HTTP and the metrics port. Returns the ports bound (the chosen ones for
+  // port 0). A model load failure is logged and counted, and does not stop
+  // the server (/readyz answers 503 until a reload loads the default set).
+  // Unavailable when an address cannot be bound; FailedPrecondition when
+  // called twice.
   [[nodiscard]] absl::StatusOr<Ports> Start();
 
   // Reloads every model set: new sessions get the new versions, running
@@ -68,15 +74,21 @@ class Server {
   ModelRegistry& models() { return models_; }
   ServiceCore& core() { return core_; }
   EpisodeFeed& feed() { return feed_; }
+  security::Gate& gate() { return gate_; }
   size_t open_streams() const { return streams_.size(); }
 
  private:
+  [[nodiscard]] absl::Status StartSecurity();
   [[nodiscard]] absl::Status StartGrpc(Ports* ports);
+  [[nodiscard]] absl::Status StartHttp(Ports* ports);
+  std::shared_ptr<grpc::ServerCredentials> GrpcCredentials() const;
   void ReloadLoop();
 
   const ServerOptions options_;
   Metrics metrics_;
-  security::Limits limits_;  // counts refusals in metrics_
+  security::Gate gate_;
+  security::Limits limits_;                // counts refusals in metrics_
+  std::optional<security::TlsFiles> tls_;  // set by Start when TLS is on
   ModelRegistry models_;
   EpisodeFeed feed_;
   ServiceCore core_;
@@ -84,6 +96,7 @@ class Server {
   AnomalyServiceImpl service_;
   std::unique_ptr<grpc::Server> grpc_;
   std::unique_ptr<HttpServer> http_;
+  std::unique_ptr<HttpServer> metrics_http_;  // --metrics-address
 
   std::mutex mu_;
   std::condition_variable stop_reloads_;

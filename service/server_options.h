@@ -82,6 +82,26 @@ struct ServerOptions {
   // default is <its bin/>/../dashboard when that exists). Empty: no page
   // (the /v1/episodes endpoints are served either way).
   std::filesystem::path dashboard_dir;
+  // TLS (docs/security.md): the server's certificate chain and private
+  // key, PEM (--tls-cert, --tls-key; both or neither). Set, gRPC and HTTP
+  // (and the metrics port) serve TLS only. Empty: plaintext.
+  std::filesystem::path tls_cert;
+  std::filesystem::path tls_key;
+  // Mutual TLS (--tls-client-ca): clients must present a certificate
+  // signed by a CA of this PEM file, on gRPC and HTTP. Empty: no client
+  // certificates asked for. Needs --tls-cert.
+  std::filesystem::path tls_client_ca;
+  // Bearer tokens (--tokens-file; format in service/security/token_store.h).
+  // Empty: no token is checked, every caller is "anonymous" with every
+  // scope.
+  std::filesystem::path tokens_file;
+  // How often the tokens file is looked at for a change
+  // (--tokens-reload-every, seconds; 0: never). Default 5.
+  double tokens_reload_every_s = 5;
+  // Where /metrics is served (--metrics-address, host:port, port 0 picks
+  // one): an HTTP server of its own with the same TLS and token rules, and
+  // /metrics is no longer on --http-address. Empty: on --http-address.
+  std::string metrics_address;
   // Per-session limits and thresholds: --max-steps (default 100000),
   // --max-objects (64), --unknown-confidence (0.5), --max-batch-samples
   // (256 raw samples per raw_batch request); raw fusion in

@@ -126,10 +126,12 @@ void StreamRegistry::ReapLoop() {
 
 EpisodeReactor::EpisodeReactor(grpc::CallbackServerContext* context,
                                ServiceCore* core, StreamRegistry* registry,
+                               security::Principal principal,
                                security::Limits::Lease lease)
     : context_(context),
       core_(core),
       registry_(registry),
+      principal_(std::move(principal)),
       observer_(core->NewSessionObserver()),
       last_progress_ns_(NowNs()),
       lease_(std::move(lease)) {

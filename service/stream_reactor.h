@@ -16,6 +16,7 @@
 #include "grpcpp/grpcpp.h"
 #include "service/metrics.h"
 #include "service/security/limits.h"
+#include "service/security/principal.h"
 #include "service/service_core.h"
 #include "service/session.h"
 #include "wentwrong/v1/service.grpc.pb.h"
@@ -71,13 +72,17 @@ class EpisodeReactor final
  public:
   static constexpr size_t kMaxQueuedResponses = 8;
 
-  // `lease`: its place under the limits per connection and per token,
-  // taken before; each request read is charged to it, and one over a
-  // limit ends the stream with RESOURCE_EXHAUSTED naming the limit (not a
-  // RequestError, so that a session's answers do not depend on the
-  // client's pace).
+  // `principal`: who the stream comes from (its credential was checked
+  // before; "anonymous" when the server checks no tokens). `lease`: its
+  // place under the limits per connection and per token, taken before;
+  // each request read is charged to it, and one over a limit ends the
+  // stream with RESOURCE_EXHAUSTED naming the limit (not a RequestError,
+  // so that a session's answers do not depend on the client's pace).
   EpisodeReactor(grpc::CallbackServerContext* context, ServiceCore* core,
-                 StreamRegistry* registry, security::Limits::Lease lease);
+                 StreamRegistry* registry, security::Principal principal,
+                 security::Limits::Lease lease);
+
+  const security::Principal& principal() const { return principal_; }
 
   void OnReadDone(bool ok) override;
   void OnWriteDone(bool ok) override;
@@ -123,6 +128,7 @@ class EpisodeReactor final
   grpc::CallbackServerContext* const context_;
   ServiceCore* const core_;
   StreamRegistry* const registry_;
+  const security::Principal principal_;
   const std::unique_ptr<SessionObserver> observer_;
   std::atomic<int> refs_{1};
   std::atomic<int64_t> last_progress_ns_;

@@ -11,6 +11,7 @@ add_executable(wentwrong
   sound_training.cc
   replay_command.cc
   replay_failover.cc
+  channel_flags.cc
   raw_agreement.cc
   load_command.cc)
 target_link_libraries(wentwrong PRIVATE

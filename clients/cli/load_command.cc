@@ -16,6 +16,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
+#include "clients/cli/channel_flags.h"
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
 #include "clients/cpp/episode_requests.h"
@@ -51,11 +52,13 @@ struct LoadFlags {
   double give_up_seconds = 120;
   double not_reading_seconds = 70;
   int64_t server_max_message_bytes = 4 << 20;
+  ChannelFlags channel;
 };
 
 void AddFlags(FlagSet& flags, LoadFlags* f) {
   flags.AddString("server", &f->server, "wentwrongd's gRPC address HOST:PORT");
   flags.Require("server");
+  AddChannelFlags(flags, &f->channel);
   flags.AddInt("robots", &f->robots, "robots streaming at once");
   flags.AddDouble("rate", &f->rate, "observations per second of each robot");
   flags.AddDouble("duration", &f->duration, "length of the run, seconds");
@@ -417,6 +420,12 @@ int RunLoad(const Args& args) {
     return 1;
   }
   client::LoadOptions options = Options(f);
+  absl::StatusOr<client::ChannelSecurity> security =
+      ToChannelSecurity(f.channel);
+  if (!security.ok()) {
+    return Usage(flags, std::string(security.status().message()));
+  }
+  options.security = *std::move(security);
   std::optional<ProcessSample> start, end;
   if (f.server_pid > 0) {
     options.on_start = [&] { start = SampleProcess(f.server_pid); };

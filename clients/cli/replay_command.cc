@@ -19,6 +19,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
+#include "clients/cli/channel_flags.h"
 #include "clients/cli/commands.h"
 #include "clients/cli/flags.h"
 #include "clients/cli/raw_agreement.h"
@@ -51,9 +52,11 @@ struct ReplayFlags {
   std::string models = "models";
   RetryFlags retry;
   std::string answers_out;
+  ChannelFlags channel;
 };
 
 void AddFlags(FlagSet& flags, ReplayFlags* f) {
+  AddChannelFlags(flags, &f->channel);
   flags.AddString("server", &f->server,
                   "wentwrongd's gRPC address HOST:PORT, or several "
                   "comma-separated: a broken stream is resumed on the next "
@@ -443,6 +446,17 @@ int RunReplay(const Args& args) {
   absl::StatusOr<client::RetryOptions> retry =
       ToRetryOptions(f.server, f.retry, f.connect_timeout);
   if (!retry.ok()) return Usage(flags, std::string(retry.status().message()));
+  absl::StatusOr<client::ChannelSecurity> security =
+      ToChannelSecurity(f.channel);
+  if (!security.ok()) {
+    return Usage(flags, std::string(security.status().message()));
+  }
+  const int max_message_bytes = retry->max_message_bytes;
+  const auto make_channel = [security = *security,
+                             max_message_bytes](const std::string& target) {
+    return client::MakeChannel(target, security, max_message_bytes);
+  };
+  retry->make_channel = make_channel;
   std::unique_ptr<AnswersLog> answers_log;
   if (!f.answers_out.empty()) {
     absl::StatusOr<std::unique_ptr<AnswersLog>> opened =
@@ -457,7 +471,14 @@ int RunReplay(const Args& args) {
   // Some target must take a connection before anything is streamed.
   bool connected = false;
   for (const std::string& target : retry->targets) {
-    if (client::MakeChannel(target)->WaitForConnected(
+    absl::StatusOr<std::shared_ptr<grpc::Channel>> channel =
+        make_channel(target);
+    if (!channel.ok()) {
+      std::fprintf(stderr, "wentwrong replay: %s\n",
+                   std::string(channel.status().message()).c_str());
+      return 2;
+    }
+    if ((*channel)->WaitForConnected(
             std::chrono::system_clock::now() +
             std::chrono::milliseconds(
                 static_cast<int64_t>(f.connect_timeout * 1000)))) {

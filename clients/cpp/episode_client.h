@@ -3,6 +3,8 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
+#include <string>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -76,8 +78,43 @@ absl::Status ToAbslStatus(const grpc::Status& status);
 
 // A channel to `target` (HOST:PORT) with the service's message size limit
 // (`max_message_bytes`, the default of wentwrongd's --max-message-bytes)
-// and no credentials (wentwrongd serves plaintext).
+// and no credentials (a wentwrongd serving plaintext without tokens).
 std::shared_ptr<grpc::Channel> MakeChannel(const std::string& target,
                                            int max_message_bytes = 4 << 20);
+
+// How a channel proves who it talks to and who it is (docs/security.md).
+struct ChannelSecurity {
+  // PEM file of the CA certificates the server's certificate is checked
+  // against. Set (or tls_cert set): the channel speaks TLS. Default empty.
+  std::string tls_ca;
+  // The client's certificate chain and private key (PEM files), for a
+  // server asking for client certificates (mutual TLS); both or neither.
+  // Default empty.
+  std::string tls_cert;
+  std::string tls_key;
+  // The name the server's certificate must carry, when it is not the
+  // target's host (GRPC_SSL_TARGET_NAME_OVERRIDE_ARG). Default empty.
+  std::string tls_server_name;
+  // A bearer token sent on every call as `authorization: Bearer <token>`,
+  // on TLS and plaintext channels alike (on plaintext anyone on the path
+  // can read it). Default empty: none.
+  std::string token;
+
+  bool tls() const { return !tls_ca.empty() || !tls_cert.empty(); }
+};
+
+// The token in a file: its text without surrounding whitespace.
+// InvalidArgument naming the file when it cannot be read, is empty or
+// holds more than one line.
+[[nodiscard]] absl::StatusOr<std::string> ReadTokenFile(
+    const std::string& path);
+
+// A channel to `target` with `security`'s TLS and token; `args` (message
+// sizes are set from `max_message_bytes`) are kept. InvalidArgument naming
+// the file when a PEM file cannot be read, or for tls_cert without tls_key.
+[[nodiscard]] absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel(
+    const std::string& target, const ChannelSecurity& security,
+    int max_message_bytes = 4 << 20,
+    grpc::ChannelArguments args = grpc::ChannelArguments());
 
 }  // namespace wentwrong::client

@@ -652,11 +652,13 @@ ConnectStubs(const std::string& target, const LoadOptions& o) {
           std::chrono::duration<double>(o.connect_timeout_seconds));
   for (int i = 0; i < o.channels; ++i) {
     grpc::ChannelArguments args;
-    args.SetMaxReceiveMessageSize(o.max_message_bytes);
-    args.SetMaxSendMessageSize(o.max_message_bytes);
     args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
-    std::shared_ptr<grpc::Channel> channel = grpc::CreateCustomChannel(
-        target, grpc::InsecureChannelCredentials(), args);
+    // The token goes on every call of the channel, so every context the
+    // robots make carries it.
+    absl::StatusOr<std::shared_ptr<grpc::Channel>> made =
+        MakeChannel(target, o.security, o.max_message_bytes, args);
+    if (!made.ok()) return made.status();
+    std::shared_ptr<grpc::Channel> channel = *std::move(made);
     if (!channel->WaitForConnected(deadline)) {
       return absl::UnavailableError(
           absl::StrCat("could not connect to ", target, " within ",

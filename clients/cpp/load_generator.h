@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "clients/cpp/episode_client.h"
 #include "clients/cpp/load_generator_mix.h"
 #include "engine/data/dataset.h"
 #include "wentwrong/v1/raw.pb.h"
@@ -70,6 +71,9 @@ struct LoadOptions {
   // Seconds to wait for every channel to connect before the run (> 0).
   // Default 5.
   double connect_timeout_seconds = 5;
+  // TLS and the bearer token of every channel (episode_client.h). Default:
+  // plaintext, no token.
+  ChannelSecurity security;
   // The mix of a soak. Fractions of `robots` (each 0..1, rounded to whole
   // clients; the idle and misbehaving ones are taken from the robots, at
   // least one robot must be left): idle and misbehaving clients

@@ -56,3 +56,16 @@ ww_test(episode_feed_test episode_feed_test.cc LIBS wentwrong_test_models
         wentwrong_server nlohmann_json::nlohmann_json)
 ww_test(dashboard_http_test dashboard_http_test.cc LIBS wentwrong_server_test_util
         nlohmann_json::nlohmann_json absl::strings)
+
+# Security: the tokens file and TLS files alone; then servers with TLS,
+# mutual TLS, tokens and a metrics port, on certificates the tests make.
+find_package(OpenSSL REQUIRED)
+add_library(wentwrong_security_test_certs security_test_certs.cc)
+target_link_libraries(wentwrong_security_test_certs PRIVATE OpenSSL::Crypto)
+ww_test(security_tokens_test security_tokens_test.cc
+        LIBS wentwrong_security wentwrong_security_test_certs)
+foreach(name security_auth security_tls security_wentwrongd)
+  ww_test(${name}_test ${name}_test.cc LIBS wentwrong_server_test_util
+          wentwrong_security_test_certs wentwrong_client)
+endforeach()
+add_dependencies(security_wentwrongd_test wentwrongd)
