@@ -43,6 +43,8 @@ packages=(
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libabsl-dev libeigen3-dev libopencv-dev prometheus-cpp-dev libcpp-httplib-dev
   liblbfgs-dev libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev
+  # TLS files, token digests and the test certificates (OpenSSL)
+  libssl-dev
   # test tools: promtool checks what /metrics serves
   prometheus
   # the Python client (clients/python): gRPC and Protobuf for Debian's
