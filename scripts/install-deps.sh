@@ -50,6 +50,8 @@ packages=(
   # the Python client (clients/python): gRPC and Protobuf for Debian's
   # python3; its stubs come from grpc_python_plugin (protobuf-compiler-grpc)
   python3 python3-grpcio python3-protobuf python3-setuptools python3-venv
+  # its TLS tests make their certificates with the openssl command
+  openssl
   # deploy/ checks (tests/deploy): nginx in front of two servers, envsubst
   # for its template, YAML lint and parsing
   nginx gettext-base yamllint python3-yaml
