@@ -403,8 +403,9 @@ void MixClients::Misbehave(int index) {
       SetDeadline(&context, options_.give_up_seconds);
       if (!Register(&context)) return;
       // The oversize request and the client that does not read get a
-      // connection of their own (what they do to a connection's flow
-      // control would stall the other streams on it).
+      // connection of their own, so that whatever they do to a
+      // connection (a 4 MiB message in flight, answers piling up unread)
+      // touches no other stream.
       std::unique_ptr<v1::AnomalyService::Stub> own;
       if (kind == Kind::kOversize || kind == Kind::kNoRead) {
         own = v1::AnomalyService::NewStub(NewChannel());
