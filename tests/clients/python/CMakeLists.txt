@@ -40,7 +40,8 @@ if(TARGET wentwrongd)
   add_dependencies(wentwrong_python_stubs wentwrongd)
 endif()
 
-foreach(module dataset requests client example install retry failover)
+foreach(module dataset requests client example install retry failover
+               security)
   add_test(NAME PythonClient.${module}
     COMMAND ${CMAKE_COMMAND} -E env
       PYTHONPATH=${package_dir}/src:${stub_dir}
