@@ -29,6 +29,8 @@ ww_test(serving_models_test serving_models_test.cc LIBS wentwrong_test_models
 ww_test(limits_test limits_test.cc LIBS wentwrong_limits absl::strings)
 # The same through the server over TCP (gRPC and HTTP).
 ww_test(limits_server_test limits_server_test.cc LIBS wentwrong_server_test_util)
+# Per-token limits from a tokens file.
+ww_test(limits_tokens_test limits_tokens_test.cc LIBS wentwrong_server_test_util)
 
 # Sessions, the registry and the metrics shared by threads (no gRPC in
 # between, so that ThreadSanitizer sees every synchronisation).
