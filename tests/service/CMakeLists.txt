@@ -70,4 +70,4 @@ foreach(name security_auth security_tls security_wentwrongd)
   ww_test(${name}_test ${name}_test.cc LIBS wentwrong_server_test_util
           wentwrong_security_test_certs wentwrong_client)
 endforeach()
-add_dependencies(security_wentwrongd_test wentwrongd)
+add_dependencies(security_wentwrongd_test wentwrongd wentwrong)

@@ -7,6 +7,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <string>
 #include <thread>
@@ -30,12 +31,9 @@ struct Exit {
   std::string err;
 };
 
-// Runs wentwrongd with `args` until it exits; its exit code and stderr.
-Exit RunToExit(const std::vector<std::string>& args) {
-  std::string command = ProgramPath("wentwrongd");
-  for (const std::string& arg : args) command += " '" + arg + "'";
-  command += " --grpc-address=127.0.0.1:0 --http-address=127.0.0.1:0 2>&1";
-  FILE* pipe = popen(command.c_str(), "r");
+// Runs `command` (a shell line) until it exits; its exit code and output.
+Exit RunCommand(const std::string& command) {
+  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
   Exit exit;
   if (pipe == nullptr) return exit;
   char buffer[512];
@@ -43,6 +41,14 @@ Exit RunToExit(const std::vector<std::string>& args) {
   const int status = pclose(pipe);
   exit.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return exit;
+}
+
+// Runs wentwrongd with `args` until it exits.
+Exit RunToExit(const std::vector<std::string>& args) {
+  std::string command = ProgramPath("wentwrongd");
+  for (const std::string& arg : args) command += " '" + arg + "'";
+  return RunCommand(command +
+                    " --grpc-address=127.0.0.1:0 --http-address=127.0.0.1:0");
 }
 
 class SecurityWentwrongdTest : public ::testing::Test {
@@ -122,25 +128,42 @@ TEST_F(SecurityWentwrongdTest, ServesTlsTokensAndAMetricsPort) {
                   "\"metrics_port\":%d}",
                   &grpc_port, &http_port, &daemon_pid, &metrics_port) == 4;
   // In a lambda: its ASSERTs return to the SIGTERM below.
-  if (got_ready)
-    [&] {
-      EXPECT_GT(metrics_port, 0);
-      client::ChannelSecurity security;
-      security.tls_ca = pki_.ca.string();
-      security.tls_server_name = "localhost";
-      security.token = "robot-secret-0123456789";
-      absl::StatusOr<std::shared_ptr<grpc::Channel>> channel =
-          client::MakeChannel("127.0.0.1:" + std::to_string(grpc_port),
-                              security);
-      ASSERT_TRUE(channel.ok()) << channel.status();
-      auto stub = v1::AnomalyService::NewStub(*channel);
-      const Episode& episode = SampleEpisodes().episodes.at(0);
-      absl::StatusOr<client::EpisodeAnswers> answers =
-          client::StreamEpisode(*stub, EpisodeStream(episode));
-      ASSERT_TRUE(answers.ok()) << answers.status();
-      EXPECT_TRUE(answers->status.ok()) << answers->status.error_message();
-      EXPECT_NE(answers->final_identification(), nullptr);
-    }();
+  const auto exercise = [&] {
+    EXPECT_GT(metrics_port, 0);
+    client::ChannelSecurity security;
+    security.tls_ca = pki_.ca.string();
+    security.tls_server_name = "localhost";
+    security.token = "robot-secret-0123456789";
+    absl::StatusOr<std::shared_ptr<grpc::Channel>> channel =
+        client::MakeChannel("127.0.0.1:" + std::to_string(grpc_port), security);
+    ASSERT_TRUE(channel.ok()) << channel.status();
+    auto stub = v1::AnomalyService::NewStub(*channel);
+    const Episode& episode = SampleEpisodes().episodes.at(0);
+    absl::StatusOr<client::EpisodeAnswers> answers =
+        client::StreamEpisode(*stub, EpisodeStream(episode));
+    ASSERT_TRUE(answers.ok()) << answers.status();
+    EXPECT_TRUE(answers->status.ok()) << answers->status.error_message();
+    EXPECT_NE(answers->final_identification(), nullptr);
+
+    // wentwrong replay with the CA and the token file, and without the
+    // token.
+    WriteText(dir_ / "robot.token", "robot-secret-0123456789\n");
+    const char* source = std::getenv("WENTWRONG_SOURCE_DIR");
+    ASSERT_NE(source, nullptr);
+    const std::string replay =
+        ProgramPath("wentwrong") +
+        " replay --server 127.0.0.1:" + std::to_string(grpc_port) +
+        " --tls-ca " + pki_.ca.string() + " --tls-server-name localhost " +
+        source + "/data/sample";
+    Exit with =
+        RunCommand(replay + " --token-file " + (dir_ / "robot.token").string());
+    EXPECT_EQ(with.code, 0) << with.err;
+    EXPECT_THAT(with.err, HasSubstr("9 episodes streamed, 0 failed"));
+    Exit without = RunCommand(replay);
+    EXPECT_NE(without.code, 0);
+    EXPECT_THAT(without.err, HasSubstr("missing bearer token"));
+  };
+  if (got_ready) exercise();
   kill(pid, SIGTERM);
   int status = 0;
   waitpid(pid, &status, 0);
