@@ -28,7 +28,7 @@ struct ServerOptions {
   // Largest request message, gRPC or HTTP body (--max-message-bytes);
   // larger ones get RESOURCE_EXHAUSTED (HTTP 413).
   uint32_t max_message_bytes = 4 * 1024 * 1024;
-  // Limits against abuse per connection and per token (docs/service.md,
+  // Limits against abuse per connection and per token (docs/security.md,
   // "Limits"): --max-streams-per-connection, --max-streams-per-token,
   // --max-messages-per-second-per-connection,
   // --max-messages-per-second-per-token (0: none, the default of each) and
