@@ -21,9 +21,9 @@ from wentwrong.v1 import service_pb2
 
 SAMPLE = None
 # Robot time runs this many times faster than the recorded times: the
-# sample episodes (12 to 38 s) take 0.6 to 2 s, so the client is still
+# sample episodes (12 to 38 s) take 1.2 to 4 s, so the client is still
 # sending when a replica is killed after the first answers.
-SPEED = 20
+SPEED = 10
 FAST = ww.RetryPolicy(initial_backoff=0.05, max_backoff=0.2)
 
 
@@ -124,7 +124,7 @@ class FailoverTest(unittest.TestCase):
                                    timeout=60, retry=FAST)
                 self.addCleanup(client.close)
                 answers, stream = self.stream_and_kill(
-                    client, episode, first, len(expected) // 2, "kill")
+                    client, episode, first, len(expected) // 3, "kill")
                 self.assertEqual(stream.attempts, 2)
                 self.assertEqual(answers, expected)
                 steps = [r.step.step for r in answers if r.HasField("step")]
