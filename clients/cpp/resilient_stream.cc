@@ -143,7 +143,7 @@ absl::Status ResilientStream::Send(v1::EpisodeRequest request) {
   if (done_ && !result_.status.ok()) return ToAbslStatus(result_.status);
   if (finishing_ || cancelled_ || done_) {
     return absl::FailedPreconditionError(
-        "ResilientStream::Send after Finish or Cancel");
+        "ResilientStream::Send after Finish, Cancel or the episode's end");
   }
   if (sent_ == 0 && !request.has_start()) {
     return absl::InvalidArgumentError(

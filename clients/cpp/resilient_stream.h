@@ -134,9 +134,9 @@ class ResilientStream {
   ~ResilientStream();
 
   // Queues `request` to be written and kept for a resend. The first must
-  // be Start (InvalidArgument otherwise); FailedPrecondition after Finish
-  // or Cancel; the episode's final status (not OK) when it already failed
-  // for good.
+  // be Start (InvalidArgument otherwise); FailedPrecondition after Finish,
+  // Cancel or the server's end of the episode (after End); the episode's
+  // final status (not OK) when it already failed for good.
   absl::Status Send(v1::EpisodeRequest request);
 
   struct Result {
