@@ -169,6 +169,9 @@ def main(argv=None):
     parser.add_argument("--tls-cert", help="client certificate (PEM) for "
                         "mutual TLS, with --tls-key")
     parser.add_argument("--tls-key", help="the client certificate's key")
+    parser.add_argument("--tls-server-name", help="the name the server's "
+                        "certificate must carry (default: the target's "
+                        "host)")
     parser.add_argument("--token-file", help="a file holding the bearer "
                         "token sent with every call")
     args = parser.parse_args(argv)
@@ -187,8 +190,10 @@ def main(argv=None):
                                initial_backoff=args.initial_backoff,
                                max_backoff=args.max_backoff)
         tls = None
-        if args.tls_ca or args.tls_cert or args.tls_key:
-            tls = ww.Tls(ca=args.tls_ca, cert=args.tls_cert, key=args.tls_key)
+        if args.tls_ca or args.tls_cert or args.tls_key or \
+                args.tls_server_name:
+            tls = ww.Tls(ca=args.tls_ca, cert=args.tls_cert,
+                         key=args.tls_key, server_name=args.tls_server_name)
         token = None
         if args.token_file:
             with open(args.token_file) as f:

@@ -2,6 +2,9 @@
 with certificates the test makes (certs.py): runs that work, and the
 exceptions of the ones that must not."""
 
+import os
+import subprocess
+import sys
 import unittest
 
 import grpc
@@ -188,6 +191,29 @@ class TokenTest(unittest.TestCase):
 
 
 class EverythingTogetherTest(unittest.TestCase):
+
+    def test_the_example_with_mutual_tls_and_a_token(self):
+        live = server(self, *tls_flags(client_ca=True), tokens_flag())
+        token = CERTS.path("robot.token")
+        with open(token, "w") as f:
+            f.write("tok-robot-7-0123456789\n")
+        example = os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                               "..", "examples", "replay_dataset.py")
+        episode = os.path.join(SAMPLE_DIR, "episodes", "ep004-dis-pick.jsonl")
+        common = ["--server", live.target, "--tls-ca", CERTS.path("ca.pem"),
+                  "--tls-cert", CERTS.path("client.pem"), "--tls-key",
+                  CERTS.path("client.key"), "--tls-server-name", "localhost",
+                  episode]
+        run = subprocess.run([sys.executable, example, "--token-file", token,
+                              *common], capture_output=True, text=True,
+                             timeout=120, check=False)
+        self.assertEqual(run.returncode, 0, run.stderr)
+        self.assertIn("  consensus  DIS (agrees)", run.stdout)
+        run = subprocess.run([sys.executable, example, *common],
+                             capture_output=True, text=True, timeout=120,
+                             check=False)
+        self.assertEqual(run.returncode, 1)
+        self.assertIn("UNAUTHENTICATED: missing bearer token", run.stdout)
 
     def test_mutual_tls_a_token_and_a_replica_killed(self):
         flags = tls_flags(client_ca=True) + [tokens_flag()]
