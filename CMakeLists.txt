@@ -15,11 +15,9 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 # meant for other machines) sets -DWENTWRONG_ARCH=x86-64-v2 or "".
 set(WENTWRONG_ARCH "native" CACHE STRING "value for -march (empty: compiler default)")
 option(WENTWRONG_WERROR "treat warnings as errors" ON)
-option(WENTWRONG_SANITIZE "build with AddressSanitizer and UBSan" OFF)
-option(WENTWRONG_TSAN "build with ThreadSanitizer" OFF)
-# libFuzzer targets in fuzz/ (clang only): every library is instrumented
-# for coverage, AddressSanitizer and UBSan; `make fuzz` builds and runs them.
-option(WENTWRONG_FUZZ "build the libFuzzer targets (clang)" OFF)
+# WENTWRONG_SANITIZE (ASan, UBSan and, with clang, libFuzzer's
+# instrumentation and fuzz/), WENTWRONG_TSAN, WENTWRONG_FUZZ.
+include(cmake/Sanitizers.cmake)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 if(WENTWRONG_WERROR)
@@ -27,22 +25,6 @@ if(WENTWRONG_WERROR)
 endif()
 if(WENTWRONG_ARCH)
   add_compile_options(-march=${WENTWRONG_ARCH})
-endif()
-if(WENTWRONG_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
-  add_link_options(-fsanitize=address,undefined)
-endif()
-if(WENTWRONG_TSAN)
-  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
-  add_link_options(-fsanitize=thread)
-endif()
-if(WENTWRONG_FUZZ)
-  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
-    message(FATAL_ERROR "WENTWRONG_FUZZ needs clang (-DCMAKE_CXX_COMPILER=clang++)")
-  endif()
-  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined
-                      -fno-omit-frame-pointer)
-  add_link_options(-fsanitize=address,undefined)
 endif()
 
 find_package(Protobuf REQUIRED)
@@ -120,6 +102,8 @@ function(ww_test name)
   cmake_parse_arguments(ARG "" "" "LIBS" ${ARGN})
   add_executable(${name} ${ARG_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest_main GTest::gmock)
+  # Empty but in a sanitizer build (cmake/Sanitizers.cmake).
+  target_compile_options(${name} PRIVATE ${WENTWRONG_TEST_COMPILE_OPTIONS})
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
   gtest_discover_tests(${name}
     WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
@@ -127,9 +111,14 @@ function(ww_test name)
     DISCOVERY_TIMEOUT 60)
 endfunction()
 add_subdirectory(tests)
-add_subdirectory(bench)
+# A sanitizer build leaves the benchmarks out of `all` (no test runs them).
+if(WENTWRONG_SANITIZER_BUILD)
+  add_subdirectory(bench EXCLUDE_FROM_ALL)
+else()
+  add_subdirectory(bench)
+endif()
 # Its own binary folder: <build>/dashboard/ holds only the page served.
 add_subdirectory(dashboard dashboard-cmake)
-if(WENTWRONG_FUZZ)
+if(WENTWRONG_FUZZ_TARGETS)
   add_subdirectory(fuzz)
 endif()

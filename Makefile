@@ -5,7 +5,7 @@ CMAKE_FLAGS ?=
 JOBS ?= $(shell nproc)
 SOURCES := $(shell git ls-files '*.cc' '*.h' 2>/dev/null)
 
-.PHONY: all deps configure build test test-asan test-tsan fuzz demo eval-demo models format check-format bench clean
+.PHONY: all deps configure build test asan-build test-asan test-tsan fuzz demo eval-demo models format check-format bench clean
 
 all: build
 
@@ -24,53 +24,59 @@ test: build check-format
 	@echo "== running the tests"
 	@ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
 
-# The whole suite under AddressSanitizer and UndefinedBehaviorSanitizer, in
-# build-asan/. (-Werror off: GCC 12 warns falsely inside Eigen there.)
-test-asan: deps
-	@echo "== building into build-asan/ with AddressSanitizer and UBSan"
-	@cmake -S . -B build-asan -G Ninja -DCMAKE_CXX_COMPILER_LAUNCHER=ccache \
-	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DWENTWRONG_SANITIZE=ON \
-	  -DWENTWRONG_WERROR=OFF $(CMAKE_FLAGS) >/dev/null
-	@cmake --build build-asan -j $(JOBS)
-	@echo "== running the tests under the sanitizers"
-	@UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
-	  ctest --test-dir build-asan --output-on-failure -j $(JOBS)
+# The sanitizer builds (docs/reliability.md, "Sanitizers"): clang 14, -O1,
+# line tables only, the benchmarks left out. build-asan/ is one build for
+# two uses: AddressSanitizer and UBSan over every target, which also carry
+# libFuzzer's instrumentation, so `make test-asan` runs the whole suite in it
+# and `make fuzz` the fuzz targets of fuzz/ from the same objects.
+# SAN_TIMEOUT is ctest's limit for one test (the release default is 1,500 s).
+SAN_CMAKE = cmake -S . -G Ninja -DCMAKE_CXX_COMPILER=clang++ \
+  -DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_BUILD_TYPE=RelWithDebInfo
+SAN_TIMEOUT ?= 600
+SAN_ENV = UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
+  ASAN_OPTIONS=detect_leaks=1:abort_on_error=0
 
-# The concurrency of sessions, the model registry and the metrics under
-# ThreadSanitizer, in build-tsan/ (RelWithDebInfo; -Werror off as for
-# test-asan): threads sharing one model set, reloads while sessions start,
-# scrapes while they run, dashboard watchers reading while sessions step.
-# The gRPC server tests are left out: Debian's gRPC
-# is not built with ThreadSanitizer, which then cannot see how gRPC orders a
-# reactor's reactions and reports races that are not there
-# (docs/service.md, "Threads").
-TSAN_TESTS := concurrency_test session_test identify_test serving_models_test episode_feed_test
-TSAN_SUITES := ConcurrencyTest|SessionTest|SessionCreateTest|GenericSessionTest|IdentifyTest|RunIdentifyTest|ExpandIdentifyRequestTest|ServingModelSetTest|ModelRegistryTest|Each/ObservationRefusalTest|EpisodeFeedTest
+asan-build: deps
+	@scripts/install-deps.sh --fuzz
+	@echo "== building into build-asan/ with clang, ASan, UBSan and libFuzzer's instrumentation"
+	@$(SAN_CMAKE) -B build-asan -DWENTWRONG_FUZZ=ON $(CMAKE_FLAGS) >/dev/null
+	@nice cmake --build build-asan -j $(JOBS)
+
+test-asan: asan-build
+	@echo "== running every test under ASan and UBSan"
+	@$(SAN_ENV) ctest --test-dir build-asan --output-on-failure -j $(JOBS) \
+	  --timeout $(SAN_TIMEOUT)
+
+# The whole suite under ThreadSanitizer in build-tsan/ (clang, as above).
+# Debian's gRPC, protobuf and Abseil are not built with it, so TSan cannot
+# see how gRPC orders the reactions of a reactor across its threads; the
+# reports that come only from that are suppressed by scripts/tsan.supp, each
+# entry with its reason. Left out by name (TSAN_EXCLUDE, with the reason in
+# docs/reliability.md, "ThreadSanitizer"):
+TSAN_EXCLUDE ?=
+TSAN_ENV = TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 \
+  suppressions=$(CURDIR)/scripts/tsan.supp"
 test-tsan: deps
-	@echo "== building the concurrency tests into build-tsan/ with ThreadSanitizer"
-	@cmake -S . -B build-tsan -G Ninja -DCMAKE_CXX_COMPILER_LAUNCHER=ccache \
-	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DWENTWRONG_TSAN=ON \
-	  -DWENTWRONG_WERROR=OFF $(CMAKE_FLAGS) >/dev/null
-	@cmake --build build-tsan -j $(JOBS) --target $(TSAN_TESTS)
-	@echo "== running them under ThreadSanitizer"
-	@TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1" \
-	  ctest --test-dir build-tsan --output-on-failure -j $(JOBS) \
-	  -R '^($(TSAN_SUITES))\.'
+	@scripts/install-deps.sh --fuzz
+	@echo "== building into build-tsan/ with clang and ThreadSanitizer"
+	@$(SAN_CMAKE) -B build-tsan -DWENTWRONG_TSAN=ON $(CMAKE_FLAGS) >/dev/null
+	@nice cmake --build build-tsan -j $(JOBS)
+	@echo "== running every test under ThreadSanitizer"
+	@$(TSAN_ENV) ctest --test-dir build-tsan --output-on-failure -j $(JOBS) \
+	  --timeout $(SAN_TIMEOUT) $(if $(TSAN_EXCLUDE),-E '$(TSAN_EXCLUDE)')
 
-# The libFuzzer targets (fuzz/, docs/reliability.md) in build-fuzz/ with
-# clang, AddressSanitizer and UBSan, each run for FUZZ_SECONDS on seed
-# corpora made from the sample data; prints each one's figures.
+# The libFuzzer targets (fuzz/, docs/reliability.md) from build-asan/, each
+# run for FUZZ_SECONDS on seed corpora made from the sample data,
+# FUZZ_JOBS at a time; prints each one's figures.
 FUZZ_SECONDS ?= 60
+FUZZ_JOBS ?= 1
 fuzz: deps
 	@scripts/install-deps.sh --fuzz
-	@echo "== building the fuzz targets into build-fuzz/ with clang"
-	@CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja \
-	  -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_CXX_COMPILER_LAUNCHER=ccache \
-	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DWENTWRONG_FUZZ=ON \
-	  -DWENTWRONG_WERROR=OFF $(CMAKE_FLAGS) >/dev/null
-	@cmake --build build-fuzz -j $(JOBS) --target fuzz_targets wentwrong
-	@echo "== running each fuzz target for $(FUZZ_SECONDS) s"
-	@scripts/fuzz.sh build-fuzz $(FUZZ_SECONDS)
+	@echo "== building the fuzz targets into build-asan/ with clang"
+	@$(SAN_CMAKE) -B build-asan -DWENTWRONG_FUZZ=ON $(CMAKE_FLAGS) >/dev/null
+	@nice cmake --build build-asan -j $(JOBS) --target fuzz_targets wentwrong
+	@echo "== running each fuzz target for $(FUZZ_SECONDS) s, $(FUZZ_JOBS) at a time"
+	@FUZZ_JOBS=$(FUZZ_JOBS) scripts/fuzz.sh build-asan $(FUZZ_SECONDS)
 
 # Starts wentwrongd on models/, replays data/sample to it and stops it.
 demo: build
