@@ -763,6 +763,7 @@ absl::StatusOr<LoadReport> Run(const std::string& target,
       MixCount(options.robots, options.misbehave_fraction);
   mix_options.model_set = options.model_set;
   mix_options.engines = options.engines;
+  mix_options.security = options.security;
   std::unique_ptr<MixClients> mix;
   if (mix_options.idle_clients + mix_options.misbehaving_clients > 0) {
     mix = std::make_unique<MixClients>(target, &episodes, mix_options);

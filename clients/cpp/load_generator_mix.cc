@@ -188,10 +188,17 @@ MixClients::~MixClients() { Stop(); }
 
 std::shared_ptr<grpc::Channel> MixClients::NewChannel() const {
   grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(4 << 20);
-  // Room for the oversize request, which the server is to refuse.
-  args.SetMaxSendMessageSize(options_.server_max_message_bytes + (1 << 20));
   args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  // Room for the oversize request, which the server is to refuse.
+  const int max_bytes = options_.server_max_message_bytes + (1 << 20);
+  // TLS and the token as the robots' channels, whose making checked the
+  // files; should they have gone since, the plaintext channel's calls fail
+  // and are counted as such.
+  absl::StatusOr<std::shared_ptr<grpc::Channel>> made =
+      MakeChannel(target_, options_.security, max_bytes, args);
+  if (made.ok()) return *std::move(made);
+  args.SetMaxReceiveMessageSize(max_bytes);
+  args.SetMaxSendMessageSize(max_bytes);
   return grpc::CreateCustomChannel(target_, grpc::InsecureChannelCredentials(),
                                    args);
 }

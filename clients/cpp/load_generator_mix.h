@@ -17,6 +17,7 @@
 #include <thread>
 #include <vector>
 
+#include "clients/cpp/episode_client.h"
 #include "engine/data/dataset.h"
 #include "grpcpp/grpcpp.h"
 #include "wentwrong/v1/service.grpc.pb.h"
@@ -57,6 +58,9 @@ struct MixOptions {
   // The server's --max-message-bytes: the oversize misbehaviour sends a
   // request 64 KiB larger. Default 4 MiB (wentwrongd's default).
   int server_max_message_bytes = 4 << 20;
+  // TLS and the bearer token of the clients' channels (episode_client.h);
+  // RunLoad passes LoadOptions.security. Default: plaintext, no token.
+  ChannelSecurity security;
   // Seconds a misbehaving client waits between its streams (>= 0).
   // Default 1.
   double misbehave_pause_seconds = 1;

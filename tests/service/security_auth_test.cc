@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "clients/cpp/episode_client.h"
+#include "clients/cpp/load_generator.h"
 #include "gmock/gmock.h"
 #include "google/protobuf/util/json_util.h"
 #include "grpcpp/generic/generic_stub.h"
@@ -324,6 +325,36 @@ TEST_F(SecurityAuthTest, TheClientLibrarySendsItsTokenOnEveryCall) {
   // The reader token has no stream scope: the metadata is the token's.
   EXPECT_EQ(IdentifyOnce(*stub, std::nullopt).error_message(),
             "token 'reader' lacks scope 'stream'");
+}
+
+TEST_F(SecurityAuthTest, TheLoadGeneratorSendsItsTokenOnEveryStream) {
+  client::LoadOptions options;
+  options.robots = 4;
+  options.rate_hz = 20;
+  options.duration_seconds = 2;
+  options.channels = 2;
+  options.misbehave_fraction = 0.25;  // one misbehaving client
+  const std::string target = "127.0.0.1:" + std::to_string(running_.ports.grpc);
+  const std::vector<Episode>& episodes = SampleEpisodes().episodes;
+
+  absl::StatusOr<client::LoadReport> refused =
+      client::RunLoad(target, episodes, options);
+  ASSERT_TRUE(refused.ok()) << refused.status();
+  EXPECT_GT(refused->stream_errors, 0u);
+  EXPECT_EQ(refused->observations_answered, 0u);
+
+  options.security.token = kStreamToken;
+  absl::StatusOr<client::LoadReport> taken =
+      client::RunLoad(target, episodes, options);
+  ASSERT_TRUE(taken.ok()) << taken.status();
+  EXPECT_EQ(taken->unexpected(), 0u)
+      << (taken->error_examples.empty() ? "" : taken->error_examples[0])
+      << (taken->mix.unexpected_examples.empty()
+              ? ""
+              : taken->mix.unexpected_examples[0]);
+  EXPECT_GT(taken->observations_answered, 0u);
+  // The misbehaving client's streams got their own errors, not the token's.
+  EXPECT_GT(taken->mix.misbehaved_total(), 0u);
 }
 
 // Waits (up to 30 s) until wentwrong_tokens_reloads_total{outcome} is
