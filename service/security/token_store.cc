@@ -15,6 +15,7 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 
@@ -24,6 +25,14 @@ namespace {
 // Shorter tokens are refused: a bearer token is a password that a client
 // sends on every call, and a short one can be guessed.
 constexpr size_t kMinTokenLength = 16;
+
+// A field of a bad line, quoted, for an error: a field as long as a token
+// could be one in the wrong column, so it is described, not shown.
+std::string Shown(absl::string_view field) {
+  if (field.size() < kMinTokenLength) return absl::StrCat("\"", field, "\"");
+  return absl::StrFormat("of %d characters (not shown: it could be a token)",
+                         field.size());
+}
 
 bool ValidName(absl::string_view name) {
   if (name.empty() || name.size() > 64) return false;
@@ -48,9 +57,9 @@ absl::StatusOr<uint32_t> ParseScopes(absl::string_view text) {
       scopes |= static_cast<uint32_t>(Scope::kMetrics);
     } else {
       return absl::InvalidArgumentError(absl::StrFormat(
-          "unknown scope \"%s\" (want a comma list of stream, read, metrics, "
+          "unknown scope %s (want a comma list of stream, read, metrics, "
           "or *)",
-          part));
+          Shown(part)));
     }
   }
   return scopes;
@@ -61,9 +70,9 @@ absl::Status ParseLimit(absl::string_view field, TokenLimits* limits,
   const size_t eq = field.find('=');
   if (eq == absl::string_view::npos) {
     return absl::InvalidArgumentError(absl::StrFormat(
-        "\"%s\": want key=value (max_streams, max_messages_per_second, "
+        "field %s: want key=value (max_streams, max_messages_per_second, "
         "max_message_bytes)",
-        field));
+        Shown(field)));
   }
   const std::string key(field.substr(0, eq));
   const absl::string_view value = field.substr(eq + 1);
@@ -74,8 +83,9 @@ absl::Status ParseLimit(absl::string_view field, TokenLimits* limits,
   if (key == "max_streams" || key == "max_message_bytes") {
     uint32_t n = 0;
     if (!absl::SimpleAtoi(value, &n) || n == 0) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "%s=%s: want a whole number from 1 to %d", key, value, UINT32_MAX));
+      return absl::InvalidArgumentError(
+          absl::StrFormat("%s=%s: want a whole number from 1 to %d", key,
+                          Shown(value), UINT32_MAX));
     }
     (key == "max_streams" ? limits->max_streams : limits->max_message_bytes) =
         n;
@@ -84,16 +94,17 @@ absl::Status ParseLimit(absl::string_view field, TokenLimits* limits,
   if (key == "max_messages_per_second") {
     double rate = 0;
     if (!absl::SimpleAtod(value, &rate) || !std::isfinite(rate) || rate <= 0) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "%s=%s: want a number of messages per second above 0", key, value));
+      return absl::InvalidArgumentError(
+          absl::StrFormat("%s=%s: want a number of messages per second above 0",
+                          key, Shown(value)));
     }
     limits->max_messages_per_second = rate;
     return absl::OkStatus();
   }
   return absl::InvalidArgumentError(absl::StrFormat(
-      "unknown field \"%s\" (want max_streams, max_messages_per_second or "
+      "unknown field %s (want max_streams, max_messages_per_second or "
       "max_message_bytes)",
-      key));
+      Shown(key)));
 }
 
 // `header` without the "Bearer " scheme (case-insensitive, RFC 6750), or
@@ -166,8 +177,8 @@ absl::StatusOr<TokenTable> ParseTokens(std::string_view std_text,
     principal.name = std::string(fields[0]);
     if (!ValidName(principal.name)) {
       return fail(absl::StrFormat(
-          "name \"%s\": want 1 to 64 letters, digits, '-', '_' or '.'",
-          principal.name));
+          "name %s: want 1 to 64 letters, digits, '-', '_' or '.'",
+          Shown(principal.name)));
     }
     if (auto [it, added] = names.emplace(principal.name, number); !added) {
       return fail(absl::StrFormat("name \"%s\" is already on line %d",

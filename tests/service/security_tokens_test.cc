@@ -89,11 +89,12 @@ TEST(TokensFileTest, ErrorsNameTheFileLineAndProblem) {
   EXPECT_THAT(ErrorOf("b short stream\n"),
               HasSubstr("tokens.txt:1: the token of \"b\" has 5 characters: "
                         "want at least 16"));
-  EXPECT_THAT(ErrorOf("b bbbbbbbbbbbbbbbbbbbb stream max_streams=0\n"),
-              HasSubstr("tokens.txt:1: max_streams=0: want a whole number"));
+  EXPECT_THAT(
+      ErrorOf("b bbbbbbbbbbbbbbbbbbbb stream max_streams=0\n"),
+      HasSubstr("tokens.txt:1: max_streams=\"0\": want a whole number"));
   EXPECT_THAT(ErrorOf("b bbbbbbbbbbbbbbbbbbbb stream "
                       "max_messages_per_second=-1\n"),
-              HasSubstr("tokens.txt:1: max_messages_per_second=-1"));
+              HasSubstr("tokens.txt:1: max_messages_per_second=\"-1\""));
   EXPECT_THAT(ErrorOf("b bbbbbbbbbbbbbbbbbbbb stream burst=3\n"),
               HasSubstr("tokens.txt:1: unknown field \"burst\""));
   EXPECT_THAT(ErrorOf("b bbbbbbbbbbbbbbbbbbbb stream max_streams=1 "
@@ -101,9 +102,21 @@ TEST(TokensFileTest, ErrorsNameTheFileLineAndProblem) {
               HasSubstr("tokens.txt:1: max_streams is given twice"));
   EXPECT_THAT(ErrorOf("b/c bbbbbbbbbbbbbbbbbbbb stream\n"),
               HasSubstr("tokens.txt:1: name \"b/c\""));
-  // A token never appears in an error, even when the line is wrong.
+  // A token never appears in an error, even when the line is wrong or
+  // the token is in another column.
   EXPECT_THAT(ErrorOf("b bbbbbbbbbbbbbbbbbbbb nope\n"),
               ::testing::Not(HasSubstr("bbbbbbbbbbbbbbbbbbbb")));
+  const std::string swapped = ErrorOf(
+      "b stream cccccccccccccccccccccccc\n"
+      "dddddddddddddddddddddddd eeeeeeeeeeeeeeeeeeeeeeee read\n");
+  EXPECT_THAT(ErrorOf("b bbbbbbbbbbbbbbbbbbbb cccccccccccccccccccccccc\n"),
+              HasSubstr("tokens.txt:1: unknown scope of 24 characters (not "
+                        "shown: it could be a token)"));
+  EXPECT_THAT(ErrorOf("dddddddddddddddddddd/ eeeeeeeeeeeeeeeeeeeeeeee read\n"),
+              HasSubstr("tokens.txt:1: name of 21 characters (not shown"));
+  EXPECT_THAT(ErrorOf("b bbbbbbbbbbbbbbbbbbbb read cccccccccccccccccccccccc\n"),
+              HasSubstr("tokens.txt:1: field of 24 characters (not shown"));
+  EXPECT_THAT(swapped, ::testing::Not(HasSubstr("cccccccccccc")));
 }
 
 TEST(TokenStoreTest, WithoutAFileEveryCallerIsAnonymous) {
