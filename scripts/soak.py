@@ -15,9 +15,10 @@ Checks (each failure makes the exit code 1):
     every reopened episode complete, every idle client told why, every
     misbehaving client given its expected error;
   - every kind of mixed-in client exercised (when its fraction is > 0);
-  - memory flat: the mean RSS of the last three samples is at most
-    (1 + --rss-tolerance) times the RSS at the baseline, min(5 minutes, a
-    third of the run) after the start;
+  - memory flat: the median RSS of the run's last W seconds is at most
+    (1 + --rss-tolerance) times the median of W seconds from the baseline,
+    min(5 minutes, a third of the run) after the start, W = min(2 minutes,
+    a sixth of the run);
   - no crash: wentwrongd alive at every sample and exiting 0 on SIGTERM;
   - every good reload swapped in its new version; the corrupted bundle
     refused (wentwrong_model_reloads_total{result="failed"} up by one) with
@@ -313,6 +314,7 @@ def main(argv):
     next_sample, next_reload, reload_no = a.sample_every + 1, a.reload_every, 0
     cpu0, cpu_t0 = cpu_seconds(server.pid), time.monotonic()
     load_cpu0 = cpu_seconds(load.pid)
+    load_cpu_last = None  # (CPU seconds, when) at the last sample
     while load.poll() is None:
         now = time.monotonic() - t0
         if a.reload_every and reload_no < reloads_planned and now >= next_reload:
@@ -366,6 +368,9 @@ def main(argv):
                 m = []
             row = last_csv_row(csv_path) or {}
             cpu = cpu_seconds(server.pid)
+            load_now = cpu_seconds(load.pid)
+            if load_now is not None:
+                load_cpu_last = (load_now, time.monotonic())
             sample = {
                 "t": round(now),
                 "rss_mib": rss_mib(server.pid),
@@ -401,7 +406,6 @@ def main(argv):
         time.sleep(0.2)
     elapsed = time.monotonic() - t0
     cpu1 = cpu_seconds(server.pid)
-    load_cpu1 = cpu_seconds(load.pid)  # None once it exited
     try:
         load.wait(timeout=duration + 300)
     except subprocess.TimeoutExpired:
@@ -454,31 +458,17 @@ def main(argv):
         failures.append(f"{len(reloads)} of {reloads_planned} reloads ran")
     if 0 < corrupt_at <= reloads_planned and not any(r["corrupt"] for r in reloads):
         failures.append("the corrupted bundle was never dropped")
-    baseline_t = min(300, duration / 3)
-    rss = [s for s in samples if s["rss_mib"] is not None]
-    memory = {}
-    if len(rss) >= 4:
-        base = min(rss, key=lambda s: abs(s["t"] - baseline_t))
-        end = sum(s["rss_mib"] for s in rss[-3:]) / 3
-        memory = {"baseline_t": base["t"], "baseline": base["rss_mib"],
-                  "end": end, "max": max(s["rss_mib"] for s in rss)}
-        after = [s for s in rss if s["t"] >= base["t"]]
-        if len(after) >= 2:
-            n = len(after)
-            mt = sum(s["t"] for s in after) / n
-            mr = sum(s["rss_mib"] for s in after) / n
-            var = sum((s["t"] - mt) ** 2 for s in after)
-            memory["slope_mib_per_hour"] = 3600 * sum(
-                (s["t"] - mt) * (s["rss_mib"] - mr) for s in after) / var if var else 0
-        if end > base["rss_mib"] * (1 + a.rss_tolerance):
-            failures.append(f"memory grew: {end:.1f} MiB at the end, "
-                            f"{base['rss_mib']:.1f} MiB at {base['t']} s")
-    else:
+    memory = memory_check(samples, duration)
+    if not memory:
         failures.append("too few memory samples")
+    elif memory["end"] > memory["baseline"] * (1 + a.rss_tolerance):
+        failures.append(
+            f"memory grew: {memory['end']:.1f} MiB at the end, "
+            f"{memory['baseline']:.1f} MiB from {memory['baseline_t']:.0f} s")
     server_cpu = (cpu1 - cpu0) / elapsed if cpu1 is not None and cpu0 is not None else None
     load_cpu = None
-    if load_cpu0 is not None and load_cpu1 is not None:
-        load_cpu = (load_cpu1 - load_cpu0) / elapsed
+    if load_cpu0 is not None and load_cpu_last is not None:
+        load_cpu = (load_cpu_last[0] - load_cpu0) / (load_cpu_last[1] - t0)
 
     write_report(a, samples, reloads, summary, final, memory, failures,
                  server_cpu, load_cpu, resume, load_cmd)
@@ -488,6 +478,44 @@ def main(argv):
     log(f"{'PASSED' if not failures else 'FAILED'}: report in "
         f"{os.path.join(a.out, 'report.md')}")
     return 1 if failures else 0
+
+
+def median(values):
+    v = sorted(values)
+    n = len(v)
+    return (v[n // 2] + v[(n - 1) // 2]) / 2
+
+
+def memory_check(samples, duration):
+    """The RSS figures of the memory check: the median of the samples in
+    the window of W = min(120 s, a sixth of the run) from the baseline time
+    min(5 minutes, a third of the run), the median of the last W seconds of
+    samples, the largest, and the least-squares slope from the baseline on.
+    Medians, since RSS moves by several MiB from sample to sample (a 4 MiB
+    request, 3,000 answers piling up). Empty with fewer than four samples."""
+    rss = [s for s in samples if s["rss_mib"] is not None]
+    if len(rss) < 4:
+        return {}
+    baseline_t = min(300, duration / 3)
+    window = min(120, duration / 6)
+    base = [s for s in rss if baseline_t <= s["t"] < baseline_t + window]
+    if not base:
+        base = [min(rss, key=lambda s: abs(s["t"] - baseline_t))]
+    last_t = rss[-1]["t"]
+    tail = [s for s in rss if s["t"] > last_t - window] or rss[-1:]
+    memory = {"baseline_t": base[0]["t"], "baseline": median(
+        [s["rss_mib"] for s in base]), "end": median(
+        [s["rss_mib"] for s in tail]), "max": max(s["rss_mib"] for s in rss),
+        "window": window}
+    after = [s for s in rss if s["t"] >= base[0]["t"]]
+    n = len(after)
+    if n >= 2:
+        mt = sum(s["t"] for s in after) / n
+        mr = sum(s["rss_mib"] for s in after) / n
+        var = sum((s["t"] - mt) ** 2 for s in after)
+        memory["slope_mib_per_hour"] = 3600 * sum(
+            (s["t"] - mt) * (s["rss_mib"] - mr) for s in after) / var if var else 0
+    return memory
 
 
 def write_samples(a, samples):
@@ -590,11 +618,12 @@ def write_report(a, samples, reloads, summary, final, memory, failures,
     lines += ["", "## Memory", ""]
     if memory:
         lines.append(
-            f"RSS {memory['baseline']:.1f} MiB at {memory['baseline_t']} s "
-            f"(baseline), {memory['end']:.1f} MiB at the end (mean of the last "
-            f"three samples), {memory['max']:.1f} MiB at most; slope after the "
-            f"baseline {memory.get('slope_mib_per_hour', 0):+.1f} MiB/hour; "
-            f"allowed: +{100 * a.rss_tolerance:.0f} %.")
+            f"RSS {memory['baseline']:.1f} MiB from {memory['baseline_t']} s "
+            f"(baseline: the median of {memory['window']:.0f} s of samples), "
+            f"{memory['end']:.1f} MiB at the end (the median of the last "
+            f"{memory['window']:.0f} s), {memory['max']:.1f} MiB at most; slope "
+            f"from the baseline on {memory.get('slope_mib_per_hour', 0):+.1f} "
+            f"MiB/hour; allowed: +{100 * a.rss_tolerance:.0f} %.")
     lines += ["", "## Reloads", ""]
     for r in reloads:
         lines.append(
