@@ -66,6 +66,7 @@ struct Flags {
   std::string tokens_file;
   double tokens_reload_every;
   std::string metrics_address;
+  int64_t resume_versions;
 };
 
 void Register(wentwrong::cli::FlagSet& set, Flags& f) {
@@ -110,6 +111,9 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
                 "seconds SIGTERM waits for running streams");
   set.AddDouble("reload-every", &f.reload_every,
                 "seconds between model reloads (0: only on SIGHUP)");
+  set.AddInt("resume-versions", &f.resume_versions,
+             "versions before the served one a resumed stream may still "
+             "run on, loaded when first asked for (0: none)");
   set.AddDouble("unknown-confidence", &f.unknown_confidence,
                 "an anomaly is UNKNOWN below this engine confidence");
   set.AddInt("threads", &f.threads, "HTTP worker threads (0: one per CPU)");
@@ -262,6 +266,9 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   if (!(f.raw_max_wait >= 0 && f.raw_max_wait <= 60)) {
     return absl::InvalidArgumentError("--raw-max-wait: want 0..60 seconds");
   }
+  if (f.resume_versions < 0 || f.resume_versions > 100) {
+    return absl::InvalidArgumentError("--resume-versions: want 0..100");
+  }
   if (!(f.raw_max_time_jump > 0 && f.raw_max_time_jump <= 3600)) {
     return absl::InvalidArgumentError(
         "--raw-max-time-jump: want more than 0, at most 3600 seconds");
@@ -270,6 +277,7 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   options->http_address = f.http_address;
   options->models = f.models;
   options->model_set = f.model_set;
+  options->resume_versions = static_cast<uint32_t>(f.resume_versions);
   options->max_sessions = static_cast<uint32_t>(f.max_sessions);
   options->max_message_bytes = static_cast<uint32_t>(f.max_message_bytes);
   options->limits.max_streams_per_connection =
@@ -385,7 +393,8 @@ int main(int argc, char** argv) {
           defaults.tls_client_ca.string(),
           defaults.tokens_file.string(),
           defaults.tokens_reload_every_s,
-          defaults.metrics_address};
+          defaults.metrics_address,
+          defaults.resume_versions};
   wentwrong::cli::FlagSet flags("wentwrongd [--flag value]...");
   Register(flags, f);
   ServerOptions options;

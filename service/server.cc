@@ -29,6 +29,7 @@ ModelRegistryOptions RegistryOptions(const ServerOptions& options) {
   ModelRegistryOptions registry;
   registry.root = options.models;
   registry.default_name = options.model_set;
+  registry.resume_versions = options.resume_versions;
   return registry;
 }
 

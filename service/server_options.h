@@ -68,6 +68,9 @@ struct ServerOptions {
   // (GRPC_ARG_MAX_CONNECTION_AGE_GRACE_MS).
   double max_connection_age_s = 600;
   double max_connection_age_grace_s = 300;
+  // Versions before the served one that a resumed stream may still run on
+  // (--resume-versions; ModelRegistryOptions::resume_versions).
+  uint32_t resume_versions = 2;
   // Reload the model sets this often (--reload-every, seconds; 0 never;
   // SIGHUP reloads in wentwrongd either way).
   double reload_every_s = 0;

@@ -54,8 +54,12 @@ absl::StatusOr<std::unique_ptr<Session>> ServiceCore::StartSession(
     const v1::Start& start, SessionObserver* observer, Slot* slot) {
   absl::StatusOr<Slot> admitted = Admit();
   if (!admitted.ok()) return admitted.status();
+  // A resumed stream must run on the version it began on.
   absl::StatusOr<std::shared_ptr<const ServingModelSet>> models =
-      models_->Find(start.model_set());
+      start.options().has_resume()
+          ? models_->FindVersion(start.model_set(),
+                                 start.options().resume().model_version())
+          : models_->Find(start.model_set());
   if (!models.ok()) return models.status();
   absl::StatusOr<std::unique_ptr<Session>> session =
       Session::Create(start, *std::move(models), session_options_, observer);

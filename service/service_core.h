@@ -49,7 +49,10 @@ class ServiceCore {
   [[nodiscard]] absl::StatusOr<Slot> Admit();
 
   // Admits and starts a session for `start` (model set found through the
-  // registry: NotFound for an unknown set; then Session::Create's errors).
+  // registry: NotFound for an unknown set; a resumed stream's
+  // (start.options.resume) exact version through FindVersion:
+  // FailedPrecondition when it is not available; then Session::Create's
+  // errors).
   // `observer` may be null and must outlive the session.
   [[nodiscard]] absl::StatusOr<std::unique_ptr<Session>> StartSession(
       const v1::Start& start, SessionObserver* observer, Slot* slot);

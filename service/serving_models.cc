@@ -121,6 +121,24 @@ ModelRegistry::ModelRegistry(ModelRegistryOptions options)
 
 namespace {
 
+// A version read from its folder, built for serving.
+absl::StatusOr<std::shared_ptr<const ServingModelSet>> Build(
+    const model::ModelSetVersion& read) {
+  absl::StatusOr<model::LoadedModelSet> loaded = model::LoadEngines(read);
+  if (!loaded.ok()) return loaded.status();
+  return ServingModelSet::Create(*std::move(loaded));
+}
+
+// Version `version` of root/name, built for serving.
+absl::StatusOr<std::shared_ptr<const ServingModelSet>> LoadVersion(
+    const ModelRegistryOptions& options, const std::string& name,
+    const std::string& version) {
+  absl::StatusOr<model::ModelSetVersion> read =
+      model::ReadVersion(options.root / name / version, options.read);
+  if (!read.ok()) return read.status();
+  return Build(*read);
+}
+
 // The newest version of root/name newer than `served` (empty: none yet),
 // built for serving; null when there is none or it does not load (then
 // `failures` says why). Versions still being written (no MANIFEST) are
@@ -138,22 +156,15 @@ std::shared_ptr<const ServingModelSet> LoadNewer(
   for (auto v = versions->rbegin(); v != versions->rend() && *v > served; ++v) {
     absl::StatusOr<model::ModelSetVersion> read =
         model::ReadVersion(options.root / name / *v, options.read);
-    absl::Status status = read.status();
-    if (read.ok()) {
-      absl::StatusOr<model::LoadedModelSet> loaded = model::LoadEngines(*read);
-      if (loaded.ok()) {
-        absl::StatusOr<std::shared_ptr<const ServingModelSet>> serving =
-            ServingModelSet::Create(*std::move(loaded));
-        if (serving.ok()) return *std::move(serving);
-        status = serving.status();
-      } else {
-        status = loaded.status();
-      }
-    } else if (status.code() == absl::StatusCode::kFailedPrecondition) {
+    if (!read.ok() &&
+        read.status().code() == absl::StatusCode::kFailedPrecondition) {
       continue;  // incomplete: still being written
     }
+    absl::StatusOr<std::shared_ptr<const ServingModelSet>> serving =
+        read.ok() ? Build(*read) : read.status();
+    if (serving.ok()) return *std::move(serving);
     failures->push_back(
-        absl::StrCat(name, " version ", *v, ": ", status.message(),
+        absl::StrCat(name, " version ", *v, ": ", serving.status().message(),
                      served.empty() ? "" : "; serving " + served));
   }
   if (served.empty() && failures->empty()) {
@@ -208,6 +219,62 @@ absl::StatusOr<std::shared_ptr<const ServingModelSet>> ModelRegistry::Find(
   return absl::NotFoundError(
       absl::StrCat("model set \"", wanted, "\" is not served (served: ",
                    served.empty() ? "none" : absl::StrJoin(served, ", "), ")"));
+}
+
+absl::StatusOr<std::shared_ptr<const ServingModelSet>>
+ModelRegistry::FindVersion(const std::string& name,
+                           const std::string& version) const {
+  absl::StatusOr<std::shared_ptr<const ServingModelSet>> served = Find(name);
+  if (!served.ok()) return served.status();
+  const std::string& current = (*served)->set.version;
+  if (version == current) return served;
+  const std::string& set_name = (*served)->set.name;
+  const auto refuse = [&](absl::string_view why) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "cannot resume: start.options.resume.model_version is ", version,
+        " but model set ", set_name, " is served at version ", current,
+        " here, whose answers could differ, and ", version, " ", why,
+        "; start the episode anew"));
+  };
+  // The versions a resume may ask for: the newest resume_versions before
+  // the served one. Checking the name against the folder's listing also
+  // keeps a client's string out of any path.
+  absl::StatusOr<std::vector<std::string>> versions =
+      model::ListVersions(options_.root, set_name);
+  if (!versions.ok()) {
+    return refuse(
+        absl::StrCat("cannot be looked for: ", versions.status().message()));
+  }
+  std::vector<std::string> eligible;
+  for (auto v = versions->rbegin();
+       v != versions->rend() && eligible.size() < options_.resume_versions;
+       ++v) {
+    if (*v < current) eligible.push_back(*v);
+  }
+  if (std::find(eligible.begin(), eligible.end(), version) == eligible.end()) {
+    return refuse(absl::StrCat("is not one of the ", options_.resume_versions,
+                               " versions before it in the model folder "
+                               "(--resume-versions)"));
+  }
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto& kept = older_[set_name];
+    for (auto it = kept.begin(); it != kept.end();) {
+      const bool still = std::find(eligible.begin(), eligible.end(),
+                                   it->first) != eligible.end();
+      it = still ? std::next(it) : kept.erase(it);
+    }
+    auto found = kept.find(version);
+    if (found != kept.end()) return found->second;
+  }
+  // Loaded outside the lock; two resumes racing both load, the first kept.
+  absl::StatusOr<std::shared_ptr<const ServingModelSet>> loaded =
+      LoadVersion(options_, set_name, version);
+  if (!loaded.ok()) {
+    return refuse(absl::StrCat("does not load: ", loaded.status().message()));
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  return older_[set_name].emplace(version, *std::move(loaded)).first->second;
 }
 
 std::vector<v1::ModelSetSummary> ModelRegistry::List() const {

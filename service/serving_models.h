@@ -44,6 +44,14 @@ struct ModelRegistryOptions {
   std::filesystem::path root = "models";
   // The set a Start without model_set gets (flag --model-set).
   std::string default_name = "default";
+  // How many versions older than the served one a resumed stream
+  // (StartOptions.resume) may ask for, per model set (flag
+  // --resume-versions): the newest this many versions before the served
+  // one in the model folder. Each is loaded on its first resume and kept
+  // while it stays among them, so a stream that began before a reload (or
+  // on a replica that reloaded earlier) resumes on the version it began
+  // on. 0: only the served version.
+  uint32_t resume_versions = 2;
   model::ModelSetReadOptions read;
 };
 
@@ -64,6 +72,15 @@ class ModelRegistry {
   [[nodiscard]] absl::StatusOr<std::shared_ptr<const ServingModelSet>> Find(
       const std::string& name) const;
 
+  // The set named `name` (empty: the default) at exactly `version`, for a
+  // resumed stream: the served version, or one of the
+  // options().resume_versions versions before it in the model folder
+  // (loaded on first use, outside the registry's lock, then kept).
+  // FailedPrecondition naming the version wanted and the one served when it
+  // is neither (or does not load: with the reason); NotFound as Find.
+  [[nodiscard]] absl::StatusOr<std::shared_ptr<const ServingModelSet>>
+  FindVersion(const std::string& name, const std::string& version) const;
+
   // Every set served, by name.
   std::vector<v1::ModelSetSummary> List() const;
 
@@ -77,6 +94,12 @@ class ModelRegistry {
   mutable std::mutex mu_;
   std::map<std::string, std::shared_ptr<const ServingModelSet>> sets_
       ABSL_GUARDED_BY(mu_);
+  // Older versions loaded for resumed streams, by set name, then version;
+  // pruned to those still among the resume_versions before the served one.
+  mutable std::map<
+      std::string,
+      std::map<std::string, std::shared_ptr<const ServingModelSet>>>
+      older_ ABSL_GUARDED_BY(mu_);
   uint64_t reloads_ ABSL_GUARDED_BY(mu_) = 0;
   uint64_t failed_reloads_ ABSL_GUARDED_BY(mu_) = 0;
 };

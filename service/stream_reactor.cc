@@ -239,20 +239,6 @@ std::vector<v1::EpisodeResponse> EpisodeReactor::HandleStart(
     return answers;
   }
   if (resume) {
-    const std::string& served = (*session)->info().model_version();
-    const std::string& wanted = start.options().resume().model_version();
-    if (served != wanted) {
-      *finish = grpc::Status(
-          grpc::StatusCode::FAILED_PRECONDITION,
-          absl::StrFormat(
-              "seq %d: cannot resume: start.options.resume.model_version is "
-              "%s but model set %s is served at version %s here, whose "
-              "answers could differ; start the episode anew",
-              request_.seq(), wanted, (*session)->info().model_set(), served));
-      session->reset();
-      slot_.Release();
-      return answers;
-    }
     to_suppress_ = start.options().resume().answers_received();
     core_->metrics().StreamResumed();
   }

@@ -49,6 +49,7 @@ foreach(name grpc_service stream_errors parallel_streams http server_metrics dra
 endforeach()
 add_dependencies(wentwrongd_test wentwrongd)
 target_link_libraries(server_metrics_test PRIVATE wentwrong_raw_test_util)
+target_link_libraries(resume_test PRIVATE wentwrong_model_files)
 ww_test(generic_stream_test generic_stream_test.cc LIBS wentwrong_server_test_util
         wentwrong_data wentwrong_train wentwrong_model_files wentwrong_engines)
 

@@ -1,17 +1,19 @@
 // Start.options.resume: a client that resends a broken stream from Start
 // gets SessionInfo and then exactly the answers it had not received, the
-// tail of an uninterrupted run; a model version it did not start on is
-// refused.
+// tail of an uninterrupted run, on the version it began on even after a
+// reload; a model version the server does not have is refused.
 #include <cstdint>
 #include <limits>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "engine/model/model_set.h"
 #include "gmock/gmock.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "gtest/gtest.h"
 #include "service/server.h"
+#include "tests/engine/data/test_episodes.h"
 #include "tests/service/server_test_util.h"
 #include "tests/service/test_models.h"
 
@@ -106,6 +108,48 @@ TEST_F(ResumeTest, ResumedStreamGetsExactlyTheTailOfAnUninterruptedRun) {
           << answers[i].DebugString();
     }
   }
+}
+
+TEST_F(ResumeTest, AStreamBegunBeforeAReloadResumesOnItsVersion) {
+  // A server of its own, on a copy of the models it can add a version to.
+  const std::filesystem::path root = FreshDir();
+  std::filesystem::copy(TestModelRoot(), root,
+                        std::filesystem::copy_options::recursive);
+  service::ServerOptions options = InProcessOptions();
+  options.models = root;
+  server_ = StartServer(options);
+  ASSERT_NE(server_, nullptr);
+  stub_ = v1::AnomalyService::NewStub(server_->InProcessChannel());
+  const std::vector<EpisodeRequest> requests = Requests();
+  const StreamResult whole = RunStream(*stub_, requests);
+  ASSERT_TRUE(whole.status.ok()) << whole.status.error_message();
+  const std::string began_on = whole.responses[0].session().model_version();
+
+  absl::StatusOr<model::VersionWriter> writer =
+      model::VersionWriter::Begin(root, "default");
+  ASSERT_TRUE(writer.ok()) << writer.status();
+  for (const v1::ModelBundle& bundle : TestModels()->set.bundles) {
+    ASSERT_TRUE(writer->Add(bundle).ok());
+  }
+  ASSERT_TRUE(writer->Commit().ok());
+  ASSERT_TRUE(server_->Reload().ok());
+  ASSERT_EQ((*server_->models().Find(""))->set.version, writer->version());
+
+  const uint64_t n = 5;
+  const StreamResult resumed =
+      RunStream(*stub_, Resumed(requests, n, began_on));
+  ASSERT_TRUE(resumed.status.ok()) << resumed.status.error_message();
+  ASSERT_EQ(resumed.responses.size(), whole.responses.size() - n);
+  EXPECT_EQ(resumed.responses[0].session().model_version(), began_on);
+  for (size_t i = 1; i < resumed.responses.size(); ++i) {
+    EXPECT_TRUE(MessageDifferencer::Equals(resumed.responses[i],
+                                           whole.responses[i + n]))
+        << "answer " << i;
+  }
+  // A new stream gets the new version.
+  const StreamResult fresh = RunStream(*stub_, requests);
+  ASSERT_TRUE(fresh.status.ok());
+  EXPECT_EQ(fresh.responses[0].session().model_version(), writer->version());
 }
 
 TEST_F(ResumeTest, HalfCloseWithoutEndIsSuppressedLikeEnd) {

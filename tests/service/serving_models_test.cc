@@ -118,9 +118,10 @@ class ModelRegistryTest : public ::testing::Test {
     return w->version();
   }
 
-  ModelRegistry Registry() {
+  ModelRegistry Registry(uint32_t resume_versions = 2) {
     ModelRegistryOptions options;
     options.root = root_;
+    options.resume_versions = resume_versions;
     return ModelRegistry(options);
   }
 
@@ -179,6 +180,78 @@ TEST_F(ModelRegistryTest, ABrokenNewVersionKeepsTheOneServed) {
   EXPECT_EQ(registry.failed_reloads(), 1u);
   EXPECT_EQ((*registry.Find("other"))->set.version, served);
   EXPECT_TRUE(registry.Find("").ok());
+}
+
+TEST_F(ModelRegistryTest, FindVersionGivesAResumeTheVersionItBeganOn) {
+  ModelRegistry registry = Registry();
+  ASSERT_TRUE(registry.Reload().ok());
+  const std::string v0 = (*registry.Find(""))->set.version;
+  const std::string v1 = WriteVersion("default");
+  ASSERT_TRUE(registry.Reload().ok());
+  ASSERT_EQ((*registry.Find(""))->set.version, v1);
+  // The served version is the served set itself.
+  EXPECT_EQ(*registry.FindVersion("", v1), *registry.Find(""));
+  // The one before it is loaded from the folder once, then kept.
+  absl::StatusOr<std::shared_ptr<const ServingModelSet>> old =
+      registry.FindVersion("", v0);
+  ASSERT_TRUE(old.ok()) << old.status();
+  EXPECT_EQ((*old)->set.version, v0);
+  EXPECT_EQ((*old)->set.engines.size(), 4u);
+  EXPECT_EQ(*registry.FindVersion("default", v0), *old);
+  // A replica that started after the reload has it too.
+  ModelRegistry later = Registry();
+  ASSERT_TRUE(later.Reload().ok());
+  absl::StatusOr<std::shared_ptr<const ServingModelSet>> there =
+      later.FindVersion("", v0);
+  ASSERT_TRUE(there.ok()) << there.status();
+  EXPECT_EQ((*there)->set.version, v0);
+  EXPECT_EQ(later.FindVersion("nope", v0).status().code(),
+            absl::StatusCode::kNotFound);
+}
+
+TEST_F(ModelRegistryTest, FindVersionRefusesVersionsOutsideTheResumeWindow) {
+  ModelRegistry registry = Registry(/*resume_versions=*/2);
+  ASSERT_TRUE(registry.Reload().ok());
+  const std::string v0 = (*registry.Find(""))->set.version;
+  const std::string v1 = WriteVersion("default");
+  const std::string v2 = WriteVersion("default");
+  const std::string v3 = WriteVersion("default");
+  ASSERT_TRUE(registry.Reload().ok());
+  ASSERT_EQ((*registry.Find(""))->set.version, v3);
+  EXPECT_TRUE(registry.FindVersion("", v2).ok());
+  EXPECT_TRUE(registry.FindVersion("", v1).ok());
+  for (const std::string& wanted :
+       {v0, std::string("29991231T000000.000Z"), std::string("../other/") + v0,
+        std::string("")}) {
+    const absl::Status s = registry.FindVersion("", wanted).status();
+    EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << wanted;
+    EXPECT_THAT(s.message(), HasSubstr("cannot resume"));
+    EXPECT_THAT(s.message(), HasSubstr(v3));
+    EXPECT_THAT(s.message(), HasSubstr("--resume-versions"));
+  }
+  // None allowed: only the served version.
+  ModelRegistry strict = Registry(/*resume_versions=*/0);
+  ASSERT_TRUE(strict.Reload().ok());
+  EXPECT_TRUE(strict.FindVersion("", v3).ok());
+  EXPECT_EQ(strict.FindVersion("", v2).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+}
+
+TEST_F(ModelRegistryTest, FindVersionRefusesAnOlderVersionThatDoesNotLoad) {
+  ModelRegistry registry = Registry();
+  ASSERT_TRUE(registry.Reload().ok());
+  const std::string v0 = (*registry.Find(""))->set.version;
+  WriteVersion("default");
+  ASSERT_TRUE(registry.Reload().ok());
+  {
+    std::ofstream f(root_ / "default" / v0 / "lstm.pb",
+                    std::ios::binary | std::ios::trunc);
+    f << "broken";
+  }
+  const absl::Status s = registry.FindVersion("", v0).status();
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(s.message(), HasSubstr("does not load"));
+  EXPECT_THAT(s.message(), HasSubstr("lstm"));
 }
 
 TEST_F(ModelRegistryTest, NoDefaultSetIsFailedPrecondition) {
