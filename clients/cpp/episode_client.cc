@@ -13,6 +13,7 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "clients/cpp/episode_requests.h"
 #include "grpcpp/support/client_interceptor.h"
 
 namespace wentwrong::client {
@@ -46,37 +47,18 @@ class StopFlag {
   bool stopped_ = false;
 };
 
-// The recorded time of a request, if it has one.
-std::optional<double> RequestTime(const v1::EpisodeRequest& request) {
-  if (request.has_observation()) return request.observation().t();
-  if (request.has_plan()) return request.plan().t();
-  if (request.has_raw()) return request.raw().t();
-  // A batch can go once its last sample exists.
-  if (request.has_raw_batch() && request.raw_batch().samples_size() > 0) {
-    const v1::RawBatch& batch = request.raw_batch();
-    return batch.samples(batch.samples_size() - 1).t();
-  }
-  return std::nullopt;
-}
-
 // Writes every request (paced when asked), then half-closes. Returns how
 // many were written; stops early when a write fails or `stop` is set.
 uint64_t WriteAll(Stream& stream,
                   const std::vector<v1::EpisodeRequest>& requests,
                   const StreamOptions& options, StopFlag& stop) {
   uint64_t written = 0;
-  std::optional<double> t0;
-  Clock::time_point started;
+  RealtimePacer pacer(options.speed);
   for (const v1::EpisodeRequest& request : requests) {
-    const std::optional<double> t = RequestTime(request);
-    if (options.realtime && t.has_value()) {
-      if (!t0.has_value()) {
-        t0 = *t;
-        started = Clock::now();
-      }
-      const auto offset = std::chrono::duration_cast<Clock::duration>(
-          std::chrono::duration<double>((*t - *t0) / options.speed));
-      if (!stop.SleepUntil(started + offset)) return written;
+    const std::optional<Clock::time_point> due =
+        options.realtime ? pacer.Due(request) : std::nullopt;
+    if (due.has_value()) {
+      if (!stop.SleepUntil(*due)) return written;
     } else if (stop.stopped()) {
       return written;
     }

@@ -134,4 +134,27 @@ std::vector<v1::EpisodeRequest> RawEpisodeRequests(
   return requests;
 }
 
+std::optional<double> RequestTime(const v1::EpisodeRequest& request) {
+  if (request.has_observation()) return request.observation().t();
+  if (request.has_plan()) return request.plan().t();
+  if (request.has_raw()) return request.raw().t();
+  if (request.has_raw_batch() && request.raw_batch().samples_size() > 0) {
+    const v1::RawBatch& batch = request.raw_batch();
+    return batch.samples(batch.samples_size() - 1).t();
+  }
+  return std::nullopt;
+}
+
+std::optional<RealtimePacer::Clock::time_point> RealtimePacer::Due(
+    const v1::EpisodeRequest& request) {
+  const std::optional<double> t = RequestTime(request);
+  if (!t.has_value()) return std::nullopt;
+  if (!t0_.has_value()) {
+    t0_ = *t;
+    started_ = Clock::now();
+  }
+  return started_ + std::chrono::duration_cast<Clock::duration>(
+                        std::chrono::duration<double>((*t - *t0_) / speed_));
+}
+
 }  // namespace wentwrong::client

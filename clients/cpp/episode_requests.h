@@ -2,6 +2,8 @@
 // wentwrongd while it ran the episode (service.proto, StreamEpisode).
 #pragma once
 
+#include <chrono>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -68,5 +70,28 @@ std::vector<v1::EpisodeRequest> RawEpisodeRequests(
 std::vector<v1::PlanEvent> PlanEventsBetween(const v1::ActionState& previous,
                                              const v1::ActionState& current,
                                              double t);
+
+// The recorded time of a request, by which a paced stream writes it: an
+// observation's, a plan event's or a raw sample's t, a raw batch's last
+// sample's (it can go once that sample exists); none for Start, End and an
+// empty batch.
+std::optional<double> RequestTime(const v1::EpisodeRequest& request);
+
+// When each request of a stream paced by its recorded times is due: the
+// first timed request when it is asked about, each later one (t - t0) /
+// speed after it (t0 the first's time). Not thread-safe: one per stream.
+class RealtimePacer {
+ public:
+  using Clock = std::chrono::steady_clock;
+  // `speed` > 0 (2: twice as fast).
+  explicit RealtimePacer(double speed) : speed_(speed) {}
+  // The time `request` is due, or nullopt when it has no recorded time.
+  std::optional<Clock::time_point> Due(const v1::EpisodeRequest& request);
+
+ private:
+  const double speed_;
+  std::optional<double> t0_;
+  Clock::time_point started_;
+};
 
 }  // namespace wentwrong::client

@@ -35,18 +35,6 @@ struct EpisodeStream {
   std::vector<double> due;
 };
 
-// The robot time of a request: a sample's, a plan event's, a batch's last
-// sample's; none for Start and End.
-std::optional<double> RequestTime(const Request& r) {
-  if (r.has_raw()) return r.raw().t();
-  if (r.has_plan()) return r.plan().t();
-  if (r.has_observation()) return r.observation().t();
-  if (r.has_raw_batch() && r.raw_batch().samples_size() > 0) {
-    return r.raw_batch().samples(r.raw_batch().samples_size() - 1).t();
-  }
-  return std::nullopt;
-}
-
 EpisodeStream Timed(std::vector<Request> requests) {
   EpisodeStream stream;
   stream.due.reserve(requests.size());

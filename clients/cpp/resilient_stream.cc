@@ -7,6 +7,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "clients/cpp/episode_requests.h"
 
 namespace wentwrong::client {
 namespace {
@@ -72,18 +73,6 @@ bool LooksLikeBrokenTransport(const std::string& message) {
     if (absl::StrContains(message, sign)) return true;
   }
   return false;
-}
-
-// The request's recorded time, as StreamEpisode paces it.
-std::optional<double> RequestTime(const v1::EpisodeRequest& request) {
-  if (request.has_observation()) return request.observation().t();
-  if (request.has_plan()) return request.plan().t();
-  if (request.has_raw()) return request.raw().t();
-  if (request.has_raw_batch() && request.raw_batch().samples_size() > 0) {
-    const v1::RawBatch& batch = request.raw_batch();
-    return batch.samples(batch.samples_size() - 1).t();
-  }
-  return std::nullopt;
 }
 
 }  // namespace
@@ -488,19 +477,11 @@ absl::StatusOr<ResilientAnswers> StreamEpisodeResilient(
       ResilientStream::Open(retry_options, collect,
                             stream_options.deadline_seconds);
   if (!stream.ok()) return stream.status();
-  std::optional<double> t0;
-  Clock::time_point started;
+  RealtimePacer pacer(stream_options.speed);
   for (const v1::EpisodeRequest& request : requests) {
-    const std::optional<double> t = RequestTime(request);
-    if (stream_options.realtime && t.has_value()) {
-      if (!t0.has_value()) {
-        t0 = *t;
-        started = Clock::now();
-      }
-      const auto offset = std::chrono::duration_cast<Clock::duration>(
-          std::chrono::duration<double>((*t - *t0) / stream_options.speed));
-      if ((*stream)->WaitUntilDone(started + offset)) break;
-    }
+    const std::optional<Clock::time_point> due =
+        stream_options.realtime ? pacer.Due(request) : std::nullopt;
+    if (due.has_value() && (*stream)->WaitUntilDone(*due)) break;
     if (!(*stream)->Send(request).ok()) break;  // it failed for good
   }
   ResilientStream::Result result = (*stream)->Finish();
