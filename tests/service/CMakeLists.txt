@@ -50,6 +50,7 @@ endforeach()
 add_dependencies(wentwrongd_test wentwrongd)
 target_link_libraries(server_metrics_test PRIVATE wentwrong_raw_test_util)
 target_link_libraries(resume_test PRIVATE wentwrong_model_files)
+target_link_libraries(connection_age_test PRIVATE wentwrong_client)
 ww_test(generic_stream_test generic_stream_test.cc LIBS wentwrong_server_test_util
         wentwrong_data wentwrong_train wentwrong_model_files wentwrong_engines)
 
