@@ -67,7 +67,7 @@ find_package(OpenSSL REQUIRED)
 add_library(wentwrong_security_test_certs security_test_certs.cc)
 target_link_libraries(wentwrong_security_test_certs PRIVATE OpenSSL::Crypto)
 ww_test(security_tokens_test security_tokens_test.cc
-        LIBS wentwrong_security wentwrong_security_test_certs)
+        LIBS wentwrong_security wentwrong_security_test_certs wentwrong_proto)
 foreach(name security_auth security_tls security_wentwrongd)
   ww_test(${name}_test ${name}_test.cc LIBS wentwrong_server_test_util
           wentwrong_security_test_certs wentwrong_client)

@@ -21,6 +21,7 @@
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "service/security/principal.h"
+#include "tests/engine/data/test_episodes.h"
 #include "tests/service/security_test_certs.h"
 #include "tests/service/server_test_util.h"
 #include "tests/service/test_models.h"
@@ -43,14 +44,6 @@ constexpr char kTokens[] =
     "streamer stream-secret-0123456789  stream\n"
     "reader   read-secret-0123456789    read\n"
     "watcher  metrics-secret-0123456789 metrics\n";
-
-fs::path TempDir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() /
-                       ("wentwrong_" + name + "_" + std::to_string(getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
 
 struct Running {
   std::unique_ptr<service::Server> server;
@@ -188,7 +181,8 @@ const char* NameOf(const char* token) {
 class SecurityAuthTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = TempDir("security_auth");
+    dir_ = FreshDir();
+    fs::create_directories(dir_);
     running_ = Start(TokenOptions(dir_));
     ASSERT_NE(running_.server, nullptr);
     http_ = std::make_unique<httplib::Client>("127.0.0.1", running_.ports.http);
@@ -373,7 +367,8 @@ bool WaitForReloads(service::Server& server, const std::string& outcome,
 }
 
 TEST(SecurityReloadTest, ARewrittenFileServesItsTokensAndABrokenOneDoesNot) {
-  const fs::path dir = TempDir("security_reload");
+  const fs::path dir = FreshDir();
+  fs::create_directories(dir);
   service::ServerOptions options = TokenOptions(dir);
   options.tokens_reload_every_s = 0.05;
   Running running = Start(options);
@@ -398,7 +393,8 @@ TEST(SecurityReloadTest, ARewrittenFileServesItsTokensAndABrokenOneDoesNot) {
 }
 
 TEST(SecurityMetricsPortTest, MetricsMoveToTheirOwnPort) {
-  const fs::path dir = TempDir("security_metrics_port");
+  const fs::path dir = FreshDir();
+  fs::create_directories(dir);
   service::ServerOptions options = TokenOptions(dir);
   options.metrics_address = "127.0.0.1:0";
   Running running = Start(options);

@@ -12,6 +12,7 @@
 #include "service/security/gate.h"
 #include "service/security/tls_files.h"
 #include "service/security/token_store.h"
+#include "tests/engine/data/test_episodes.h"
 #include "tests/service/security_test_certs.h"
 
 namespace wentwrong::testing {
@@ -33,14 +34,6 @@ constexpr char kTokens[] =
     "max_messages_per_second=12.5 max_message_bytes=65536\n"
     "dash     dash-secret-0123456789    read,metrics   # the dashboard\n"
     "admin    admin-secret-0123456789   *\n";
-
-fs::path TempDir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() /
-                       ("wentwrong_" + name + "_" + std::to_string(getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
 
 std::string ErrorOf(const std::string& text) {
   absl::StatusOr<service::security::TokenTable> table =
@@ -132,7 +125,8 @@ TEST(TokenStoreTest, WithoutAFileEveryCallerIsAnonymous) {
 }
 
 TEST(TokenStoreTest, RefusesMissingUnknownAndUnscopedTokens) {
-  const fs::path dir = TempDir("token_store");
+  const fs::path dir = FreshDir();
+  fs::create_directories(dir);
   WriteText(dir / "tokens", kTokens);
   TokenStoreOptions options;
   options.path = dir / "tokens";
@@ -169,7 +163,8 @@ TEST(TokenStoreTest, RefusesMissingUnknownAndUnscopedTokens) {
 }
 
 TEST(TokenStoreTest, ReloadsAChangedFileAndKeepsTheOldTokensOnABadOne) {
-  const fs::path dir = TempDir("token_reload");
+  const fs::path dir = FreshDir();
+  fs::create_directories(dir);
   WriteText(dir / "tokens", "old old-secret-0123456789 stream\n");
   int ok = 0, failed = 0;
   std::vector<std::string> logged;
@@ -217,7 +212,8 @@ TEST(TokenStoreTest, ReloadsAChangedFileAndKeepsTheOldTokensOnABadOne) {
 }
 
 TEST(TokenStoreTest, OpenRefusesABadFileNamingIt) {
-  const fs::path dir = TempDir("token_open");
+  const fs::path dir = FreshDir();
+  fs::create_directories(dir);
   WriteText(dir / "tokens", "a aaaaaaaaaaaaaaaaaaaa stream\nb x\n");
   TokenStoreOptions options;
   options.path = dir / "tokens";
@@ -232,7 +228,8 @@ TEST(TokenStoreTest, OpenRefusesABadFileNamingIt) {
 }
 
 TEST(GateTest, CountsRefusalsAndReloads) {
-  const fs::path dir = TempDir("gate");
+  const fs::path dir = FreshDir();
+  fs::create_directories(dir);
   WriteText(dir / "tokens", kTokens);
   prometheus::Registry registry;
   service::security::Gate gate(registry);
@@ -264,7 +261,9 @@ TEST(GateTest, CountsRefusalsAndReloads) {
 }
 
 TEST(TlsFilesTest, ReadsAMatchingPairAndNamesEachBadFile) {
-  const TestPki pki = WriteTestPki(TempDir("tls_files"));
+  const fs::path dir = FreshDir();
+  fs::create_directories(dir);
+  const TestPki pki = WriteTestPki(dir);
   absl::StatusOr<service::security::TlsFiles> files =
       ReadTlsFiles(pki.server_cert, pki.server_key, pki.ca);
   ASSERT_TRUE(files.ok()) << files.status();
