@@ -23,6 +23,7 @@
 #include "clients/cpp/load_generator.h"
 #include "engine/data/dataset.h"
 #include "engine/data/raw_stream.h"
+#include "nlohmann/json.hpp"
 
 namespace wentwrong::cli {
 namespace {
@@ -257,18 +258,8 @@ std::string IntervalLine(const client::LoadInterval& i) {
 }
 
 std::string JsonString(const std::string& text) {
-  std::string out = "\"";
-  for (const char c : text) {
-    if (c == '"' || c == '\\') {
-      out += '\\';
-      out += c;
-    } else if (static_cast<unsigned char>(c) < 0x20) {
-      out += absl::StrFormat("\\u%04x", c);
-    } else {
-      out += c;
-    }
-  }
-  return out + "\"";
+  return nlohmann::json(text).dump(-1, ' ', false,
+                                   nlohmann::json::error_handler_t::replace);
 }
 
 // The final figures as one JSON object (the soak script reads it).
