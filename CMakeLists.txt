@@ -22,6 +22,14 @@ include(cmake/Sanitizers.cmake)
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 if(WENTWRONG_WERROR)
   add_compile_options(-Werror)
+  # GCC 12's flow warnings about Eigen's vectorised code depend on the CPU
+  # that -march=native picks (AVX on one machine, SSE on another), and are
+  # known to be false there: they stay warnings, so that a build on a CPU
+  # nobody has built on yet does not fail.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    add_compile_options(-Wno-error=array-bounds -Wno-error=stringop-overflow
+                        -Wno-error=stringop-overread)
+  endif()
 endif()
 if(WENTWRONG_ARCH)
   add_compile_options(-march=${WENTWRONG_ARCH})

@@ -1,5 +1,6 @@
 #include "engine/identify/hmm/hmm_model.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -297,8 +298,14 @@ Labels HmmModel::Viterbi(const Eigen::MatrixXd& log_b, double* log_prob) const {
 void HmmModel::FilterStep(const float* x, Filter* filter) const {
   const int s_count = num_states();
   StateVector log_b(s_count);
-  for (int s = 0; s < s_count; ++s) log_b(s) = LogEmission(x, s);
-  const double top = log_b.maxCoeff();
+  // The top by hand, not log_b.maxCoeff(): GCC 12 with AVX (-march=native
+  // on some CPUs) warns falsely that Eigen's packet reduction over a vector
+  // of at most kMaxStates reads past it (-Warray-bounds).
+  double top = -std::numeric_limits<double>::infinity();
+  for (int s = 0; s < s_count; ++s) {
+    log_b(s) = LogEmission(x, s);
+    top = std::max(top, log_b(s));
+  }
   StateVector pred(s_count);
   if (filter->alpha.size() == 0) {
     pred = params_.initial;

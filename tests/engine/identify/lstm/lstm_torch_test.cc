@@ -183,7 +183,12 @@ TEST(LstmTorchTest, TrainingStepsMatchTorchAdamWithClipping) {
     for (size_t k = 0; k < got.size(); ++k) {
       worst = std::max(worst, std::abs(got[k] - want->data()[k]));
     }
-    EXPECT_LT(worst, 1e-5) << c.name;
+    // One Adam step moves a weight by about lr * m / (sqrt(v) + eps); for
+    // a weight whose gradient is near eps (1e-8), float rounding that
+    // differs between CPUs (FMA under -march=native) changes that ratio
+    // visibly. 5e-5 is a thousandth of one step at the fixtures' lr (0.05);
+    // 1.1e-5 was seen on an AVX2 machine, under 1e-5 on others.
+    EXPECT_LT(worst, 5e-5) << c.name;
   }
 }
 
