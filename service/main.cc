@@ -41,6 +41,7 @@ struct Flags {
   double message_burst_seconds;
   double idle_timeout;
   double drain_timeout;
+  double drain_tell_timeout;
   double reload_every;
   double unknown_confidence;
   int64_t threads;
@@ -109,6 +110,9 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
                 "seconds a stream may go without progress (0: forever)");
   set.AddDouble("drain-timeout", &f.drain_timeout,
                 "seconds SIGTERM waits for running streams");
+  set.AddDouble("drain-tell-timeout", &f.drain_tell_timeout,
+                "seconds a drain then waits for the streams it ended to be "
+                "told so");
   set.AddDouble("reload-every", &f.reload_every,
                 "seconds between model reloads (0: only on SIGHUP)");
   set.AddInt("resume-versions", &f.resume_versions,
@@ -238,9 +242,11 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
     return absl::InvalidArgumentError(
         "--dashboard-max-watchers: want 0..1024 (each holds an HTTP thread)");
   }
-  if (f.idle_timeout < 0 || f.drain_timeout < 0 || f.reload_every < 0) {
+  if (f.idle_timeout < 0 || f.drain_timeout < 0 || f.drain_tell_timeout < 0 ||
+      f.reload_every < 0) {
     return absl::InvalidArgumentError(
-        "--idle-timeout, --drain-timeout and --reload-every must be >= 0");
+        "--idle-timeout, --drain-timeout, --drain-tell-timeout and "
+        "--reload-every must be >= 0");
   }
   if (!(f.keepalive_time >= 0 && f.keepalive_timeout > 0 &&
         f.min_ping_interval >= 0 && f.max_connection_idle >= 0 &&
@@ -291,6 +297,7 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   options->limits.message_burst_seconds = f.message_burst_seconds;
   options->idle_timeout_s = f.idle_timeout;
   options->drain_timeout_s = f.drain_timeout;
+  options->drain_tell_timeout_s = f.drain_tell_timeout;
   options->reload_every_s = f.reload_every;
   options->threads = static_cast<uint32_t>(f.threads);
   options->session.max_steps = static_cast<uint32_t>(f.max_steps);
@@ -369,6 +376,7 @@ int main(int argc, char** argv) {
           defaults.limits.message_burst_seconds,
           defaults.idle_timeout_s,
           defaults.drain_timeout_s,
+          defaults.drain_tell_timeout_s,
           defaults.reload_every_s,
           defaults.session.unknown_confidence,
           defaults.threads,

@@ -16,11 +16,6 @@ namespace wentwrong::service {
 namespace {
 
 constexpr char kServiceName[] = "wentwrong.v1.AnomalyService";
-// How long a drain past --drain-timeout waits for the streams it ended to
-// send their UNAVAILABLE (a write in flight completes first) before
-// Shutdown cancels what is left.
-constexpr double kDrainTellSeconds = 5;
-
 void Log(const std::string& line) {
   std::cerr << "wentwrongd: " << line << std::endl;
 }
@@ -307,10 +302,10 @@ bool Server::Drain() {
     Log(absl::StrFormat(
         "drain timeout: %d streams told UNAVAILABLE, waiting up to %g s for "
         "their status to be sent",
-        cut, kDrainTellSeconds));
+        cut, options_.drain_tell_timeout_s));
     // A told stream ends once its write in flight completes; Shutdown
     // would close the connection under it.
-    (void)streams_.WaitEmpty(kDrainTellSeconds);
+    (void)streams_.WaitEmpty(options_.drain_tell_timeout_s);
   }
   Shutdown();
   return ended;

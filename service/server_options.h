@@ -41,6 +41,11 @@ struct ServerOptions {
   // How long a drain waits for running streams before it cancels them
   // (--drain-timeout, seconds).
   double drain_timeout_s = 30;
+  // How long a drain past drain_timeout_s then waits for the streams it
+  // ended to send their UNAVAILABLE (a write in flight completes first)
+  // before the gRPC server's shutdown cancels what is left
+  // (--drain-tell-timeout, seconds).
+  double drain_tell_timeout_s = 5;
   // Connection management, so that a load balancer can rebalance
   // long-lived connections and dead peers are found (gRPC channel args on
   // the server; 0 for the times below: no limit).

@@ -81,6 +81,9 @@ TEST(DrainStreamsTest, FiveHundredStreamsFinishOrAreToldToRetry) {
   // timeout are on the wire before the server closes its connections).
   service::ServerOptions options = InProcessOptions();
   options.drain_timeout_s = 1.5;
+  // Telling 500 streams takes well under the default 5 s here, but not
+  // under ThreadSanitizer on two cores; the wait ends once they are told.
+  options.drain_tell_timeout_s = 60;
   TcpServer tcp = StartTcpServer(options);
   ASSERT_NE(tcp.server, nullptr);
   auto stub = v1::AnomalyService::NewStub(tcp.channel);
