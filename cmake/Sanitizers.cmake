@@ -67,3 +67,10 @@ if(WENTWRONG_TSAN)
   add_compile_options(-fsanitize=thread)
   add_link_options(-fsanitize=thread)
 endif()
+# Debian's GCC links with --as-needed and clang does not: without it a
+# clang build's programs name libraries they do not use (OpenCV's imgcodecs
+# and imgproc in wentwrongd), which the container test's check of the
+# runtime packages would rightly refuse.
+if(WENTWRONG_SANITIZER_BUILD AND CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  add_link_options(-Wl,--as-needed)
+endif()

@@ -7,6 +7,7 @@
 #include "google/protobuf/util/message_differencer.h"
 #include "gtest/gtest.h"
 #include "service/server.h"
+#include "tests/sanitizer_build.h"
 #include "tests/service/server_test_util.h"
 #include "tests/service/test_models.h"
 
@@ -15,7 +16,9 @@ namespace {
 
 using google::protobuf::util::MessageDifferencer;
 
-constexpr int kThreads = 16;
+// Under ThreadSanitizer (where 16 threads took 274 s on two cores) four
+// threads still stream side by side on every core.
+constexpr int kThreads = kThreadSanitizer ? 4 : 16;
 constexpr size_t kEpisodesPerThread = 3;
 
 TEST(ParallelStreamsTest, ParallelAnswersEqualSerialAnswers) {
