@@ -4,6 +4,12 @@ BUILD ?= build
 CMAKE_FLAGS ?=
 JOBS ?= $(shell nproc)
 SOURCES := $(shell git ls-files '*.cc' '*.h' 2>/dev/null)
+# ccache hashes the paths under this checkout relative to it, and not the
+# build folder of a compile with debug information (the sanitizer builds),
+# so that another clone of the project (CI's, a second worktree) reuses the
+# compiles made in this one.
+export CCACHE_BASEDIR := $(CURDIR)
+export CCACHE_NOHASHDIR := 1
 
 .PHONY: all deps configure build test asan-build test-asan test-tsan fuzz demo eval-demo models format check-format bench clean
 
