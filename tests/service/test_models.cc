@@ -4,6 +4,8 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <mutex>
@@ -93,16 +95,42 @@ void Train(const Dataset& training, const fs::path& root) {
   if (!committed.ok()) Die("commit", committed);
 }
 
-// The folder the models of this test binary live in: keyed by the
-// binary's path, size and modification time, so that every test process
-// of one build shares them (ctest runs each test in a process of its own)
-// and a rebuild trains afresh.
+// The newest modification time of the static libraries under `dir`
+// (recursively); 0 when there are none.
+int64_t NewestLibraryTime(const fs::path& dir) {
+  int64_t newest = 0;
+  std::error_code ec;
+  for (fs::recursive_directory_iterator it(dir, ec), end; !ec && it != end;
+       it.increment(ec)) {
+    if (it->path().extension() != ".a") continue;
+    const auto time = fs::last_write_time(it->path(), ec);
+    if (!ec)
+      newest = std::max<int64_t>(newest, time.time_since_epoch().count());
+  }
+  return newest;
+}
+
+// The folder the test models of this build live in, shared by every test
+// program of the build (ctest runs each test in a process of its own) and
+// trained once, by the first process that needs them. Keyed by the build
+// folder (this program's <build>/tests/..) and the newest of the libraries
+// the models come from (<build>/engine/, <build>/sim/ and this file's
+// own in <build>/tests/service/), so that a rebuild of any of them trains
+// afresh. A program elsewhere keys them by its own path, size and time.
 fs::path CacheRoot() {
   std::error_code ec;
   const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  const fs::path build = exe.parent_path().parent_path();
+  int64_t libraries = 0;
+  for (const char* dir : {"engine", "sim", "tests/service"}) {
+    libraries = std::max(libraries, NewestLibraryTime(build / dir));
+  }
   const std::string key =
-      exe.string() + ":" + std::to_string(fs::file_size(exe, ec)) + ":" +
-      std::to_string(fs::last_write_time(exe, ec).time_since_epoch().count());
+      libraries > 0
+          ? build.string() + ":" + std::to_string(libraries)
+          : exe.string() + ":" + std::to_string(fs::file_size(exe, ec)) + ":" +
+                std::to_string(
+                    fs::last_write_time(exe, ec).time_since_epoch().count());
   uint64_t hash = 14695981039346656037ull;  // FNV-1a
   for (unsigned char c : key) hash = (hash ^ c) * 1099511628211ull;
   char hex[17];
