@@ -95,19 +95,22 @@ void Train(const Dataset& training, const fs::path& root) {
   if (!committed.ok()) Die("commit", committed);
 }
 
-// The newest modification time of the static libraries under `dir`
-// (recursively); 0 when there are none.
-int64_t NewestLibraryTime(const fs::path& dir) {
-  int64_t newest = 0;
+// Whether there is a static library under `dir` (recursively), and if so
+// the newest modification time among them in *newest (file_clock counts,
+// which may be negative: libstdc++'s epoch is in 2174).
+bool NewestLibraryTime(const fs::path& dir, int64_t* newest) {
+  bool found = false;
   std::error_code ec;
   for (fs::recursive_directory_iterator it(dir, ec), end; !ec && it != end;
        it.increment(ec)) {
     if (it->path().extension() != ".a") continue;
     const auto time = fs::last_write_time(it->path(), ec);
-    if (!ec)
-      newest = std::max<int64_t>(newest, time.time_since_epoch().count());
+    if (ec) break;
+    const int64_t count = time.time_since_epoch().count();
+    *newest = found ? std::max(*newest, count) : count;
+    found = true;
   }
-  return newest;
+  return found;
 }
 
 // The folder the test models of this build live in, shared by every test
@@ -122,11 +125,16 @@ fs::path CacheRoot() {
   const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
   const fs::path build = exe.parent_path().parent_path();
   int64_t libraries = 0;
+  bool found = false;
   for (const char* dir : {"engine", "sim", "tests/service"}) {
-    libraries = std::max(libraries, NewestLibraryTime(build / dir));
+    int64_t newest = 0;
+    if (NewestLibraryTime(build / dir, &newest)) {
+      libraries = found ? std::max(libraries, newest) : newest;
+      found = true;
+    }
   }
   const std::string key =
-      libraries > 0
+      found
           ? build.string() + ":" + std::to_string(libraries)
           : exe.string() + ":" + std::to_string(fs::file_size(exe, ec)) + ":" +
                 std::to_string(
