@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The sanitizer part of CI, after `make test` (docs/reliability.md, "CI").
-# Steps, in the order given (default: fuzz test-tsan, what .ci/run runs):
+# Steps, in the order given (default: all three, as .ci/run runs them):
 #   test-asan  the whole suite under ASan and UBSan (build-asan/)
 #   fuzz       every fuzz target for FUZZ_SECONDS (default 60), two at a
 #              time (one per core), from build-asan/
@@ -11,8 +11,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 steps=("$@")
-[[ ${#steps[@]} -gt 0 ]] || steps=(fuzz test-tsan)
-[[ ${steps[*]} != all ]] || steps=(test-asan fuzz test-tsan)
+[[ ${#steps[@]} -gt 0 && ${steps[*]} != all ]] || steps=(test-asan fuzz test-tsan)
 for step in "${steps[@]}"; do
   case $step in
     test-asan | test-tsan | fuzz) ;;
