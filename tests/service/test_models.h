@@ -1,6 +1,6 @@
-// The model set that service tests run against: trained once per build of
-// a test binary on a small simulated data set, written as a real model set
-// version and loaded the way wentwrongd loads it.
+// The model set that service tests run against: trained once per build on
+// a small simulated data set, written as a real model set version and
+// loaded the way wentwrongd loads it.
 #pragma once
 
 #include <filesystem>
@@ -17,10 +17,10 @@ namespace wentwrong::testing {
 // nominal detector). The engines are trained briefly (well under a second
 // in all) on TrainingEpisodes(): good enough to tell the causes of the
 // sample episodes apart, not to reproduce the paper's scores. The first
-// test process of a test binary trains them; the others of the same build
-// (ctest runs every test in a process of its own) load them, so the folder
-// stays after the process exits and is shared: copy it before changing
-// anything in it.
+// test process of a build that needs them trains them; the others, of every
+// test program of the build (ctest runs every test in a process of its
+// own), load them, so the folder stays after the process exits and is
+// shared: copy it before changing anything in it.
 const std::filesystem::path& TestModelRoot();
 
 // The version under TestModelRoot(), loaded with model::LoadModelSet and
