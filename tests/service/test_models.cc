@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <mutex>
 #include <numeric>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -95,22 +96,23 @@ void Train(const Dataset& training, const fs::path& root) {
   if (!committed.ok()) Die("commit", committed);
 }
 
-// Whether there is a static library under `dir` (recursively), and if so
-// the newest modification time among them in *newest (file_clock counts,
-// which may be negative: libstdc++'s epoch is in 2174).
-bool NewestLibraryTime(const fs::path& dir, int64_t* newest) {
-  bool found = false;
-  std::error_code ec;
-  for (fs::recursive_directory_iterator it(dir, ec), end; !ec && it != end;
-       it.increment(ec)) {
-    if (it->path().extension() != ".a") continue;
-    const auto time = fs::last_write_time(it->path(), ec);
-    if (ec) break;
-    const int64_t count = time.time_since_epoch().count();
-    *newest = found ? std::max(*newest, count) : count;
-    found = true;
+// The newest modification time of the static libraries under `dirs`
+// (recursively), as file_clock counts (which may be negative: libstdc++'s
+// epoch is in 2174); none when there is no library there.
+std::optional<int64_t> NewestLibraryTime(const std::vector<fs::path>& dirs) {
+  std::optional<int64_t> newest;
+  for (const fs::path& dir : dirs) {
+    std::error_code ec;
+    for (fs::recursive_directory_iterator it(dir, ec), end; !ec && it != end;
+         it.increment(ec)) {
+      if (it->path().extension() != ".a") continue;
+      const auto time = fs::last_write_time(it->path(), ec);
+      if (ec) break;
+      const int64_t count = time.time_since_epoch().count();
+      newest = newest.has_value() ? std::max(*newest, count) : count;
+    }
   }
-  return found;
+  return newest;
 }
 
 // The folder the test models of this build live in, shared by every test
@@ -124,18 +126,11 @@ fs::path CacheRoot() {
   std::error_code ec;
   const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
   const fs::path build = exe.parent_path().parent_path();
-  int64_t libraries = 0;
-  bool found = false;
-  for (const char* dir : {"engine", "sim", "tests/service"}) {
-    int64_t newest = 0;
-    if (NewestLibraryTime(build / dir, &newest)) {
-      libraries = found ? std::max(libraries, newest) : newest;
-      found = true;
-    }
-  }
+  const std::optional<int64_t> libraries = NewestLibraryTime(
+      {build / "engine", build / "sim", build / "tests" / "service"});
   const std::string key =
-      found
-          ? build.string() + ":" + std::to_string(libraries)
+      libraries.has_value()
+          ? build.string() + ":" + std::to_string(*libraries)
           : exe.string() + ":" + std::to_string(fs::file_size(exe, ec)) + ":" +
                 std::to_string(
                     fs::last_write_time(exe, ec).time_since_epoch().count());
