@@ -2,10 +2,12 @@
 // gets SessionInfo and then exactly the answers it had not received, the
 // tail of an uninterrupted run, on the version it began on even after a
 // reload; a model version the server does not have is refused.
+#include <chrono>
 #include <cstdint>
 #include <limits>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "engine/model/model_set.h"
@@ -192,7 +194,11 @@ TEST_F(ResumeTest, AnotherModelVersionIsRefused) {
   EXPECT_THAT(resumed.status.error_message(),
               HasSubstr("start.options.resume.model_version"));
   EXPECT_TRUE(resumed.responses.empty());
-  // The refused session does not stay open.
+  // The refused session does not stay open: its slot is freed when gRPC is
+  // done with the stream, which may be just after the client has its status.
+  for (int i = 0; i < 500 && server_->core().open_sessions() > 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
   EXPECT_EQ(server_->core().open_sessions(), 0u);
 }
 
