@@ -5,6 +5,7 @@
 #include <chrono>
 #include <memory>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "gmock/gmock.h"
@@ -31,16 +32,13 @@ class DrainTest : public ::testing::Test {
     // the drain's shutdown, now and then lost the status of a stream that
     // had just finished ("Transport closed", seen once in about 20 runs
     // under load), where a TCP connection is closed only after it is sent.
-    options.grpc_address = "127.0.0.1:0";
     options.http_address = "127.0.0.1:0";
     options.drain_timeout_s = drain_timeout_s;
-    server_ = std::make_unique<service::Server>(options);
-    absl::StatusOr<service::Server::Ports> ports = server_->Start();
-    ASSERT_TRUE(ports.ok()) << ports.status();
-    client_ = std::make_unique<httplib::Client>("127.0.0.1", ports->http);
-    stub_ = v1::AnomalyService::NewStub(
-        grpc::CreateChannel("127.0.0.1:" + std::to_string(ports->grpc),
-                            grpc::InsecureChannelCredentials()));
+    TcpServer tcp = StartTcpServer(options);
+    ASSERT_NE(tcp.server, nullptr);
+    server_ = std::move(tcp.server);
+    client_ = std::make_unique<httplib::Client>("127.0.0.1", tcp.ports.http);
+    stub_ = v1::AnomalyService::NewStub(tcp.channel);
   }
 
   void DrainInBackground() {

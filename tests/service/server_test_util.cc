@@ -38,6 +38,7 @@ TcpServer StartTcpServer(service::ServerOptions options) {
     tcp.server = nullptr;
     return tcp;
   }
+  tcp.ports = *ports;
   tcp.channel = grpc::CreateChannel("127.0.0.1:" + std::to_string(ports->grpc),
                                     grpc::InsecureChannelCredentials());
   return tcp;

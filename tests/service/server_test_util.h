@@ -24,10 +24,11 @@ std::unique_ptr<service::Server> StartServer(
     const service::ServerOptions& options);
 
 // A server listening on a free loopback TCP port (options.grpc_address is
-// replaced) and an insecure channel to it; fails the test (server null)
-// when it does not start.
+// replaced), the ports it listens on and an insecure channel to it; fails
+// the test (server null) when it does not start.
 struct TcpServer {
   std::unique_ptr<service::Server> server;
+  service::Server::Ports ports;
   std::shared_ptr<grpc::Channel> channel;
 };
 TcpServer StartTcpServer(service::ServerOptions options);
