@@ -97,6 +97,9 @@ add_subdirectory(engine)
 add_subdirectory(sim)
 add_subdirectory(service)
 add_subdirectory(clients/cpp)
+# The ROS bridge's core always; its ROS 1 node and the rosbag commands when
+# Debian's ROS 1 packages are found (WENTWRONG_ROS_FOUND; docs/ros.md).
+add_subdirectory(clients/ros)
 add_subdirectory(clients/cli)
 
 enable_testing()

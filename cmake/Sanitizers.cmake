@@ -13,6 +13,12 @@
 option(WENTWRONG_SANITIZE "build with AddressSanitizer and UBSan (with clang: and libFuzzer's instrumentation, and fuzz/)" OFF)
 option(WENTWRONG_TSAN "build with ThreadSanitizer" OFF)
 option(WENTWRONG_FUZZ "WENTWRONG_SANITIZE, requiring clang" OFF)
+# The ROS 1 node and the rosbag commands (clients/ros/, docs/ros.md) are
+# left out of the sanitizer builds: Debian's roscpp, rosbag, Boost and
+# log4cxx are not instrumented (roscpp's own threads would be ThreadSanitizer
+# reports we can only suppress), and the ROS-free core that does the parsing
+# is built and tested there all the same.
+option(WENTWRONG_ROS "build the ROS 1 bridge node and the rosbag commands when ROS 1 is found" ON)
 
 if(WENTWRONG_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
@@ -28,6 +34,7 @@ set(WENTWRONG_SANITIZER_BUILD OFF)
 set(WENTWRONG_TEST_COMPILE_OPTIONS "")
 if(WENTWRONG_SANITIZE OR WENTWRONG_TSAN)
   set(WENTWRONG_SANITIZER_BUILD ON)
+  set(WENTWRONG_ROS OFF)
   # -O1 keeps the sanitizers' reports exact and compiles fast; line tables
   # are all that the reports' stack traces need.
   if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")

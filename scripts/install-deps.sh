@@ -57,6 +57,13 @@ packages=(
   nginx gettext-base yamllint python3-yaml
   # the dashboard's browser test drives Debian's chromium headless
   chromium
+  # the ROS 1 bridge (clients/ros/, docs/ros.md): roscpp, rosbag and the
+  # std, sensor and geometry messages for wentwrong-ros-bridge and the
+  # rosbag commands; ros-core gives its tests rosmaster, rosparam and
+  # rosbag play. Debian's pluginlib and class_loader headers (included by
+  # rosbag's) include these ROS 2 utilities' headers.
+  ros-core libroscpp-dev librosbag-dev libstd-msgs-dev libsensor-msgs-dev
+  libgeometry-msgs-dev librcpputils-dev librcutils-dev libament-index-cpp-dev
 )
 # The dashboard's build runs npm ci: Debian's nodejs and npm, unless a node
 # with its npm is on PATH already (the two would conflict).
