@@ -20,3 +20,9 @@ target_link_libraries(wentwrong PRIVATE
   wentwrong_engines wentwrong_model wentwrong_train wentwrong_eval
   wentwrong_client wentwrong_detect wentwrong_session wentwrong_sim_sound
   nlohmann_json::nlohmann_json)
+# The rosbag commands, when clients/ros found ROS 1 (docs/ros.md).
+if(TARGET wentwrong_ros_import)
+  target_sources(wentwrong PRIVATE rosbag_commands.cc)
+  target_link_libraries(wentwrong PRIVATE wentwrong_ros_import)
+  target_compile_definitions(wentwrong PRIVATE WENTWRONG_WITH_ROS)
+endif()

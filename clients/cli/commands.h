@@ -15,5 +15,8 @@ int RunTrain(const Args& args);      // train_command.cc
 int RunEval(const Args& args);       // eval_command.cc
 int RunReplay(const Args& args);     // replay_command.cc
 int RunLoad(const Args& args);       // load_command.cc
+// rosbag_commands.cc, built with ROS 1 (WENTWRONG_WITH_ROS).
+int RunExportRosbag(const Args& args);
+int RunImportRosbag(const Args& args);
 
 }  // namespace wentwrong::cli

@@ -27,6 +27,12 @@ constexpr Command kCommands[] = {
      "stream recorded episodes to wentwrongd and print its verdicts"},
     {"load", wentwrong::cli::RunLoad,
      "drive wentwrongd with many robots and measure it"},
+#ifdef WENTWRONG_WITH_ROS
+    {"export-rosbag", wentwrong::cli::RunExportRosbag,
+     "write a data set's episodes to a ROS 1 bag"},
+    {"import-rosbag", wentwrong::cli::RunImportRosbag,
+     "turn a ROS 1 bag into a data set"},
+#endif
 };
 
 void PrintUsage(FILE* out) {
@@ -34,7 +40,7 @@ void PrintUsage(FILE* out) {
                "usage: wentwrong <command> [flags]   (wentwrong <command> "
                "--help for its flags)\n\ncommands:\n");
   for (const Command& c : kCommands) {
-    std::fprintf(out, "  %-11s %s\n", c.name, c.summary);
+    std::fprintf(out, "  %-13s %s\n", c.name, c.summary);
   }
 }
 

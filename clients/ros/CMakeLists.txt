@@ -66,16 +66,24 @@ target_include_directories(wentwrong_ros1 SYSTEM INTERFACE
   /usr/include/rcutils /usr/include/ament_index_cpp)
 target_link_libraries(wentwrong_ros1 INTERFACE PkgConfig::ROSCPP ${ros_lib_paths})
 
-# ROS 1 messages to and from the core's RobotMessage, and bags of episodes.
+# ROS 1 messages to and from the core's RobotMessage, and bags of episodes
+# (C++17, below); the import's data set (fusion, labels) without ROS headers.
 add_library(wentwrong_ros_bag
   node/ros_messages.cc
   bag/bag_export.cc
-  bag/bag_import.cc)
+  bag/bag_read.cc)
 target_link_libraries(wentwrong_ros_bag
   PUBLIC wentwrong_ros_core wentwrong_ros1 wentwrong_data
-  PRIVATE wentwrong_fusion wentwrong_model nlohmann_json::nlohmann_json
-          absl::strings)
+  PRIVATE wentwrong_client nlohmann_json::nlohmann_json absl::strings)
+add_library(wentwrong_ros_import bag/bag_import.cc)
+target_link_libraries(wentwrong_ros_import
+  PUBLIC wentwrong_ros_bag
+  PRIVATE wentwrong_fusion wentwrong_model_files absl::strings)
 
 add_executable(wentwrong-ros-bridge node/bridge_main.cc)
 target_link_libraries(wentwrong-ros-bridge PRIVATE wentwrong_ros_bag
   wentwrong_ros1 absl::strings)
+# ROS 1's generated messages use std::allocator<void>::rebind, which C++20
+# removed: what includes ROS headers is compiled as C++17.
+set_target_properties(wentwrong_ros_bag wentwrong-ros-bridge
+  PROPERTIES CXX_STANDARD 17)

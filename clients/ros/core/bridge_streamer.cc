@@ -55,9 +55,20 @@ BridgeStreamer::BridgeStreamer(BridgeMapping mapping, StreamerOptions options,
     : assembler_(std::move(mapping)),
       options_(std::move(options)),
       publish_(std::move(publish)),
-      log_(std::move(log)) {}
+      log_(std::move(log)) {
+  if (!options_.requests_log.empty()) {
+    requests_log_ = std::fopen(options_.requests_log.c_str(), "w");
+    if (requests_log_ == nullptr) {
+      log_(true, absl::StrCat("cannot write ", options_.requests_log,
+                              "; requests are not logged"));
+    }
+  }
+}
 
-BridgeStreamer::~BridgeStreamer() { Shutdown(0); }
+BridgeStreamer::~BridgeStreamer() {
+  Shutdown(0);
+  if (requests_log_ != nullptr) std::fclose(requests_log_);
+}
 
 BridgeStreamer::Counters BridgeStreamer::counters() const {
   std::lock_guard<std::mutex> lock(mu_);
@@ -104,6 +115,12 @@ void BridgeStreamer::Handle(const RobotMessage& message,
 
 void BridgeStreamer::Send(const std::vector<v1::EpisodeRequest>& requests) {
   for (const v1::EpisodeRequest& request : requests) {
+    if (requests_log_ != nullptr) {
+      const std::string line =
+          Wrapped(assembler_.episode_id(), "request", request);
+      std::fprintf(requests_log_, "%s\n", line.c_str());
+      std::fflush(requests_log_);
+    }
     if (request.has_start()) {
       if (running_ != nullptr) StartFinishing();
       Open(request);

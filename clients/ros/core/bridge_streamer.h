@@ -13,6 +13,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <cstdio>
 #include <functional>
 #include <map>
 #include <memory>
@@ -48,6 +49,10 @@ struct StreamerOptions {
   // the identification, or retrying); a start beyond it waits for the
   // oldest. Default 8.
   size_t max_finishing = 8;
+  // A file that gets every request sent, one JSON line each
+  // ({"episode_id", "request"}: to see what the bridge made of the
+  // topics). Default empty: none.
+  std::string requests_log;
 };
 
 // InvalidArgument naming the option out of range: stale_after_s or
@@ -121,6 +126,8 @@ class BridgeStreamer {
   std::map<std::string, Clock::time_point> last_seen_;  // mapped topics
   std::map<std::string, bool> reported_stale_;
   Clock::time_point episode_began_;
+
+  std::FILE* requests_log_ = nullptr;
 
   mutable std::mutex mu_;
   Counters counters_;

@@ -1,6 +1,8 @@
 #include "clients/ros/core/episode_assembler.h"
 
+#include <algorithm>
 #include <cmath>
+#include <tuple>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -16,6 +18,11 @@ namespace {
 // whatever the stamps say.
 constexpr size_t kMaxPending = 4096;
 constexpr size_t kMaxPartHistory = 256;
+// Most requests held for reordering: a bound whatever the stamps say.
+constexpr size_t kMaxHeld = 65536;
+// Most bytes of messages kept while no episode runs (about the copies'
+// size).
+constexpr size_t kMaxKeptBytes = 16 << 20;
 
 absl::Status ParseJson(const std::string& body, google::protobuf::Message* m) {
   google::protobuf::util::JsonParseOptions options;
@@ -123,6 +130,18 @@ absl::Status EpisodeAssembler::Handle(const RobotMessage& m,
   if (input == nullptr && !fixed) return absl::OkStatus();
   TopicStats& stats = stats_[m.topic];
   ++stats.received;
+  if (!in_episode_ && (input != nullptr || m.topic == mapping_.plan_topic)) {
+    // Kept a little: the start may come after messages of its episode.
+    Keep(m);
+    return absl::OkStatus();
+  }
+  return Dispatch(input, m, out);
+}
+
+absl::Status EpisodeAssembler::Dispatch(const InputMapping* input,
+                                        const RobotMessage& m,
+                                        std::vector<v1::EpisodeRequest>* out) {
+  TopicStats& stats = stats_[m.topic];
   absl::Status status;
   if (m.topic == mapping_.episode_topic) {
     status = HandleEpisode(m, out);
@@ -150,6 +169,36 @@ absl::Status EpisodeAssembler::Handle(const RobotMessage& m,
   return absl::OkStatus();
 }
 
+void EpisodeAssembler::Keep(const RobotMessage& m) {
+  kept_bytes_ += m.text.size() + 64 * (m.names.size() + m.position.size() +
+                                       m.ranges.size() + m.values.size() + 1);
+  kept_.push_back(m);
+  const int64_t window = ToNanos(std::max(mapping_.reorder_s, 0.5));
+  while (!kept_.empty() && (kept_bytes_ > kMaxKeptBytes ||
+                            kept_.front().time_ns() < m.time_ns() - window)) {
+    const RobotMessage& old = kept_.front();
+    ++stats_[old.topic].outside_episode;
+    kept_bytes_ -=
+        old.text.size() + 64 * (old.names.size() + old.position.size() +
+                                old.ranges.size() + old.values.size() + 1);
+    kept_.pop_front();
+  }
+}
+
+void EpisodeAssembler::ReplayKept(std::vector<v1::EpisodeRequest>* out) {
+  std::deque<RobotMessage> kept;
+  kept.swap(kept_);
+  kept_bytes_ = 0;
+  for (const RobotMessage& m : kept) {
+    const InputMapping* input = nullptr;
+    for (const InputMapping& i : mapping_.inputs) {
+      if (i.topic == m.topic) input = &i;
+    }
+    // A malformed one was counted; the bridge has moved on from it.
+    (void)Dispatch(input, m, out);
+  }
+}
+
 absl::Status EpisodeAssembler::HandleEpisode(
     const RobotMessage& m, std::vector<v1::EpisodeRequest>* out) {
   absl::StatusOr<Envelope> envelope = ParseEnvelope(m.text);
@@ -175,7 +224,11 @@ absl::Status EpisodeAssembler::HandleEpisode(
   episode_id_ = start.episode_id();
   start_ns_ = at;
   seq_ = 0;
+  newest_ns_ = at;
+  released_ns_ = at;
+  late_ = 0;
   *Next(out).mutable_start() = std::move(start);
+  ReplayKept(out);
   return absl::OkStatus();
 }
 
@@ -195,8 +248,11 @@ absl::Status EpisodeAssembler::HandlePlan(
     ++stats_[m.topic].outside_episode;
     return absl::OkStatus();
   }
+  stats_[m.topic].newest_ns = std::max(stats_[m.topic].newest_ns, at);
   event.set_t(EpisodeTime(at));
-  *Next(out).mutable_plan() = std::move(event);
+  v1::EpisodeRequest request;
+  *request.mutable_plan() = std::move(event);
+  Hold(at, std::move(request), out);
   return absl::OkStatus();
 }
 
@@ -243,9 +299,11 @@ absl::Status EpisodeAssembler::HandleInput(
     case Feed::kLaser: {
       absl::StatusOr<double> value = ReadValue(input, m);
       if (!value.ok()) return value.status();
-      v1::RawSample* raw = Next(out).mutable_raw();
+      v1::EpisodeRequest request;
+      v1::RawSample* raw = request.mutable_raw();
       raw->set_t(EpisodeTime(m.time_ns()));
       raw->mutable_laser()->set_distance_m(*value);
+      Hold(m.time_ns(), std::move(request), out);
       return absl::OkStatus();
     }
     case Feed::kAudio:
@@ -261,7 +319,8 @@ absl::Status EpisodeAssembler::HandleInput(
             absl::StrCat("\"", envelope->kind, "\" on a ", want,
                          " topic (want ", want, ")"));
       }
-      const double t = EpisodeTime(envelope->stamp_ns.value_or(m.receipt_ns));
+      const int64_t at = envelope->stamp_ns.value_or(m.receipt_ns);
+      const double t = EpisodeTime(at);
       v1::EpisodeRequest request;
       absl::Status parsed;
       if (input.feed == Feed::kObservation) {
@@ -275,8 +334,7 @@ absl::Status EpisodeAssembler::HandleInput(
                      : ParseJson(envelope->body, raw->mutable_objects());
       }
       if (!parsed.ok()) return parsed;
-      request.set_seq(++seq_);
-      out->push_back(std::move(request));
+      Hold(at, std::move(request), out);
       return absl::OkStatus();
     }
     case Feed::kGeneric: {
@@ -296,8 +354,7 @@ absl::Status EpisodeAssembler::HandleInput(
         }
         numeric[input.columns[i]] = input.scale * m.values[i] + input.offset;
       }
-      request.set_seq(++seq_);
-      out->push_back(std::move(request));
+      Hold(m.time_ns(), std::move(request), out);
       return absl::OkStatus();
     }
   }
@@ -355,7 +412,8 @@ void EpisodeAssembler::ReleaseReadings(bool all,
       for (const auto& [topic, p] : parts_) ready &= p.newest_ns >= r.stamp_ns;
     }
     if (!ready) return;
-    v1::RawSample* raw = Next(out).mutable_raw();
+    v1::EpisodeRequest request;
+    v1::RawSample* raw = request.mutable_raw();
     raw->set_t(EpisodeTime(r.stamp_ns));
     v1::GripperReading* g = raw->mutable_gripper();
     g->set_finger_position(r.finger);
@@ -375,12 +433,63 @@ void EpisodeAssembler::ReleaseReadings(bool all,
         g->mutable_position()->set_z((*value)[2]);
       }
     }
+    const int64_t at = r.stamp_ns;
     pending_.pop_front();
+    Hold(at, std::move(request), out);
   }
+}
+
+int EpisodeAssembler::Rank(const v1::EpisodeRequest& r) {
+  // RawEpisodeRequests' order at one time: plan events, then audio,
+  // gripper, laser and detections (the simulator's), then observations.
+  if (r.has_plan()) return 0;
+  if (r.has_raw()) {
+    switch (r.raw().kind_case()) {
+      case v1::RawSample::kAudio:
+        return 1;
+      case v1::RawSample::kGripper:
+        return 2;
+      case v1::RawSample::kLaser:
+        return 3;
+      default:
+        return 4;
+    }
+  }
+  return 5;
+}
+
+void EpisodeAssembler::Hold(int64_t ns, v1::EpisodeRequest request,
+                            std::vector<v1::EpisodeRequest>* out) {
+  newest_ns_ = std::max(newest_ns_, ns);
+  if (ns < released_ns_) ++late_;  // it cannot go before what went
+  Held held{ns, Rank(request), arrival_++, std::move(request)};
+  auto at = std::upper_bound(held_.begin(), held_.end(), held,
+                             [](const Held& a, const Held& b) {
+                               return std::tie(a.ns, a.rank, a.arrival) <
+                                      std::tie(b.ns, b.rank, b.arrival);
+                             });
+  held_.insert(at, std::move(held));
+  Release(false, out);
+}
+
+void EpisodeAssembler::Release(bool all, std::vector<v1::EpisodeRequest>* out) {
+  const int64_t until = newest_ns_ - ToNanos(mapping_.reorder_s);
+  size_t n = 0;
+  while (n < held_.size() &&
+         (all || held_[n].ns <= until || held_.size() - n > kMaxHeld)) {
+    ++n;
+  }
+  for (size_t i = 0; i < n; ++i) {
+    released_ns_ = std::max(released_ns_, held_[i].ns);
+    held_[i].request.set_seq(++seq_);
+    out->push_back(std::move(held_[i].request));
+  }
+  held_.erase(held_.begin(), held_.begin() + static_cast<ptrdiff_t>(n));
 }
 
 void EpisodeAssembler::End(std::vector<v1::EpisodeRequest>* out) {
   ReleaseReadings(true, out);
+  Release(true, out);
   Next(out).mutable_end();
   in_episode_ = false;
   for (auto& [topic, p] : parts_) {

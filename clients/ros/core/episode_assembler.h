@@ -13,6 +13,12 @@
 // gripper_wait_s (robot time) further on: a silent topic delays readings
 // by a bounded amount and is never waited for beyond it.
 //
+// Topics arrive out of step with each other (each over its own
+// connection), so requests are held for reorder_s of robot time (the
+// newest message's time) and released in time order, at one time plan
+// events first, then audio, gripper, laser and detections: the order
+// `wentwrong replay --raw` sends a recorded episode in.
+//
 // Not thread-safe: one per robot, driven by one thread.
 #pragma once
 
@@ -51,7 +57,8 @@ class EpisodeAssembler {
   explicit EpisodeAssembler(BridgeMapping mapping);
 
   // Handles one message of `message.topic` and appends the requests it
-  // makes (each with its seq) to *out: nothing, a raw sample, an
+  // makes (each with its seq) to *out, once the reorder window let them
+  // go: nothing, a raw sample, an
   // observation, a plan event; a start appends Start (and, when an episode
   // was running, that episode's pending readings and End first); an end
   // appends the pending gripper readings and End. A message of a topic the
@@ -60,8 +67,9 @@ class EpisodeAssembler {
   // (JSON that does not parse, a joint that is not in the JointState, a
   // value that is not finite, an array of the wrong length, an end without
   // a start, a message older than its topic's previous one); nothing is
-  // appended then. Messages stamped before the running episode's start, or
-  // when none runs, are counted as outside_episode and dropped (OK).
+  // appended then. Messages stamped before the running episode's start,
+  // or when none runs (after a short wait for a late start: Keep), are
+  // counted as outside_episode and dropped (OK).
   [[nodiscard]] absl::Status Handle(const RobotMessage& message,
                                     std::vector<v1::EpisodeRequest>* out);
 
@@ -74,6 +82,9 @@ class EpisodeAssembler {
   const std::string& episode_id() const { return episode_id_; }
   int64_t start_ns() const { return start_ns_; }
   const std::map<std::string, TopicStats>& stats() const { return stats_; }
+  // Requests of the running (or last) episode that came after the reorder
+  // window had let later ones go (sent anyway, out of time order).
+  uint64_t late() const { return late_; }
   // Labels seen on the label topic, in order.
   const std::vector<EpisodeLabel>& labels() const { return labels_; }
   const BridgeMapping& mapping() const { return mapping_; }
@@ -84,12 +95,28 @@ class EpisodeAssembler {
     std::deque<std::pair<int64_t, std::array<double, 3>>> history;
     int64_t newest_ns = -1;
   };
+  struct Held {  // a request waiting for the reorder window
+    int64_t ns;
+    int rank;
+    uint64_t arrival;
+    v1::EpisodeRequest request;
+  };
   struct PendingReading {
     int64_t stamp_ns;
     double finger;
     std::optional<double> force;  // from the finger's own JointState
   };
 
+  absl::Status Dispatch(const InputMapping* input, const RobotMessage& m,
+                        std::vector<v1::EpisodeRequest>* out);
+  // Keeps a message that came while no episode runs, for a start that
+  // comes after it (topics arrive out of step): those within
+  // max(reorder_s, 0.5 s) of the newest, at most 16 MiB; older ones count
+  // as outside_episode.
+  void Keep(const RobotMessage& m);
+  // After a start: handles the kept messages (those before it count as
+  // outside_episode).
+  void ReplayKept(std::vector<v1::EpisodeRequest>* out);
   absl::Status HandleEpisode(const RobotMessage& m,
                              std::vector<v1::EpisodeRequest>* out);
   absl::Status HandlePlan(const RobotMessage& m,
@@ -101,6 +128,12 @@ class EpisodeAssembler {
                              std::vector<v1::EpisodeRequest>* out);
   // Emits the pending readings that may go (all when `all`).
   void ReleaseReadings(bool all, std::vector<v1::EpisodeRequest>* out);
+  // Holds a request of time `ns` for the reorder window, then releases
+  // what is older than the window (all when `all`), in time order.
+  void Hold(int64_t ns, v1::EpisodeRequest request,
+            std::vector<v1::EpisodeRequest>* out);
+  void Release(bool all, std::vector<v1::EpisodeRequest>* out);
+  static int Rank(const v1::EpisodeRequest& request);
   void End(std::vector<v1::EpisodeRequest>* out);
   v1::EpisodeRequest& Next(std::vector<v1::EpisodeRequest>* out);
   double EpisodeTime(int64_t ns) const { return SecondsBetween(start_ns_, ns); }
@@ -117,6 +150,13 @@ class EpisodeAssembler {
   uint64_t seq_ = 0;
   std::deque<PendingReading> pending_;
   int64_t newest_finger_ns_ = -1;
+  std::deque<RobotMessage> kept_;  // while no episode runs
+  size_t kept_bytes_ = 0;
+  std::vector<Held> held_;  // sorted by (ns, rank, arrival)
+  uint64_t arrival_ = 0;
+  int64_t newest_ns_ = 0;    // the newest request time of the episode
+  int64_t released_ns_ = 0;  // the newest released
+  uint64_t late_ = 0;
 };
 
 // A value read from `message` for `input` (scale and offset applied):

@@ -197,7 +197,7 @@ absl::StatusOr<BridgeMapping> ParseMapping(const std::string& text,
   const std::string where = source + ": ";
   absl::Status s = CheckKeys(root,
                              {"episode_topic", "plan_topic", "label_topic",
-                              "inputs", "gripper_wait_s"},
+                              "inputs", "gripper_wait_s", "reorder_s"},
                              where);
   if (!s.ok()) return s;
   BridgeMapping mapping;
@@ -205,7 +205,8 @@ absl::StatusOr<BridgeMapping> ParseMapping(const std::string& text,
        {GetString(root, "episode_topic", where, &mapping.episode_topic),
         GetString(root, "plan_topic", where, &mapping.plan_topic),
         GetString(root, "label_topic", where, &mapping.label_topic),
-        GetNumber(root, "gripper_wait_s", where, &mapping.gripper_wait_s)}) {
+        GetNumber(root, "gripper_wait_s", where, &mapping.gripper_wait_s),
+        GetNumber(root, "reorder_s", where, &mapping.reorder_s)}) {
     if (!step.ok()) return step;
   }
   s = CheckTopic(mapping.episode_topic, where + "episode_topic");
@@ -220,6 +221,9 @@ absl::StatusOr<BridgeMapping> ParseMapping(const std::string& text,
   }
   if (!(mapping.gripper_wait_s >= 0 && mapping.gripper_wait_s <= 10)) {
     return Bad(where + "gripper_wait_s", "must be 0 .. 10 s");
+  }
+  if (!(mapping.reorder_s >= 0 && mapping.reorder_s <= 10)) {
+    return Bad(where + "reorder_s", "must be 0 .. 10 s");
   }
   if (!root.contains("inputs") || !root["inputs"].is_array() ||
       root["inputs"].empty()) {

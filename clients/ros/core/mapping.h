@@ -72,6 +72,11 @@ struct BridgeMapping {
   // other gripper inputs' messages of its time, at most this long in robot
   // time (the finger topic's newer stamps), s. Default 0.1.
   double gripper_wait_s = 0.1;
+  // Requests are held this long in robot time (the newest message's) and
+  // sent in time order, so that topics delivered out of step with each
+  // other reach wentwrongd as the robot stamped them, s. Default 0.25
+  // (wentwrongd waits --raw-max-wait, 0.3 s, more for late samples).
+  double reorder_s = 0.25;
 
   // The input that reads `feed`, or null.
   const InputMapping* Find(Feed feed) const;
@@ -89,8 +94,8 @@ struct BridgeMapping {
 // raw and fused (or generic) inputs mixed, no input at all, no finger
 // position input when other gripper inputs are given, a component other
 // than x, y, z or norm, a scale or offset that is not finite,
-// gripper_wait_s outside 0..10, generic inputs without columns or with a
-// column twice.
+// gripper_wait_s or reorder_s outside 0..10, generic inputs without columns or
+// with a column twice.
 [[nodiscard]] absl::StatusOr<BridgeMapping> ParseMapping(
     const std::string& text, const std::string& source);
 

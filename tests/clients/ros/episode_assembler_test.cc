@@ -24,6 +24,7 @@ constexpr char kMapping[] = R"({
   "plan_topic": "/plan",
   "label_topic": "/label",
   "gripper_wait_s": 0.1,
+  "reorder_s": 0,
   "inputs": [
     {"topic": "/grip", "type": "sensor_msgs/JointState",
      "feeds": "gripper.finger_position", "joint": "finger", "scale": 1250},
@@ -328,8 +329,8 @@ TEST(EpisodeAssemblerTest, MalformedMessagesNameTheirTopicAndAreCounted) {
 }
 
 TEST(EpisodeAssemblerTest, FusedGenericAndLabelInputs) {
-  EpisodeAssembler fused(
-      Mapping(R"({"episode_topic": "/ep", "label_topic": "/label", "inputs": [
+  EpisodeAssembler fused(Mapping(
+      R"({"episode_topic": "/ep", "label_topic": "/label", "reorder_s": 0, "inputs": [
       {"topic": "/obs", "type": "std_msgs/String", "feeds": "observation"}]})"));
   std::vector<v1::EpisodeRequest> out =
       Feed(fused, {Text("/ep", "start", kStart, R"({"episodeId": "f"})"),
@@ -346,7 +347,8 @@ TEST(EpisodeAssemblerTest, FusedGenericAndLabelInputs) {
   EXPECT_EQ(*fused.labels()[0].onset_t, 1.5);
   EXPECT_EQ(fused.labels()[0].scenario, "pick");
 
-  EpisodeAssembler generic(Mapping(R"({"episode_topic": "/ep", "inputs": [
+  EpisodeAssembler generic(
+      Mapping(R"({"episode_topic": "/ep", "reorder_s": 0, "inputs": [
       {"topic": "/g", "type": "std_msgs/Float64MultiArray", "feeds": "generic",
        "columns": ["a", "b"]}]})"));
   RobotMessage g;
@@ -363,6 +365,65 @@ TEST(EpisodeAssemblerTest, FusedGenericAndLabelInputs) {
   g.receipt_ns += 1;
   EXPECT_THAT(generic.Handle(g, &out).message(),
               HasSubstr("data has 1 values, the mapping 2 columns"));
+}
+
+TEST(EpisodeAssemblerTest, ReordersTopicsDeliveredOutOfStep) {
+  std::string text = kMapping;
+  text.replace(text.find("\"reorder_s\": 0"), 14, "\"reorder_s\": 0.25");
+  EpisodeAssembler a(Mapping(text));
+  RobotMessage laser;
+  laser.topic = "/range";
+  laser.type = kRangeType;
+  laser.range = 0.5;
+  std::vector<v1::EpisodeRequest> out =
+      Feed(a, {Text("/ep", "start", kStart, R"({"episodeId": "e"})")});
+  ASSERT_EQ(out.size(), 1u);
+  // Laser readings every 0.1 s, and a plan event of 0.2 s that comes late.
+  for (int k = 0; k <= 3; ++k) {
+    laser.stamp_ns = kStart + k * 100'000'000;
+    std::vector<v1::EpisodeRequest> more = Feed(a, {laser});
+    out.insert(out.end(), more.begin(), more.end());
+  }
+  ASSERT_EQ(out.size(), 2u);  // 0.0: 0.3 - 0.25 s of robot time passed
+  std::vector<v1::EpisodeRequest> more =
+      Feed(a, {Text("/plan", "plan", kStart + 200'000'000,
+                    R"({"kind": "KIND_ACTION_END"})")});
+  EXPECT_TRUE(more.empty());
+  ASSERT_TRUE(a.EndNow(&more));
+  out.insert(out.end(), more.begin(), more.end());
+  // In time order, the plan event before the laser of its time.
+  ASSERT_EQ(out.size(), 7u);
+  std::vector<double> times;
+  for (size_t i = 1; i + 1 < out.size(); ++i) {
+    EXPECT_EQ(out[i].seq(), i + 1);
+    times.push_back(out[i].has_plan() ? out[i].plan().t() : out[i].raw().t());
+  }
+  EXPECT_THAT(times, ::testing::ElementsAre(0, 0.1, 0.2, 0.2, 0.3));
+  EXPECT_TRUE(out[3].has_plan());
+  EXPECT_EQ(a.late(), 0u);
+}
+
+TEST(EpisodeAssemblerTest, MessagesThatComeBeforeTheirStartAreKept) {
+  EpisodeAssembler a(Mapping());
+  // The episode topic is delivered after the first samples of its episode.
+  std::vector<v1::EpisodeRequest> out =
+      Feed(a, {Joint(kStart - 100'000'000, 0.01),  // before the start
+               Text("/audio", "audio", kStart,
+                    R"({"sampleRateHz": 16000, "channels": 1,
+                        "pcm16": "AAABAA=="})"),
+               Text("/ep", "start", kStart, R"({"episodeId": "e"})")});
+  ASSERT_EQ(out.size(), 2u);
+  EXPECT_TRUE(out[1].raw().has_audio());
+  EXPECT_EQ(out[1].raw().t(), 0);
+  EXPECT_EQ(a.stats().at("/grip").outside_episode, 1u);
+  EXPECT_EQ(a.stats().at("/audio").outside_episode, 0u);
+  // Kept only for a short while: a message 2 s older than the newest is
+  // gone by the time a start comes.
+  EpisodeAssembler b(Mapping());
+  out = Feed(
+      b, {Joint(kStart - 2 * kSec, 0.01), Joint(kStart, 0.02),
+          Text("/ep", "start", kStart - 2 * kSec, R"({"episodeId": "e"})")});
+  EXPECT_EQ(b.stats().at("/grip").outside_episode, 1u);
 }
 
 TEST(EpisodeAssemblerTest, ANewStartEndsTheRunningEpisode) {
