@@ -20,4 +20,7 @@ if(TARGET wentwrong-ros-bridge)
   target_compile_options(ros_bridge_test PRIVATE -Wno-maybe-uninitialized)
   add_dependencies(ros_bridge_test ros_topic_lines wentwrong wentwrongd
                    wentwrong-ros-bridge)
+  ww_test(rosbag_import_test rosbag_import_test.cc
+    LIBS wentwrong_data nlohmann_json::nlohmann_json absl::strings)
+  add_dependencies(rosbag_import_test wentwrong)
 endif()
