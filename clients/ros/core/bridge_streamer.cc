@@ -212,6 +212,14 @@ void BridgeStreamer::OnAnswer(const std::string& episode_id,
 
 void BridgeStreamer::StartFinishing() {
   std::unique_ptr<Episode> episode = std::move(running_);
+  Json topics = Json::object();
+  for (const auto& [topic, stats] : assembler_.stats()) {
+    topics[topic] = {{"received", stats.received},
+                     {"malformed", stats.malformed},
+                     {"outside_episode", stats.outside_episode}};
+  }
+  episode->topics = Dump(topics);
+  episode->late = assembler_.late();
   if (episode->stream != nullptr) {
     Episode* e = episode.get();
     e->finisher = std::thread([this, e] {
@@ -256,6 +264,8 @@ void BridgeStreamer::ReportFinished(bool wait) {
       targets.push_back(a.target);
     }
     report["targets"] = targets;
+    report["late"] = e.late;
+    report["topics"] = Json::parse(e.topics, nullptr, false);
     log_(!status.ok(),
          absl::StrCat("episode ", e.id,
                       " ended: ", status.ok() ? "OK" : status.error_message(),

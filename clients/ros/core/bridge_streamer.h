@@ -106,6 +106,8 @@ class BridgeStreamer {
     std::thread finisher;        // calls Finish once End was sent
     std::shared_ptr<bool> done;  // set by the finisher, under mu_
     client::ResilientStream::Result result;
+    std::string topics;  // the topics' counters at its end, JSON
+    uint64_t late = 0;
   };
 
   void Send(const std::vector<v1::EpisodeRequest>& requests);

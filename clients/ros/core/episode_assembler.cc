@@ -13,17 +13,6 @@
 namespace wentwrong::ros_bridge {
 namespace {
 
-// Most gripper readings waiting for their other parts, and most messages
-// kept per part: far above gripper_wait_s at any sensible rate, a bound
-// whatever the stamps say.
-constexpr size_t kMaxPending = 4096;
-constexpr size_t kMaxPartHistory = 256;
-// Most requests held for reordering: a bound whatever the stamps say.
-constexpr size_t kMaxHeld = 65536;
-// Most bytes of messages kept while no episode runs (about the copies'
-// size).
-constexpr size_t kMaxKeptBytes = 16 << 20;
-
 absl::Status ParseJson(const std::string& body, google::protobuf::Message* m) {
   google::protobuf::util::JsonParseOptions options;
   options.ignore_unknown_fields = false;
@@ -130,6 +119,22 @@ absl::Status EpisodeAssembler::Handle(const RobotMessage& m,
   if (input == nullptr && !fixed) return absl::OkStatus();
   TopicStats& stats = stats_[m.topic];
   ++stats.received;
+  if (m.type == kStringType && m.stamp_ns == 0) {
+    // An envelope's time is its stamp (the receipt time is the clock's
+    // when the message came, which may be before or after it).
+    absl::StatusOr<Envelope> envelope = ParseEnvelope(m.text);
+    if (envelope.ok() && envelope->stamp_ns.has_value()) {
+      RobotMessage stamped = m;
+      stamped.stamp_ns = *envelope->stamp_ns;
+      return Route(input, stamped, out);
+    }
+  }
+  return Route(input, m, out);
+}
+
+absl::Status EpisodeAssembler::Route(const InputMapping* input,
+                                     const RobotMessage& m,
+                                     std::vector<v1::EpisodeRequest>* out) {
   if (!in_episode_ && (input != nullptr || m.topic == mapping_.plan_topic)) {
     // Kept a little: the start may come after messages of its episode.
     Keep(m);
@@ -174,7 +179,7 @@ void EpisodeAssembler::Keep(const RobotMessage& m) {
                                        m.ranges.size() + m.values.size() + 1);
   kept_.push_back(m);
   const int64_t window = ToNanos(std::max(mapping_.reorder_s, 0.5));
-  while (!kept_.empty() && (kept_bytes_ > kMaxKeptBytes ||
+  while (!kept_.empty() && (kept_bytes_ > mapping_.max_kept_bytes ||
                             kept_.front().time_ns() < m.time_ns() - window)) {
     const RobotMessage& old = kept_.front();
     ++stats_[old.topic].outside_episode;
@@ -380,7 +385,7 @@ absl::Status EpisodeAssembler::HandleGripper(
     }
     Part& p = part->second;
     p.history.emplace_back(m.time_ns(), value);
-    if (p.history.size() > kMaxPartHistory) p.history.pop_front();
+    if (p.history.size() > mapping_.max_part_history) p.history.pop_front();
     p.newest_ns = m.time_ns();
     ReleaseReadings(false, out);
     return absl::OkStatus();
@@ -397,7 +402,7 @@ absl::Status EpisodeAssembler::HandleGripper(
   }
   pending_.push_back(reading);
   newest_finger_ns_ = m.time_ns();
-  ReleaseReadings(pending_.size() > kMaxPending, out);
+  ReleaseReadings(pending_.size() > mapping_.max_pending_readings, out);
   return absl::OkStatus();
 }
 
@@ -475,8 +480,8 @@ void EpisodeAssembler::Hold(int64_t ns, v1::EpisodeRequest request,
 void EpisodeAssembler::Release(bool all, std::vector<v1::EpisodeRequest>* out) {
   const int64_t until = newest_ns_ - ToNanos(mapping_.reorder_s);
   size_t n = 0;
-  while (n < held_.size() &&
-         (all || held_[n].ns <= until || held_.size() - n > kMaxHeld)) {
+  while (n < held_.size() && (all || held_[n].ns <= until ||
+                              held_.size() - n > mapping_.max_held_requests)) {
     ++n;
   }
   for (size_t i = 0; i < n; ++i) {

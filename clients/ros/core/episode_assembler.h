@@ -107,6 +107,9 @@ class EpisodeAssembler {
     std::optional<double> force;  // from the finger's own JointState
   };
 
+  // Keeps `m` when no episode runs, else dispatches it.
+  absl::Status Route(const InputMapping* input, const RobotMessage& m,
+                     std::vector<v1::EpisodeRequest>* out);
   absl::Status Dispatch(const InputMapping* input, const RobotMessage& m,
                         std::vector<v1::EpisodeRequest>* out);
   // Keeps a message that came while no episode runs, for a start that

@@ -195,10 +195,12 @@ absl::StatusOr<BridgeMapping> ParseMapping(const std::string& text,
   if (root.is_discarded()) return Bad(source, "not valid JSON");
   if (!root.is_object()) return Bad(source, "not a JSON object");
   const std::string where = source + ": ";
-  absl::Status s = CheckKeys(root,
-                             {"episode_topic", "plan_topic", "label_topic",
-                              "inputs", "gripper_wait_s", "reorder_s"},
-                             where);
+  absl::Status s =
+      CheckKeys(root,
+                {"episode_topic", "plan_topic", "label_topic", "inputs",
+                 "gripper_wait_s", "reorder_s", "max_held_requests",
+                 "max_pending_readings", "max_part_history", "max_kept_bytes"},
+                where);
   if (!s.ok()) return s;
   BridgeMapping mapping;
   for (absl::Status step :
@@ -224,6 +226,18 @@ absl::StatusOr<BridgeMapping> ParseMapping(const std::string& text,
   }
   if (!(mapping.reorder_s >= 0 && mapping.reorder_s <= 10)) {
     return Bad(where + "reorder_s", "must be 0 .. 10 s");
+  }
+  for (auto [key, value] :
+       std::initializer_list<std::pair<const char*, uint64_t*>>{
+           {"max_held_requests", &mapping.max_held_requests},
+           {"max_pending_readings", &mapping.max_pending_readings},
+           {"max_part_history", &mapping.max_part_history},
+           {"max_kept_bytes", &mapping.max_kept_bytes}}) {
+    if (!root.contains(key)) continue;
+    if (!root[key].is_number_unsigned() || root[key].get<uint64_t>() == 0) {
+      return Bad(where + key, "must be an integer >= 1");
+    }
+    *value = root[key].get<uint64_t>();
   }
   if (!root.contains("inputs") || !root["inputs"].is_array() ||
       root["inputs"].empty()) {

@@ -77,6 +77,15 @@ struct BridgeMapping {
   // other reach wentwrongd as the robot stamped them, s. Default 0.25
   // (wentwrongd waits --raw-max-wait, 0.3 s, more for late samples).
   double reorder_s = 0.25;
+  // Bounds on what is held, whatever the stamps say (each 1 or more):
+  // requests held for reordering (default 65536; past it the oldest go),
+  // gripper readings waiting for their parts (4096; past it all go),
+  // messages kept per gripper part topic (256), bytes of messages kept
+  // while no episode runs (16 MiB; past it the oldest are dropped).
+  uint64_t max_held_requests = 65536;
+  uint64_t max_pending_readings = 4096;
+  uint64_t max_part_history = 256;
+  uint64_t max_kept_bytes = 16 << 20;
 
   // The input that reads `feed`, or null.
   const InputMapping* Find(Feed feed) const;

@@ -148,6 +148,9 @@ TEST(MappingTest, ParsesTheExampleAndNamesEveryMistake) {
       {R"({"gripper_wait_s": 20, "inputs": [{"topic": "/l",
            "type": "sensor_msgs/Range", "feeds": "laser.distance_m"}]})",
        "gripper_wait_s: must be 0 .. 10 s"},
+      {R"({"max_kept_bytes": 0, "inputs": [{"topic": "/l",
+           "type": "sensor_msgs/Range", "feeds": "laser.distance_m"}]})",
+       "max_kept_bytes: must be an integer >= 1"},
   };
   for (const Case& c : cases) {
     absl::StatusOr<BridgeMapping> parsed = ParseMapping(c.text, "robot.json");
@@ -417,6 +420,14 @@ TEST(EpisodeAssemblerTest, MessagesThatComeBeforeTheirStartAreKept) {
   EXPECT_EQ(out[1].raw().t(), 0);
   EXPECT_EQ(a.stats().at("/grip").outside_episode, 1u);
   EXPECT_EQ(a.stats().at("/audio").outside_episode, 0u);
+  // An envelope's time is its stamp, even when it came before the clock
+  // (its receipt time) reached the start.
+  RobotMessage early = Text("/objects", "objects", kStart + kSec, "{}");
+  early.receipt_ns = kStart - kSec;
+  EpisodeAssembler c(Mapping());
+  out = Feed(c, {early, Text("/ep", "start", kStart, R"({"episodeId": "e"})")});
+  ASSERT_EQ(out.size(), 2u);
+  EXPECT_EQ(out[1].raw().t(), 1);
   // Kept only for a short while: a message 2 s older than the newest is
   // gone by the time a start comes.
   EpisodeAssembler b(Mapping());

@@ -72,6 +72,13 @@ class RosBridgeTest : public ::testing::Test {
          "--episodes-tower", "0", "--safe", "0"});
     run({Bin("wentwrong"), "export-rosbag", "--data", data_->string(), "--map",
          ExampleMapping(), "--out", bag_->string()});
+    // The bridge's mapping: the example, with a reorder window for a bag
+    // played at 10 times its speed on a loaded machine (topics a few tens
+    // of milliseconds out of step are most of a second of robot time).
+    Json mapping = Json::parse(cli::testing::Slurp(ExampleMapping()));
+    mapping["reorder_s"] = 1.5;
+    bridge_mapping_ = new fs::path(*scratch_ / "bridge_mapping.json");
+    std::ofstream(*bridge_mapping_) << mapping.dump(2);
     absl::Status s = master_->Start(*scratch_);
     ASSERT_TRUE(s.ok()) << s;
     s = server_->Start(wentwrong::testing::TestModelRoot(), *scratch_ / ".");
@@ -94,6 +101,7 @@ class RosBridgeTest : public ::testing::Test {
     delete scratch_;
     delete data_;
     delete bag_;
+    delete bridge_mapping_;
   }
   void SetUp() override {
     ASSERT_NE(reference_, nullptr);
@@ -141,7 +149,8 @@ class RosBridgeTest : public ::testing::Test {
                     .ok());
     std::vector<std::string> argv = {
         Bin("wentwrong-ros-bridge"),
-        absl::StrCat("_mapping:=", ExampleMapping()), "_connect_timeout:=2",
+        absl::StrCat("_mapping:=", bridge_mapping_->string()),
+        "_connect_timeout:=2",
         absl::StrCat("_requests_log:=",
                      (*scratch_ / (name + ".requests")).string())};
     for (const std::string& p : params) argv.push_back(p);
@@ -231,6 +240,7 @@ class RosBridgeTest : public ::testing::Test {
   static fs::path* scratch_;
   static fs::path* data_;
   static fs::path* bag_;
+  static fs::path* bridge_mapping_;
   static testing::RosMaster* master_;
   static client::testing::ServerProcess* server_;
   static Verdicts* reference_;  // replay --raw of the bag's episodes
@@ -241,6 +251,7 @@ class RosBridgeTest : public ::testing::Test {
 fs::path* RosBridgeTest::scratch_ = nullptr;
 fs::path* RosBridgeTest::data_ = nullptr;
 fs::path* RosBridgeTest::bag_ = nullptr;
+fs::path* RosBridgeTest::bridge_mapping_ = nullptr;
 testing::RosMaster* RosBridgeTest::master_ = nullptr;
 client::testing::ServerProcess* RosBridgeTest::server_ = nullptr;
 Verdicts* RosBridgeTest::reference_ = nullptr;
@@ -259,6 +270,8 @@ TEST_F(RosBridgeTest, VerdictsOfAPlayedBagEqualReplayRaw) {
     EXPECT_NE(j["event"], "request_error") << j;
     if (j["event"] == "episode_ended") {
       EXPECT_TRUE(j["ok"].get<bool>()) << j;
+      // Every request went in time order.
+      EXPECT_EQ(j["late"], 0) << j;
     }
   }
   ExpectSameVerdicts(Published(), *reference_);
@@ -318,7 +331,7 @@ TEST_F(RosBridgeTest, ResumesOnASecondServerWhenTheFirstIsKilled) {
 
 TEST_F(RosBridgeTest, SilentTopicsAndMalformedMessagesAreReported) {
   // The mapping reads the force from a wrench topic the bag does not have.
-  Json mapping = Json::parse(cli::testing::Slurp(ExampleMapping()));
+  Json mapping = Json::parse(cli::testing::Slurp(*bridge_mapping_));
   mapping["inputs"][1] = {{"topic", "/robot/left_gripper/wrench"},
                           {"type", "geometry_msgs/WrenchStamped"},
                           {"feeds", "gripper.force_n"}};
