@@ -5,6 +5,7 @@
 #include <string_view>
 #include <utility>
 
+#include "service/raw_messages.h"
 #include "service/status_codes.h"
 
 namespace wentwrong::service {
@@ -13,7 +14,7 @@ namespace {
 // A stream refused before it began: finishes with the refusal, reads
 // nothing.
 class RefusedStream final
-    : public grpc::ServerBidiReactor<v1::EpisodeRequest, v1::EpisodeResponse> {
+    : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
  public:
   explicit RefusedStream(const grpc::Status& status) { Finish(status); }
   void OnDone() override { delete this; }
@@ -31,7 +32,7 @@ absl::StatusOr<security::Principal> AnomalyServiceImpl::Authorize(
   return gate_->Check(security::Transport::kGrpc, authorization, scope);
 }
 
-grpc::ServerBidiReactor<v1::EpisodeRequest, v1::EpisodeResponse>*
+grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>*
 AnomalyServiceImpl::StreamEpisode(grpc::CallbackServerContext* context) {
   absl::StatusOr<security::Principal> principal =
       Authorize(*context, security::Scope::kStream);
@@ -46,8 +47,8 @@ AnomalyServiceImpl::StreamEpisode(grpc::CallbackServerContext* context) {
 }
 
 grpc::ServerUnaryReactor* AnomalyServiceImpl::Identify(
-    grpc::CallbackServerContext* context, const v1::IdentifyRequest* request,
-    v1::IdentifyResponse* response) {
+    grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+    grpc::ByteBuffer* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   absl::StatusOr<security::Principal> principal =
       Authorize(*context, security::Scope::kStream);
@@ -55,29 +56,37 @@ grpc::ServerUnaryReactor* AnomalyServiceImpl::Identify(
     reactor->Finish(ToGrpcStatus(principal.status()));
     return reactor;
   }
+  const size_t bytes = request->Length();
   if (absl::Status limited = limits_->Charge(
           context->peer(), *principal,
-          principal->limits.max_message_bytes != 0 ? request->ByteSizeLong()
-                                                   : 0);
+          principal->limits.max_message_bytes != 0 ? bytes : 0);
       !limited.ok()) {
     reactor->Finish(ToGrpcStatus(limited));
     return reactor;
   }
-  absl::StatusOr<v1::IdentifyResponse> answer = core_->Identify(*request);
-  if (answer.ok()) *response = *std::move(answer);
+  v1::IdentifyRequest parsed;
+  // gRPC hands the request to the handler; parsing empties a copy.
+  grpc::ByteBuffer copy(*request);
+  if (!ParseBuffer(&copy, &parsed)) {
+    core_->metrics().MalformedMessage("Identify");
+    reactor->Finish(Malformed("wentwrong.v1.IdentifyRequest", bytes, ""));
+    return reactor;
+  }
+  absl::StatusOr<v1::IdentifyResponse> answer = core_->Identify(parsed);
+  grpc::Status status = ToGrpcStatus(answer.status());
+  if (answer.ok()) status = SerializeBuffer(*answer, response);
   if (absl::IsUnavailable(answer.status()) && core_->draining()) {
     context->AddTrailingMetadata(
         ServiceCore::kRetryPushbackKey,
         std::to_string(ServiceCore::kDrainRetryPushbackMs));
   }
-  reactor->Finish(ToGrpcStatus(answer.status()));
+  reactor->Finish(status);
   return reactor;
 }
 
 grpc::ServerUnaryReactor* AnomalyServiceImpl::ListModels(
-    grpc::CallbackServerContext* context,
-    const v1::ListModelsRequest* /*request*/,
-    v1::ListModelsResponse* response) {
+    grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+    grpc::ByteBuffer* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   if (absl::StatusOr<security::Principal> principal =
           Authorize(*context, security::Scope::kRead);
@@ -85,8 +94,15 @@ grpc::ServerUnaryReactor* AnomalyServiceImpl::ListModels(
     reactor->Finish(ToGrpcStatus(principal.status()));
     return reactor;
   }
-  *response = core_->ListModels();
-  reactor->Finish(grpc::Status::OK);
+  v1::ListModelsRequest parsed;
+  grpc::ByteBuffer copy(*request);
+  if (!ParseBuffer(&copy, &parsed)) {
+    core_->metrics().MalformedMessage("ListModels");
+    reactor->Finish(
+        Malformed("wentwrong.v1.ListModelsRequest", request->Length(), ""));
+    return reactor;
+  }
+  reactor->Finish(SerializeBuffer(core_->ListModels(), response));
   return reactor;
 }
 

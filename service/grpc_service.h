@@ -1,5 +1,8 @@
 // The gRPC AnomalyService (callback API): StreamEpisode through one
 // EpisodeReactor per stream, Identify and ListModels as unary reactors.
+// The methods are raw (ByteBuffer in and out, service/raw_messages.h): a
+// request that does not parse ends its call with INVALID_ARGUMENT saying
+// so, counted in wentwrong_malformed_messages_total{method}.
 // Each call's `authorization: Bearer <token>` metadata is checked first
 // (StreamEpisode and Identify need scope stream, ListModels read): a
 // refused call ends at once with UNAUTHENTICATED or PERMISSION_DENIED.
@@ -14,7 +17,12 @@
 
 namespace wentwrong::service {
 
-class AnomalyServiceImpl final : public v1::AnomalyService::CallbackService {
+using RawAnomalyService = v1::AnomalyService::WithRawCallbackMethod_StreamEpisode<
+    v1::AnomalyService::WithRawCallbackMethod_Identify<
+        v1::AnomalyService::WithRawCallbackMethod_ListModels<
+            v1::AnomalyService::Service>>>;
+
+class AnomalyServiceImpl final : public RawAnomalyService {
  public:
   // `core`, `streams`, `gate` and `limits` must outlive the gRPC server
   // this is registered with. A stream takes its lease under `limits`
@@ -24,19 +32,18 @@ class AnomalyServiceImpl final : public v1::AnomalyService::CallbackService {
                      const security::Gate* gate, security::Limits* limits)
       : core_(core), streams_(streams), gate_(gate), limits_(limits) {}
 
-  grpc::ServerBidiReactor<v1::EpisodeRequest, v1::EpisodeResponse>*
-  StreamEpisode(grpc::CallbackServerContext* context) override;
+  grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* StreamEpisode(
+      grpc::CallbackServerContext* context) override;
 
   // Runs the episode on the callback thread: RunIdentify's answer, or the
   // session's error status.
   grpc::ServerUnaryReactor* Identify(grpc::CallbackServerContext* context,
-                                     const v1::IdentifyRequest* request,
-                                     v1::IdentifyResponse* response) override;
+                                     const grpc::ByteBuffer* request,
+                                     grpc::ByteBuffer* response) override;
 
-  grpc::ServerUnaryReactor* ListModels(
-      grpc::CallbackServerContext* context,
-      const v1::ListModelsRequest* request,
-      v1::ListModelsResponse* response) override;
+  grpc::ServerUnaryReactor* ListModels(grpc::CallbackServerContext* context,
+                                       const grpc::ByteBuffer* request,
+                                       grpc::ByteBuffer* response) override;
 
  private:
   // The caller's principal if it may use `scope`, else the refusal.

@@ -2,6 +2,7 @@
 // stream it stands for, driven through one Session.
 #include <utility>
 
+#include "absl/strings/str_cat.h"
 #include "service/session.h"
 
 namespace wentwrong::service {
@@ -61,10 +62,34 @@ absl::StatusOr<v1::IdentifyResponse> RunIdentify(
   const std::vector<v1::EpisodeRequest> requests =
       ExpandIdentifyRequest(request);
   std::vector<v1::EpisodeResponse> answers;
+  // The answer's size so far: it may not pass what a client accepts.
+  size_t bytes = response.ByteSizeLong();
+  size_t steps = 0, errors = 0;
   for (size_t i = 1; i < requests.size(); ++i) {
     answers.clear();
     (*session)->Handle(requests[i], &answers);
     for (v1::EpisodeResponse& a : answers) {
+      const bool kept = a.kind_case() != v1::EpisodeResponse::kStep ||
+                        request.include_steps();
+      if (kept) {
+        // Each element costs its bytes and at most 6 of tag and length.
+        bytes += 6 + (a.kind_case() == v1::EpisodeResponse::kStep
+                          ? a.step().ByteSizeLong()
+                      : a.kind_case() == v1::EpisodeResponse::kIdentification
+                          ? a.identification().ByteSizeLong()
+                          : a.ByteSizeLong());
+        steps += a.kind_case() == v1::EpisodeResponse::kStep;
+        errors += a.kind_case() == v1::EpisodeResponse::kError;
+      }
+      if (bytes > kMaxAnswerBytes) {
+        return absl::ResourceExhaustedError(absl::StrCat(
+            "the answer would be more than ", kMaxAnswerBytes,
+            " bytes, the most a client accepts (", steps, " steps",
+            request.include_steps() ? " with include_steps" : "", ", ",
+            errors, " refused requests so far, at request ", i + 1, " of ",
+            requests.size(), "); ask without include_steps, send fewer "
+            "refused requests, or stream the episode (StreamEpisode)"));
+      }
       switch (a.kind_case()) {
         case v1::EpisodeResponse::kStep:
           if (request.include_steps()) {

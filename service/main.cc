@@ -21,6 +21,9 @@ namespace {
 
 using wentwrong::service::Server;
 using wentwrong::service::ServerOptions;
+using wentwrong::service::SessionOptions;
+using wentwrong::service::kMaxIdBytesLimit;
+using wentwrong::service::kMaxNoteBytesLimit;
 
 struct Flags {
   std::string grpc_address;
@@ -180,6 +183,60 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
   set.AddString("metrics-address", &f.metrics_address,
                 "host:port serving /metrics alone (then not on "
                 "--http-address; empty: on --http-address)");
+}
+
+// The limits on what a client's strings may take (docs/security.md,
+// "Strings"), kept apart from Flags: defaults from SessionOptions.
+struct TextFlags {
+  int64_t max_id_bytes;
+  int64_t max_note_bytes;
+  int64_t max_episode_objects;
+  int64_t max_session_text_bytes;
+};
+
+TextFlags DefaultTextFlags(const SessionOptions& d) {
+  return {d.max_id_bytes, d.max_note_bytes, d.max_episode_objects,
+          static_cast<int64_t>(d.max_session_text_bytes)};
+}
+
+void RegisterText(wentwrong::cli::FlagSet& set, TextFlags& f) {
+  set.AddInt("max-id-bytes", &f.max_id_bytes,
+             "longest name a client sends: object ids, types and on, "
+             "action targets and supports, detection ids and types, "
+             "generic value names and categories");
+  set.AddInt("max-note-bytes", &f.max_note_bytes,
+             "longest plan-event note");
+  set.AddInt("max-episode-objects", &f.max_episode_objects,
+             "most distinct object ids one episode's observations name");
+  set.AddInt("max-session-text-bytes", &f.max_session_text_bytes,
+             "bytes of action names and waiting plan events a session "
+             "keeps");
+}
+
+absl::Status ToTextOptions(const TextFlags& f, SessionOptions* options) {
+  if (f.max_id_bytes < 1 || f.max_id_bytes > kMaxIdBytesLimit) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("--max-id-bytes: want 1..%d", kMaxIdBytesLimit));
+  }
+  if (f.max_note_bytes < 1 || f.max_note_bytes > kMaxNoteBytesLimit) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("--max-note-bytes: want 1..%d", kMaxNoteBytesLimit));
+  }
+  if (f.max_episode_objects < 1 || f.max_episode_objects > 1'000'000) {
+    return absl::InvalidArgumentError(
+        "--max-episode-objects: want 1..1000000");
+  }
+  if (f.max_session_text_bytes < 1024 ||
+      f.max_session_text_bytes > (int64_t{1} << 30)) {
+    return absl::InvalidArgumentError(
+        "--max-session-text-bytes: want 1024..1073741824");
+  }
+  options->max_id_bytes = static_cast<uint32_t>(f.max_id_bytes);
+  options->max_note_bytes = static_cast<uint32_t>(f.max_note_bytes);
+  options->max_episode_objects = static_cast<uint32_t>(f.max_episode_objects);
+  options->max_session_text_bytes =
+      static_cast<uint64_t>(f.max_session_text_bytes);
+  return absl::OkStatus();
 }
 
 // <dir of this binary>/../dashboard when it exists, else empty.
@@ -403,8 +460,10 @@ int main(int argc, char** argv) {
           defaults.tokens_reload_every_s,
           defaults.metrics_address,
           defaults.resume_versions};
+  TextFlags text = DefaultTextFlags(defaults.session);
   wentwrong::cli::FlagSet flags("wentwrongd [--flag value]...");
   Register(flags, f);
+  RegisterText(flags, text);
   ServerOptions options;
   absl::Status status =
       flags.Parse(std::vector<std::string>(argv + 1, argv + argc));
@@ -413,6 +472,7 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (status.ok()) status = ToOptions(f, &options);
+  if (status.ok()) status = ToTextOptions(text, &options.session);
   if (!status.ok()) {
     std::cerr << "wentwrongd: " << status.message() << "\n" << flags.Usage();
     return 2;

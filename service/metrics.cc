@@ -213,6 +213,17 @@ Metrics::Metrics()
                          .Name("wentwrong_model_reloads_total")
                          .Help("Model set reloads by result.")
                          .Register(*registry_)),
+      model_versions_(BuildCounter()
+                          .Name("wentwrong_model_versions_total")
+                          .Help("Model set versions a reload met, by "
+                                "outcome (loaded; broken: damaged and "
+                                "passed over), each counted once.")
+                          .Register(*registry_)),
+      malformed_(BuildCounter()
+                     .Name("wentwrong_malformed_messages_total")
+                     .Help("gRPC requests whose bytes did not parse as the "
+                           "method's message, by method.")
+                     .Register(*registry_)),
       raw_samples_(BuildCounter()
                        .Name("wentwrong_raw_samples_total")
                        .Help("Raw sensor samples by sensor and outcome "
@@ -238,6 +249,12 @@ Metrics::Metrics()
   }
   model_reloads_.Add({{"result", "ok"}});
   model_reloads_.Add({{"result", "failed"}});
+  for (const char* outcome : {"loaded", "broken"}) {
+    model_versions_.Add({{"outcome", outcome}});
+  }
+  for (const char* method : {"StreamEpisode", "Identify", "ListModels"}) {
+    malformed_.Add({{"method", method}});
+  }
   static const char* const kSampleOutcomes[3] = {"accepted", "refused", "late"};
   for (int i = 0; i < fusion::kNumRawSensors; ++i) {
     const std::string sensor =
@@ -281,6 +298,14 @@ void Metrics::LimitRefused(const std::string& limit) {
 
 void Metrics::ModelReload(bool ok) {
   model_reloads_.Add({{"result", ok ? "ok" : "failed"}}).Increment();
+}
+
+void Metrics::ModelVersion(const std::string& outcome) {
+  model_versions_.Add({{"outcome", outcome}}).Increment();
+}
+
+void Metrics::MalformedMessage(const std::string& method) {
+  malformed_.Add({{"method", method}}).Increment();
 }
 
 void Metrics::SetModels(const std::vector<v1::ModelSetSummary>& sets) {

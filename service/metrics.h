@@ -59,6 +59,14 @@ class Metrics {
   void LimitRefused(const std::string& limit);
   // A reload finished (ok) or failed.
   void ModelReload(bool ok);
+  // A model set version's outcome the first time a reload met it
+  // (wentwrong_model_versions_total{outcome}): "loaded" (swapped in) or
+  // "broken" (damaged: it does not load, and is passed over).
+  void ModelVersion(const std::string& outcome);
+  // A request whose bytes do not parse as the method's message
+  // (wentwrong_malformed_messages_total{method}): "StreamEpisode",
+  // "Identify" or "ListModels".
+  void MalformedMessage(const std::string& method);
   // Replaces wentwrong_model_info with one series (value 1) per engine of
   // every set in `sets`.
   void SetModels(const std::vector<v1::ModelSetSummary>& sets);
@@ -87,6 +95,8 @@ class Metrics {
   prometheus::Family<prometheus::Counter>& limit_refusals_;
   prometheus::Family<prometheus::Gauge>& model_info_;
   prometheus::Family<prometheus::Counter>& model_reloads_;
+  prometheus::Family<prometheus::Counter>& model_versions_;
+  prometheus::Family<prometheus::Counter>& malformed_;
   prometheus::Family<prometheus::Counter>& raw_samples_;
   prometheus::Family<prometheus::Counter>& raw_missing_;
   prometheus::Family<prometheus::Counter>& raw_ticks_;

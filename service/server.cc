@@ -249,8 +249,18 @@ absl::Status Server::StartGrpc(Ports* ports) {
 }
 
 absl::Status Server::Reload() {
-  absl::Status status = models_.Reload();
+  std::vector<VersionOutcome> outcomes;
+  absl::Status status = models_.Reload(&outcomes);
   metrics_.ModelReload(status.ok());
+  // Each version once, when a reload first meets it.
+  for (const VersionOutcome& v : outcomes) {
+    metrics_.ModelVersion(v.loaded ? "loaded" : "broken");
+    Log(v.loaded ? absl::StrFormat("model set %s version %s loaded", v.set,
+                                   v.version)
+                 : absl::StrFormat("model set %s version %s is damaged and "
+                                   "passed over: %s",
+                                   v.set, v.version, v.reason));
+  }
   const std::vector<v1::ModelSetSummary> sets = models_.List();
   metrics_.SetModels(sets);
   if (status.ok()) {

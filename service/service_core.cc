@@ -52,6 +52,10 @@ absl::StatusOr<ServiceCore::Slot> ServiceCore::Admit() {
 
 absl::StatusOr<std::unique_ptr<Session>> ServiceCore::StartSession(
     const v1::Start& start, SessionObserver* observer, Slot* slot) {
+  // Before anything looks a name up: bounded names, bounded echoes.
+  if (absl::Status s = CheckStartRequest(start, session_options_); !s.ok()) {
+    return s;
+  }
   absl::StatusOr<Slot> admitted = Admit();
   if (!admitted.ok()) return admitted.status();
   // A resumed stream must run on the version it began on.
@@ -72,6 +76,11 @@ absl::StatusOr<v1::IdentifyResponse> ServiceCore::Identify(
     const v1::IdentifyRequest& request) {
   absl::StatusOr<Slot> slot = Admit();
   if (!slot.ok()) return slot.status();
+  if (absl::Status s = CheckStartRequest(request.start(), session_options_);
+      !s.ok()) {
+    metrics_->EpisodeEnded(EpisodeOutcome::kError);
+    return s;
+  }
   absl::StatusOr<std::shared_ptr<const ServingModelSet>> models =
       models_->Find(request.start().model_set());
   if (!models.ok()) {

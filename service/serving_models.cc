@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "engine/core/quote.h"
 #include "engine/model/clock.h"
 
 namespace wentwrong::service {
@@ -139,73 +140,158 @@ absl::StatusOr<std::shared_ptr<const ServingModelSet>> LoadVersion(
   return Build(*read);
 }
 
-// The newest version of root/name newer than `served` (empty: none yet),
-// built for serving; null when there is none or it does not load (then
-// `failures` says why). Versions still being written (no MANIFEST) are
-// passed over silently.
-std::shared_ptr<const ServingModelSet> LoadNewer(
-    const ModelRegistryOptions& options, const std::string& name,
-    const std::string& served, std::vector<std::string>* failures) {
+}  // namespace
+
+std::optional<std::filesystem::file_time_type> ModelRegistry::ManifestTime(
+    const std::string& set, const std::string& version) const {
+  std::error_code ec;
+  const std::filesystem::file_time_type time = std::filesystem::last_write_time(
+      options_.root / set / version / model::kManifestFile, ec);
+  if (ec) return std::nullopt;
+  return time;
+}
+
+std::optional<ModelRegistry::Verdict> ModelRegistry::Cached(
+    const std::string& set, const std::string& version,
+    std::filesystem::file_time_type time) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  const auto s = verdicts_.find(set);
+  if (s == verdicts_.end()) return std::nullopt;
+  const auto v = s->second.find(version);
+  if (v == s->second.end() || v->second.manifest_time != time) {
+    return std::nullopt;
+  }
+  return v->second;
+}
+
+void ModelRegistry::Remember(const std::string& set, const std::string& version,
+                             Verdict verdict) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  verdicts_[set][version] = std::move(verdict);
+}
+
+std::shared_ptr<const ServingModelSet> ModelRegistry::LoadNewer(
+    const std::string& name, const std::string& served,
+    std::vector<VersionOutcome>* outcomes, bool* newest_failed,
+    std::vector<std::string>* failures) const {
   absl::StatusOr<std::vector<std::string>> versions =
-      model::ListVersions(options.root, name);
+      model::ListVersions(options_.root, name);
   if (!versions.ok()) {
     failures->push_back(absl::StrCat(name, ": ", versions.status().message()));
+    *newest_failed = true;
     return nullptr;
   }
+  bool newest = true;  // no complete version above this one
+  bool any_new_failure = false;
   // Cheap when nothing changed: version names sort oldest first.
   for (auto v = versions->rbegin(); v != versions->rend() && *v > served; ++v) {
+    const std::optional<std::filesystem::file_time_type> time =
+        ManifestTime(name, *v);
+    if (!time.has_value()) continue;  // incomplete: still being written
+    if (std::optional<Verdict> known = Cached(name, *v, *time);
+        known.has_value() && !known->reason.empty()) {
+      newest = false;  // damaged, and reported when it was found
+      continue;
+    }
     absl::StatusOr<model::ModelSetVersion> read =
-        model::ReadVersion(options.root / name / *v, options.read);
+        model::ReadVersion(options_.root / name / *v, options_.read);
     if (!read.ok() &&
         read.status().code() == absl::StatusCode::kFailedPrecondition) {
-      continue;  // incomplete: still being written
+      continue;  // incomplete after all (MANIFEST went away)
     }
     absl::StatusOr<std::shared_ptr<const ServingModelSet>> serving =
         read.ok() ? Build(*read) : read.status();
-    if (serving.ok()) return *std::move(serving);
-    failures->push_back(
-        absl::StrCat(name, " version ", *v, ": ", serving.status().message(),
-                     served.empty() ? "" : "; serving " + served));
+    if (serving.ok()) {
+      Remember(name, *v, {*time, ""});
+      outcomes->push_back({name, *v, true, ""});
+      return *std::move(serving);
+    }
+    std::string reason(serving.status().message());
+    if (reason.empty()) reason = serving.status().ToString();
+    Remember(name, *v, {*time, reason});
+    outcomes->push_back({name, *v, false, reason});
+    failures->push_back(absl::StrCat(name, " version ", *v, ": ", reason,
+                                     served.empty() ? "" : "; serving " + served));
+    any_new_failure = true;
+    if (newest) *newest_failed = true;
+    newest = false;
   }
-  if (served.empty() && failures->empty()) {
-    failures->push_back(absl::StrCat(name, ": no complete version"));
+  if (served.empty()) {
+    // Not served at all: a failure every time, whatever was reported.
+    if (!any_new_failure) {
+      failures->push_back(absl::StrCat(name, ": no version that loads"));
+    }
+    *newest_failed = true;
   }
   return nullptr;
 }
 
-}  // namespace
-
-absl::Status ModelRegistry::Reload() {
+absl::Status ModelRegistry::Reload(std::vector<VersionOutcome>* outcomes) {
+  std::vector<VersionOutcome> met;
+  // What went wrong, newly: versions found damaged, sets not listed.
   std::vector<std::string> failures;
+  const std::vector<std::string> names = SetNames(options_.root, &failures);
+  bool failed = !failures.empty();  // the root could not be listed
   bool swapped = false;
-  for (const std::string& name : SetNames(options_.root, &failures)) {
+  for (const std::string& name : names) {
     std::string served;  // the version served now, if any
     {
       std::lock_guard<std::mutex> lock(mu_);
       auto it = sets_.find(name);
       if (it != sets_.end()) served = it->second->set.version;
     }
+    bool newest_failed = false;
     std::shared_ptr<const ServingModelSet> newer =
-        LoadNewer(options_, name, served, &failures);
+        LoadNewer(name, served, &met, &newest_failed, &failures);
+    failed = failed || newest_failed;
     if (newer == nullptr) continue;
     std::lock_guard<std::mutex> lock(mu_);
     sets_[name] = std::move(newer);
     swapped = true;
   }
+  if (outcomes != nullptr) {
+    outcomes->insert(outcomes->end(), met.begin(), met.end());
+  }
   std::lock_guard<std::mutex> lock(mu_);
   if (swapped) ++reloads_;
-  if (!failures.empty()) ++failed_reloads_;
+  if (failed) ++failed_reloads_;
   if (sets_.count(options_.default_name) == 0) {
     return absl::FailedPreconditionError(absl::StrCat(
         "the default model set \"", options_.default_name,
         "\" is not loaded from ", options_.root.string(),
         failures.empty() ? "" : ": ", absl::StrJoin(failures, "; ")));
   }
-  if (!failures.empty()) {
+  if (failed) {
     return absl::UnavailableError(
         absl::StrCat("model reload: ", absl::StrJoin(failures, "; ")));
   }
   return absl::OkStatus();
+}
+
+bool ModelRegistry::Loadable(const std::string& set, const std::string& version,
+                             std::string* damage) const {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    const auto kept = older_.find(set);
+    if (kept != older_.end() && kept->second.count(version) > 0) return true;
+  }
+  const std::optional<std::filesystem::file_time_type> time =
+      ManifestTime(set, version);
+  if (!time.has_value()) {
+    *damage = absl::StrCat("is incomplete (no ", model::kManifestFile, ")");
+    return false;
+  }
+  std::optional<Verdict> verdict = Cached(set, version, *time);
+  if (!verdict.has_value()) {
+    absl::StatusOr<model::ModelSetVersion> read =
+        model::ReadVersion(options_.root / set / version, options_.read);
+    verdict = Verdict{*time, read.ok() ? "" : std::string(
+                                                 read.status().message())};
+    if (!read.ok() && verdict->reason.empty()) verdict->reason = "damaged";
+    Remember(set, version, *verdict);
+  }
+  *damage = verdict->reason;
+  return verdict->reason.empty();
 }
 
 absl::StatusOr<std::shared_ptr<const ServingModelSet>> ModelRegistry::Find(
@@ -217,7 +303,7 @@ absl::StatusOr<std::shared_ptr<const ServingModelSet>> ModelRegistry::Find(
   std::vector<std::string> served;
   for (const auto& [n, s] : sets_) served.push_back(n);
   return absl::NotFoundError(
-      absl::StrCat("model set \"", wanted, "\" is not served (served: ",
+      absl::StrCat("model set ", QuoteClient(wanted), " is not served (served: ",
                    served.empty() ? "none" : absl::StrJoin(served, ", "), ")"));
 }
 
@@ -230,15 +316,17 @@ ModelRegistry::FindVersion(const std::string& name,
   if (version == current) return served;
   const std::string& set_name = (*served)->set.name;
   const auto refuse = [&](absl::string_view why) {
+    const std::string quoted = QuoteClient(version);
     return absl::FailedPreconditionError(absl::StrCat(
-        "cannot resume: start.options.resume.model_version is ", version,
+        "cannot resume: start.options.resume.model_version is ", quoted,
         " but model set ", set_name, " is served at version ", current,
-        " here, whose answers could differ, and ", version, " ", why,
+        " here, whose answers could differ, and ", quoted, " ", why,
         "; start the episode anew"));
   };
-  // The versions a resume may ask for: the newest resume_versions before
-  // the served one. Checking the name against the folder's listing also
-  // keeps a client's string out of any path.
+  // The versions a resume may ask for: the newest resume_versions that
+  // load before the served one (incomplete and damaged ones do not count).
+  // Checking the name against the folder's listing also keeps a client's
+  // string out of any path.
   absl::StatusOr<std::vector<std::string>> versions =
       model::ListVersions(options_.root, set_name);
   if (!versions.ok()) {
@@ -246,15 +334,25 @@ ModelRegistry::FindVersion(const std::string& name,
         absl::StrCat("cannot be looked for: ", versions.status().message()));
   }
   std::vector<std::string> eligible;
+  std::string wanted_damage;  // why `version` does not load, if met
   for (auto v = versions->rbegin();
        v != versions->rend() && eligible.size() < options_.resume_versions;
        ++v) {
-    if (*v < current) eligible.push_back(*v);
+    if (!(*v < current)) continue;
+    std::string damage;
+    if (Loadable(set_name, *v, &damage)) {
+      eligible.push_back(*v);
+    } else if (*v == version) {
+      wanted_damage = damage;
+    }
   }
   if (std::find(eligible.begin(), eligible.end(), version) == eligible.end()) {
+    if (!wanted_damage.empty()) {
+      return refuse(absl::StrCat("does not load: ", wanted_damage));
+    }
     return refuse(absl::StrCat("is not one of the ", options_.resume_versions,
-                               " versions before it in the model folder "
-                               "(--resume-versions)"));
+                               " versions that load before it in the model "
+                               "folder (--resume-versions)"));
   }
   {
     std::lock_guard<std::mutex> lock(mu_);
@@ -271,6 +369,11 @@ ModelRegistry::FindVersion(const std::string& name,
   absl::StatusOr<std::shared_ptr<const ServingModelSet>> loaded =
       LoadVersion(options_, set_name, version);
   if (!loaded.ok()) {
+    if (std::optional<std::filesystem::file_time_type> time =
+            ManifestTime(set_name, version)) {
+      Remember(set_name, version,
+               {*time, std::string(loaded.status().message())});
+    }
     return refuse(absl::StrCat("does not load: ", loaded.status().message()));
   }
   std::lock_guard<std::mutex> lock(mu_);

@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -50,9 +51,20 @@ struct ModelRegistryOptions {
   // one in the model folder. Each is loaded on its first resume and kept
   // while it stays among them, so a stream that began before a reload (or
   // on a replica that reloaded earlier) resumes on the version it began
-  // on. 0: only the served version.
+  // on. Only versions that load count: an incomplete version (no
+  // MANIFEST) or a damaged one is passed over. 0: only the served version.
   uint32_t resume_versions = 2;
   model::ModelSetReadOptions read;
+};
+
+// What a reload did with one version of a model set, reported once per
+// version (a damaged version is not tried again until its MANIFEST
+// changes).
+struct VersionOutcome {
+  std::string set;
+  std::string version;
+  bool loaded = false;  // swapped in; else damaged (`reason` says why)
+  std::string reason;
 };
 
 // Thread-safe: Find and List may run while Reload runs.
@@ -60,12 +72,19 @@ class ModelRegistry {
  public:
   explicit ModelRegistry(ModelRegistryOptions options);
 
-  // Loads the newest complete version of every model set under root. A set
-  // whose newest version fails to load keeps the version it served (or is
-  // left out, if it has none), and the failure is returned (the other sets
-  // still reload). FailedPrecondition when the default set is not loaded
-  // afterwards.
-  [[nodiscard]] absl::Status Reload();
+  // Loads the newest version that loads of every model set under root,
+  // newer than the one served: damaged versions above it are passed over
+  // (each reported once in `outcomes`, if given, and remembered), and
+  // incomplete ones (no MANIFEST: still being written) silently. A set
+  // keeps the version it served when nothing newer loads. The result is an
+  // error only when something new went wrong: UNAVAILABLE when a set's
+  // newest version is newly found damaged and nothing newer loaded (it is
+  // not served), or a set cannot be listed or has no version that loads;
+  // FailedPrecondition when the default set is not loaded afterwards. A
+  // damaged version already reported, or one below the version swapped in,
+  // fails no reload.
+  [[nodiscard]] absl::Status Reload(
+      std::vector<VersionOutcome>* outcomes = nullptr);
 
   // The set named `name` (empty: the default). NotFound listing the names
   // served when there is none.
@@ -74,8 +93,9 @@ class ModelRegistry {
 
   // The set named `name` (empty: the default) at exactly `version`, for a
   // resumed stream: the served version, or one of the
-  // options().resume_versions versions before it in the model folder
-  // (loaded on first use, outside the registry's lock, then kept).
+  // options().resume_versions versions that load before it in the model
+  // folder (loaded on first use, outside the registry's lock, then kept;
+  // incomplete and damaged versions do not count).
   // FailedPrecondition naming the version wanted and the one served when it
   // is neither (or does not load: with the reason); NotFound as Find.
   [[nodiscard]] absl::StatusOr<std::shared_ptr<const ServingModelSet>>
@@ -100,6 +120,37 @@ class ModelRegistry {
       std::string,
       std::map<std::string, std::shared_ptr<const ServingModelSet>>>
       older_ ABSL_GUARDED_BY(mu_);
+  // Damaged versions found by Reload or FindVersion, by set name, then
+  // version: the reason and the MANIFEST's time then (a version is tried
+  // again when it changes). Intact versions FindVersion checked are kept
+  // with an empty reason.
+  struct Verdict {
+    std::filesystem::file_time_type manifest_time;
+    std::string reason;  // empty: intact
+  };
+  // The MANIFEST time of root/set/version; nullopt when it has none.
+  std::optional<std::filesystem::file_time_type> ManifestTime(
+      const std::string& set, const std::string& version) const;
+  // The verdict kept on set/version if its MANIFEST is still at `time`.
+  std::optional<Verdict> Cached(const std::string& set,
+                                const std::string& version,
+                                std::filesystem::file_time_type time) const;
+  void Remember(const std::string& set, const std::string& version,
+                Verdict verdict) const;
+  // Whether root/set/version loads or could (kept for resumes, or complete
+  // and intact as read); else `damage` says why not.
+  bool Loadable(const std::string& set, const std::string& version,
+                std::string* damage) const;
+  // The newest version of `set` newer than `served` (empty: none yet) that
+  // loads; null when none does. New damaged versions join `outcomes`;
+  // `newest_failed` is set when the newest complete version is newly found
+  // damaged and nothing loaded.
+  std::shared_ptr<const ServingModelSet> LoadNewer(
+      const std::string& set, const std::string& served,
+      std::vector<VersionOutcome>* outcomes, bool* newest_failed,
+      std::vector<std::string>* failures) const;
+  mutable std::map<std::string, std::map<std::string, Verdict>> verdicts_
+      ABSL_GUARDED_BY(mu_);
   uint64_t reloads_ ABSL_GUARDED_BY(mu_) = 0;
   uint64_t failed_reloads_ ABSL_GUARDED_BY(mu_) = 0;
 };

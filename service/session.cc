@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "engine/core/quote.h"
 #include "engine/features/layouts.h"
 #include "engine/fusion/raw_validate.h"
 #include "service/session_identify.h"
@@ -20,8 +21,6 @@ namespace {
 using session_internal::ActionHistory;
 using session_internal::Refusal;
 using session_internal::StreamPosition;
-
-constexpr size_t kMaxEpisodeIdBytes = 256;
 
 // Times this close are the same time: a plan event stamped with a step's t
 // applies to the raw tick of that step, whatever the rounding of either.
@@ -37,33 +36,12 @@ void Append(std::vector<T>& v, const T* values, size_t n, size_t limit) {
   v.insert(v.end(), values, values + n);
 }
 
-absl::Status CheckStart(const v1::Start& start, const ServingModelSet& models,
-                        const SessionOptions& options) {
-  if (start.episode_id().empty()) {
-    return absl::InvalidArgumentError("start.episode_id is required");
-  }
-  if (start.episode_id().size() > kMaxEpisodeIdBytes) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("start.episode_id is ", start.episode_id().size(),
-                     " bytes; at most ", kMaxEpisodeIdBytes, " are allowed"));
-  }
-  for (int i = 0; i < start.engines_size(); ++i) {
-    const std::string& name = start.engines(i);
-    if (models.set.Find(name) == nullptr) {
-      std::vector<std::string> have;
-      for (const auto& e : models.set.engines) have.push_back(e->name());
-      return absl::NotFoundError(
-          absl::StrCat("start.engines[", i, "]: model set ", models.set.name,
-                       " ", models.set.version, " has no engine \"", name,
-                       "\" (it has ", absl::StrJoin(have, ", "), ")"));
-    }
-    for (int j = 0; j < i; ++j) {
-      if (start.engines(j) == name) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "start.engines[", i, "]: engine \"", name, "\" is named twice"));
-      }
-    }
-  }
+// Bytes of client strings an action state holds.
+uint64_t TextBytes(const v1::ActionState& a) {
+  return a.target().size() + a.support().size();
+}
+
+absl::Status CheckOptions(const SessionOptions& options) {
   if (!(options.unknown_confidence >= 0 && options.unknown_confidence <= 1)) {
     return absl::InvalidArgumentError(
         absl::StrCat("unknown_confidence ", options.unknown_confidence,
@@ -76,9 +54,59 @@ absl::Status CheckStart(const v1::Start& start, const ServingModelSet& models,
     return absl::InvalidArgumentError(
         "max_batch_samples must be >= 1 (--max-batch-samples)");
   }
-  if (absl::Status raw = fusion::ValidateRawFusionOptions(options.raw);
-      !raw.ok()) {
-    return raw;
+  if (options.max_id_bytes < 1 || options.max_id_bytes > kMaxIdBytesLimit) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "max_id_bytes must be in 1..", kMaxIdBytesLimit, " (--max-id-bytes)"));
+  }
+  if (options.max_note_bytes < 1 ||
+      options.max_note_bytes > kMaxNoteBytesLimit) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_note_bytes must be in 1..", kMaxNoteBytesLimit,
+                     " (--max-note-bytes)"));
+  }
+  if (options.max_episode_objects < 1) {
+    return absl::InvalidArgumentError(
+        "max_episode_objects must be >= 1 (--max-episode-objects)");
+  }
+  return fusion::ValidateRawFusionOptions(options.raw);
+}
+
+absl::Status CheckStart(const v1::Start& start, const ServingModelSet& models,
+                        const SessionOptions& options) {
+  if (absl::Status s = CheckStartRequest(start, options); !s.ok()) return s;
+  for (int i = 0; i < start.engines_size(); ++i) {
+    const std::string& name = start.engines(i);
+    if (models.set.Find(name) == nullptr) {
+      std::vector<std::string> have;
+      for (const auto& e : models.set.engines) have.push_back(e->name());
+      return absl::NotFoundError(absl::StrCat(
+          "start.engines[", i, "]: model set ", models.set.name, " ",
+          models.set.version, " has no engine ", QuoteClient(name),
+          " (it has ", absl::StrJoin(have, ", "), ")"));
+    }
+    for (int j = 0; j < i; ++j) {
+      if (start.engines(j) == name) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("start.engines[", i, "]: engine ", QuoteClient(name),
+                         " is named twice"));
+      }
+    }
+  }
+  const int engines = start.engines_size() > 0
+                          ? start.engines_size()
+                          : static_cast<int>(models.set.engines.size());
+  const size_t bound = session_internal::IdentificationBound(
+      models, engines, start.options().include_labels(), options);
+  if (bound > kMaxAnswerBytes) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "an identification of this session could take ", bound,
+        " bytes, more than the ", kMaxAnswerBytes,
+        " a client accepts: with ", engines, " engines and --max-steps ",
+        options.max_steps,
+        start.options().include_labels()
+            ? ", start.options.include_labels asks for too many labels; "
+              "name fewer start.engines or leave include_labels out"
+            : "; lower --max-id-bytes or --max-note-bytes"));
   }
   return absl::OkStatus();
 }
@@ -93,11 +121,51 @@ std::string ActionName(int type) {
 
 }  // namespace
 
+absl::Status CheckStartRequest(const v1::Start& start,
+                               const SessionOptions& options) {
+  if (start.episode_id().empty()) {
+    return absl::InvalidArgumentError("start.episode_id is required");
+  }
+  const std::pair<const std::string*, const char*> names[] = {
+      {&start.model_set(), "start.model_set"},
+      {&start.options().resume().model_version(),
+       "start.options.resume.model_version"}};
+  if (auto r = session_internal::CheckLength(
+          start.episode_id(), "start.episode_id", kMaxEpisodeIdBytes, "")) {
+    return absl::InvalidArgumentError(r->message);
+  }
+  for (const auto& [value, field] : names) {
+    if (auto r = session_internal::CheckLength(*value, field,
+                                               kMaxServedNameBytes, "")) {
+      return absl::InvalidArgumentError(r->message);
+    }
+  }
+  if (start.engines_size() > kMaxStartEngines) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("start.engines names ", start.engines_size(),
+                     " engines; at most ", kMaxStartEngines, " are allowed"));
+  }
+  for (int i = 0; i < start.engines_size(); ++i) {
+    if (auto r = session_internal::CheckLength(
+            start.engines(i), absl::StrCat("start.engines[", i, "]"),
+            kMaxServedNameBytes, "")) {
+      return absl::InvalidArgumentError(r->message);
+    }
+  }
+  return CheckOptions(options);
+}
+
 struct Session::State {
+  // The raw fusion checks detection ids against the session's name limit.
+  static SessionOptions WithRawIdLimit(SessionOptions o) {
+    o.raw.max_id_bytes = o.max_id_bytes;
+    return o;
+  }
+
   State(std::shared_ptr<const ServingModelSet> m, const SessionOptions& o,
         SessionObserver* obs)
       : models(std::move(m)),
-        options(o),
+        options(WithRawIdLimit(o)),
         observer(obs),
         manipulation(models->encoder->schema().encoder() ==
                      features_internal::kManipulationEncoder),
@@ -126,6 +194,10 @@ struct Session::State {
   std::vector<float> history;  // steps x width
   std::vector<double> times;   // per step
   ActionHistory actions;
+  // The object ids the episode has named (at most max_episode_objects),
+  // and the bytes of client strings kept (max_session_text_bytes).
+  absl::flat_hash_set<std::string> object_ids;
+  uint64_t kept_text = 0;
   v1::ActionState plan_action;  // what the plan says runs now
   bool robot_pending = false;   // the robot flagged an anomaly
   std::string robot_note;
@@ -203,6 +275,26 @@ void Session::State::Observe(uint64_t seq, const v1::Observation& observation,
     Refuse(seq, *refusal, out);
     return;
   }
+  const v1::ActionState& running =
+      manipulation && observation.manipulation().action().type() !=
+                          v1::ACTION_TYPE_UNSPECIFIED
+          ? observation.manipulation().action()
+          : plan_action;
+  const uint64_t action_text =
+      actions.WouldRecord(running) ? TextBytes(running) : 0;
+  if (manipulation) {
+    if (auto refusal = session_internal::CheckNewObjects(
+            observation.manipulation(), object_ids, options)) {
+      Refuse(seq, *refusal, out);
+      return;
+    }
+    if (auto refusal = session_internal::CheckKeptText(
+            kept_text, action_text, "observation.manipulation.action",
+            options)) {
+      Refuse(seq, *refusal, out);
+      return;
+    }
+  }
   const absl::Status encoded = encoder->Encode(observation, x.data());
   if (!encoded.ok()) {
     Refuse(seq, session_internal::EncoderRefusal(encoded), out);
@@ -217,12 +309,12 @@ void Session::State::Observe(uint64_t seq, const v1::Observation& observation,
   Append(times, &t, 1, limit);
   ++position.steps;
   position.last_t = t;
-
-  const v1::ActionState& running =
-      manipulation && observation.manipulation().action().type() !=
-                          v1::ACTION_TYPE_UNSPECIFIED
-          ? observation.manipulation().action()
-          : plan_action;
+  if (manipulation) {
+    for (const v1::ObjectBelief& o : observation.manipulation().objects()) {
+      object_ids.insert(o.id());
+    }
+  }
+  kept_text += action_text;
   actions.Record(step, running);
 
   v1::EpisodeResponse& response = out->emplace_back();
@@ -330,13 +422,24 @@ void Session::State::Plan(uint64_t seq, const v1::PlanEvent& event,
     Refuse(seq, *refusal, out);
     return;
   }
+  // After the oldest open raw tick: it waits for the ticks before it. The
+  // queue is bounded by max_plan_events, counted below, and by
+  // max_session_text_bytes.
+  const bool wait =
+      raw != nullptr &&
+      (!waiting_plans.empty() || event.t() > raw->open_tick_t() + kSameTime);
+  const uint64_t text =
+      wait ? TextBytes(event.action()) + event.note().size() : 0;
+  if (auto refusal =
+          session_internal::CheckKeptText(kept_text, text, "plan", options)) {
+    Refuse(seq, *refusal, out);
+    return;
+  }
+  kept_text += text;
   ++position.plan_events;
   position.any_plan = true;
   position.last_plan_t = event.t();
-  // After the oldest open raw tick: it waits for the ticks before it. The
-  // queue is bounded by max_plan_events, counted above.
-  if (raw != nullptr &&
-      (!waiting_plans.empty() || event.t() > raw->open_tick_t() + kSameTime)) {
+  if (wait) {
     waiting_plans.push_back(event);
     return;
   }
@@ -357,7 +460,7 @@ void Session::State::ApplyPlan(const v1::PlanEvent& event) {
     case v1::PlanEvent::KIND_ANOMALY_DETECTED:
       if (!start.ignore_robot_detection() && !detection.has_value()) {
         robot_pending = true;
-        robot_note = event.note().substr(0, 1024);
+        robot_note = event.note();  // at most max_note_bytes
       }
       break;
     default:

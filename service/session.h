@@ -36,6 +36,27 @@ namespace wentwrong::service {
 // The cause name for a detected anomaly no engine is confident about.
 inline constexpr char kUnknownCause[] = "UNKNOWN";
 
+// The largest answer (one EpisodeResponse, or an IdentifyResponse) the
+// server makes: gRPC's default receive limit for a client (4 MiB). A
+// session whose worst-case Identification could be larger is refused at
+// Start; an Identify whose answer would be larger is refused.
+inline constexpr size_t kMaxAnswerBytes = 4 << 20;
+// Upper ends of --max-id-bytes and --max-note-bytes: with them, the worst
+// Identification of a session still fits kMaxAnswerBytes (the bound is
+// checked at Start, session_identify.h, IdentificationBound).
+inline constexpr uint32_t kMaxIdBytesLimit = 16 << 10;
+inline constexpr uint32_t kMaxNoteBytesLimit = 16 << 10;
+// Longest episode id (start.episode_id): it is echoed in every
+// SessionInfo and the dashboard's lists.
+inline constexpr size_t kMaxEpisodeIdBytes = 256;
+// Longest name of something the server serves that a client asks for:
+// start.model_set, start.engines[i], start.options.resume.model_version.
+// They are folder, engine and version names of this server's making,
+// never this long; a longer one cannot match and is refused unread.
+inline constexpr size_t kMaxServedNameBytes = 256;
+// Most engines a Start may name (start.engines); a model set has a handful.
+inline constexpr int kMaxStartEngines = 64;
+
 // Limits and thresholds; each is a wentwrongd flag (docs/service.md).
 struct SessionOptions {
   // Most observations in one episode (--max-steps): 100,000 steps are
@@ -46,6 +67,31 @@ struct SessionOptions {
   uint32_t max_objects = 64;
   // Most plan events in one episode (--max-plan-events).
   uint32_t max_plan_events = 100'000;
+  // Longest name a client sends (--max-id-bytes): object ids, types and
+  // `on`, action targets and supports (observations and plan events), raw
+  // detection ids and types, generic value names and categorical values.
+  // Names are identifiers ("milk_bottle", a UUID, a ROS frame path); 128
+  // bytes hold any of them. Longer is refused with INVALID_ARGUMENT naming
+  // the field. At most kMaxIdBytesLimit, so that an answer stays under
+  // kMaxAnswerBytes.
+  uint32_t max_id_bytes = 128;
+  // Longest plan-event note (--max-note-bytes): free text echoed into the
+  // detection's reason and evidence. At most kMaxNoteBytesLimit.
+  uint32_t max_note_bytes = 1024;
+  // Most distinct object ids one episode names in its observations
+  // (--max-episode-objects): the encoder, the expectation rules and the
+  // evidence follow each object seen, so the session's memory grows with
+  // them. An observation that would pass the limit is refused with
+  // RESOURCE_EXHAUSTED (field observation.manipulation.objects[i].id).
+  uint32_t max_episode_objects = 256;
+  // Bytes of client strings a session keeps (--max-session-text-bytes):
+  // the targets and supports of every distinct action state it records
+  // (for the onset's action and the evidence) and the plan events waiting
+  // for raw ticks, notes included. Counted as they are taken in and never
+  // given back, so an upper bound of what is kept. A request that would
+  // pass it is refused with RESOURCE_EXHAUSTED; the session goes on. An
+  // episode of 100,000 plan events naming 20-byte objects takes 4 MB.
+  uint64_t max_session_text_bytes = 8 << 20;
   // Most raw samples in one RawBatch request (--max-batch-samples): 256
   // hold a second of 16 kHz audio in 64 ms chunks with gripper, laser and
   // camera at their rates several times over. A larger batch is refused
@@ -123,12 +169,22 @@ class SessionObserver {
   virtual void OnSessionClosed(const v1::SessionInfo& info) { (void)info; }
 };
 
+// The checks of a Start that need no model set, made before one is looked
+// up: an episode_id present and at most kMaxEpisodeIdBytes, model_set,
+// resume.model_version and each engine name at most kMaxServedNameBytes,
+// at most kMaxStartEngines engines (InvalidArgument naming the field and
+// quoting a bounded prefix), and `options` in range (InvalidArgument naming
+// the flag).
+[[nodiscard]] absl::Status CheckStartRequest(const v1::Start& start,
+                                             const SessionOptions& options);
+
 class Session {
  public:
   // Starts a session for `start` on `models` (which it keeps alive).
-  // InvalidArgument for a missing or over-long episode_id (field named),
-  // NotFound for an engine the set does not have (naming the engines it
-  // has), InvalidArgument for an engine named twice. `observer` may be null
+  // CheckStartRequest's errors, NotFound for an engine the set does not
+  // have (naming the engines it has), InvalidArgument for an engine named
+  // twice, FailedPrecondition when the session's worst Identification
+  // (IdentificationBound) could pass kMaxAnswerBytes. `observer` may be null
   // and must outlive the session.
   [[nodiscard]] static absl::StatusOr<std::unique_ptr<Session>> Create(
       const v1::Start& start, std::shared_ptr<const ServingModelSet> models,
@@ -147,7 +203,10 @@ class Session {
   // that does not validate: wrong kind, NaN or infinite values, time not
   // after the previous step's, too many objects or steps; a plan event of
   // an unknown kind; a raw sample RawFusion refuses, with its code and
-  // field). A refused request changes nothing.
+  // field; a name or note over its limit; an observation naming more than
+  // max_episode_objects objects in the episode, or a request whose strings
+  // would pass max_session_text_bytes, RESOURCE_EXHAUSTED). A refused
+  // request changes nothing.
   //
   // A raw sample answers the StepResults of the ticks it closed (with its
   // seq); a raw batch answers exactly what its samples would one by one,
@@ -179,7 +238,9 @@ std::vector<v1::EpisodeRequest> ExpandIdentifyRequest(
     const v1::IdentifyRequest& request);
 
 // Runs a whole IdentifyRequest through a Session. Errors as Session::Create;
-// refused requests are listed in the response's errors.
+// refused requests are listed in the response's errors. RESOURCE_EXHAUSTED
+// when the response would pass kMaxAnswerBytes (steps with include_steps,
+// refused requests), saying which; the episode is not run further.
 [[nodiscard]] absl::StatusOr<v1::IdentifyResponse> RunIdentify(
     const v1::IdentifyRequest& request,
     std::shared_ptr<const ServingModelSet> models,

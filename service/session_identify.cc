@@ -150,6 +150,12 @@ std::pair<std::string, int> Decide(const v1::Identification& id,
 
 }  // namespace
 
+bool ActionHistory::WouldRecord(const v1::ActionState& action) const {
+  return !SameAction(changes_.empty() ? v1::ActionState::default_instance()
+                                      : changes_.back().second,
+                     action);
+}
+
 void ActionHistory::Record(uint32_t step, const v1::ActionState& action) {
   if (!changes_.empty() && SameAction(changes_.back().second, action)) return;
   if (changes_.empty() &&
@@ -168,6 +174,71 @@ const v1::ActionState& ActionHistory::At(uint32_t step) const {
       });
   if (it == changes_.begin()) return v1::ActionState::default_instance();
   return std::prev(it)->second;
+}
+
+namespace {
+
+// Bytes of a varint of `v`.
+size_t VarintBytes(uint64_t v) {
+  size_t n = 1;
+  while (v >= 128) {
+    v >>= 7;
+    ++n;
+  }
+  return n;
+}
+
+// A length-delimited field of `n` bytes: tag, length, bytes.
+size_t Delimited(size_t n) { return 2 + VarintBytes(n) + n; }
+
+size_t Longest(const std::vector<std::string>& names) {
+  size_t n = 0;
+  for (const std::string& s : names) n = std::max(n, s.size());
+  return n;
+}
+
+// The text an evidence item or a detection reason may hold beyond the
+// names in it: its words and up to four numbers printed with one decimal
+// (a finite double may print as 310 digits).
+constexpr size_t kTextFixedBytes = 2048;
+// Names a text holds at most (an expectation's "a: rests on b, not on c").
+constexpr size_t kNamesPerText = 3;
+// Fixed-width fields of a message (numbers, enums, booleans), generously.
+constexpr size_t kScalarBytes = 64;
+
+}  // namespace
+
+size_t IdentificationBound(const ServingModelSet& models, int engines,
+                           bool include_labels, const SessionOptions& options) {
+  const std::vector<std::string>& classes = models.set.classes;
+  std::vector<std::string> names;
+  for (const auto& engine : models.set.engines) names.push_back(engine->name());
+  const size_t engine_name = Longest(names);
+  names.clear();
+  for (const auto& f : models.encoder->schema().features()) {
+    names.push_back(f.name());
+  }
+  const size_t name =
+      std::max<size_t>(options.max_id_bytes, Longest(names));
+  const size_t cause = std::max(Longest(classes), sizeof(kUnknownCause));
+  const size_t num_classes = std::max<size_t>(classes.size(), 1);
+  const size_t text = kTextFixedBytes + kNamesPerText * name +
+                      std::max<size_t>(options.max_note_bytes, name);
+  const size_t action = Delimited(kScalarBytes + 2 * Delimited(name));
+  size_t verdict = kScalarBytes + Delimited(engine_name) + Delimited(cause) +
+                   Delimited(num_classes * VarintBytes(UINT32_MAX)) + action;
+  if (include_labels) {
+    verdict += Delimited(static_cast<size_t>(options.max_steps) *
+                         VarintBytes(num_classes - 1));
+  }
+  const size_t evidence =
+      Delimited(kScalarBytes + Delimited(name) + Delimited(text));
+  const size_t detection = Delimited(kScalarBytes + Delimited(text));
+  const size_t id = kScalarBytes + Delimited(cause) + detection +
+                    static_cast<size_t>(std::max(engines, 0)) *
+                        Delimited(verdict) +
+                    options.evidence.max_items * evidence;
+  return kScalarBytes + Delimited(id);  // the EpisodeResponse around it
 }
 
 v1::Identification Identify(v1::Identification::Trigger trigger,

@@ -24,6 +24,8 @@ class ActionHistory {
   // Records `action` for step `step` (steps come in order); stores it only
   // when it differs from the previous step's.
   void Record(uint32_t step, const v1::ActionState& action);
+  // Whether Record would store `action` (it differs from the last stored).
+  bool WouldRecord(const v1::ActionState& action) const;
   // The action running at `step` (none before the first record).
   const v1::ActionState& At(uint32_t step) const;
   size_t changes() const { return changes_.size(); }
@@ -52,6 +54,15 @@ struct IdentifyContext {
   bool nominal_detector = false;
   const evidence::EvidenceRecorder* recorder = nullptr;
 };
+
+// An upper bound of the serialized size of any Identification a session
+// with `classes`, `engines` engines and `options` makes, every client string
+// at its limit: the verdicts (labels of max_steps steps when
+// `include_labels`), their onset actions, the detection and at most
+// options.evidence.max_items evidence items, with the model set's longest
+// engine, class and feature names; the EpisodeResponse around it included.
+size_t IdentificationBound(const ServingModelSet& models, int engines,
+                           bool include_labels, const SessionOptions& options);
 
 // The identification of `history`. seconds[i] is engine i's labelling time.
 v1::Identification Identify(v1::Identification::Trigger trigger,

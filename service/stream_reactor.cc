@@ -7,6 +7,8 @@
 #include <vector>
 
 #include "absl/strings/str_format.h"
+#include "grpc/grpc.h"
+#include "service/raw_messages.h"
 #include "service/status_codes.h"
 
 namespace wentwrong::service {
@@ -137,7 +139,7 @@ EpisodeReactor::EpisodeReactor(grpc::CallbackServerContext* context,
       lease_(std::move(lease)) {
   registry_->Add(this);
   std::lock_guard<std::mutex> lock(mu_);
-  StartRead(&request_);  // reading_ starts true
+  StartRead(&read_buffer_);  // reading_ starts true
 }
 
 EpisodeReactor::~EpisodeReactor() = default;
@@ -164,12 +166,20 @@ void EpisodeReactor::OnReadDone(bool ok) {
   std::vector<v1::EpisodeResponse> answers;
   if (ok) {
     // Over a limit, the stream ends: the request is not handled.
+    const size_t bytes = read_buffer_.Length();
     if (absl::Status charged =
-            lease_.Charge(lease_.checks_bytes() ? request_.ByteSizeLong() : 0);
-        charged.ok()) {
-      answers = Handle(&finish);
-    } else {
+            lease_.Charge(lease_.checks_bytes() ? bytes : 0);
+        !charged.ok()) {
       finish = ToGrpcStatus(charged);
+    } else if (!ParseBuffer(&read_buffer_, &request_)) {
+      core_->metrics().MalformedMessage("StreamEpisode");
+      finish = Malformed(
+          "wentwrong.v1.EpisodeRequest", bytes,
+          session_ == nullptr
+              ? "as the first request"
+              : absl::StrFormat("after seq %d", last_seq_));
+    } else {
+      answers = Handle(&finish);
     }
   } else if (context_->IsCancelled()) {
     finish = grpc::Status(grpc::StatusCode::CANCELLED, "cancelled");
@@ -179,8 +189,14 @@ void EpisodeReactor::OnReadDone(bool ok) {
   std::unique_lock<std::mutex> lock(mu_);
   reading_ = false;
   if (!finish_.has_value()) {
-    for (v1::EpisodeResponse& answer : answers) {
-      queue_.push_back(std::move(answer));
+    for (const v1::EpisodeResponse& answer : answers) {
+      grpc::ByteBuffer& bytes = queue_.emplace_back();
+      if (!SerializeBuffer(answer, &bytes).ok()) {
+        queue_.pop_back();
+        finish = grpc::Status(grpc::StatusCode::INTERNAL,
+                              "an answer could not be serialized");
+        break;
+      }
     }
     if (finish.has_value()) {
       if (finish->error_code() == grpc::StatusCode::UNAVAILABLE &&
@@ -301,12 +317,20 @@ void EpisodeReactor::OnCancel() {
 void EpisodeReactor::ExpireIfIdleSince(int64_t cutoff_ns) {
   std::unique_lock<std::mutex> lock(mu_);
   if (finish_.has_value() || last_progress_ns_.load() > cutoff_ns) return;
-  RequestFinish(grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
-                             absl::StrFormat("idle for %g s (--idle-timeout)",
-                                             registry_->idle_timeout_s())),
+  const std::string message = absl::StrFormat("idle for %g s (--idle-timeout)",
+                                              registry_->idle_timeout_s());
+  RequestFinish(grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, message),
                 EpisodeOutcome::kIdle);
-  // A write the client does not read would hold the stream forever.
-  if (writing_) context_->TryCancel();
+  // A write the client does not read would hold the stream forever, and
+  // Finish's status would wait behind it: cancel the call with the status
+  // instead (the transport sends it as trailers at once, ahead of the
+  // unread data), so that the client is told DEADLINE_EXCEEDED too, not
+  // CANCELLED as ServerContext::TryCancel would tell it.
+  if (writing_) {
+    grpc_call_cancel_with_status(context_->c_call(),
+                                 GRPC_STATUS_DEADLINE_EXCEEDED,
+                                 message.c_str(), nullptr);
+  }
   Pump(lock);
 }
 
@@ -345,13 +369,13 @@ void EpisodeReactor::Pump(std::unique_lock<std::mutex>& lock) {
   }
   if (!reading_ && !input_done_ && queue_.size() <= kMaxQueuedResponses) {
     reading_ = true;
-    StartRead(&request_);
+    StartRead(&read_buffer_);
   }
   if (!writing_ && !queue_.empty() && !failing) {
     writing_ = true;
     // Safe outside mu_: nothing finishes the stream while writing_, and
     // deque references survive push_back.
-    const v1::EpisodeResponse* next = &queue_.front();
+    const grpc::ByteBuffer* next = &queue_.front();
     lock.unlock();
     StartWrite(next);
   }

@@ -66,9 +66,13 @@ class StreamRegistry {
 // options.resume (service.proto, Resume) is refused unless its
 // model_version is the session's; then SessionInfo is sent and the first
 // answers_received answers the session makes are dropped, not queued.
-// Created by the service, deleted by itself in OnDone.
+// Requests come as bytes and are parsed here: a request that does not
+// parse as an EpisodeRequest ends the stream with INVALID_ARGUMENT (and no
+// Identification); only a half-close answers as End does. Answers are
+// serialized as they are queued. Created by the service, deleted by itself
+// in OnDone.
 class EpisodeReactor final
-    : public grpc::ServerBidiReactor<v1::EpisodeRequest, v1::EpisodeResponse> {
+    : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
  public:
   static constexpr size_t kMaxQueuedResponses = 8;
 
@@ -134,6 +138,7 @@ class EpisodeReactor final
   std::atomic<int64_t> last_progress_ns_;
 
   // Touched only by the read path (one read at a time) and the destructor.
+  grpc::ByteBuffer read_buffer_;
   v1::EpisodeRequest request_;
   std::unique_ptr<Session> session_;
   ServiceCore::Slot slot_;
@@ -142,7 +147,7 @@ class EpisodeReactor final
   uint64_t to_suppress_ = 0;  // answers of a resumed stream still to drop
 
   std::mutex mu_;
-  std::deque<v1::EpisodeResponse> queue_ ABSL_GUARDED_BY(mu_);
+  std::deque<grpc::ByteBuffer> queue_ ABSL_GUARDED_BY(mu_);  // serialized
   bool writing_ ABSL_GUARDED_BY(mu_) = false;  // queue_.front() in flight
   bool reading_ ABSL_GUARDED_BY(mu_) = true;   // a read out or in handling
   bool input_done_ ABSL_GUARDED_BY(mu_) = false;

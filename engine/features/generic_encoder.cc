@@ -8,6 +8,7 @@
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "engine/core/quote.h"
 #include "engine/core/status_macros.h"
 #include "engine/features/layouts.h"
 
@@ -84,8 +85,8 @@ class GenericEncoder final : public FeatureEncoder {
     std::vector<std::string> known;
     for (const auto& c : slot.categories) known.push_back(c.first);
     return absl::InvalidArgumentError(absl::StrCat(
-        "observation.generic.categorical[\"", slot.source, "\"] is \"",
-        it->second, "\", not a category the model knows (",
+        "observation.generic.categorical[\"", slot.source, "\"] is ",
+        QuoteClient(it->second), ", not a category the model knows (",
         absl::StrJoin(known, ", "), ")"));
   }
 

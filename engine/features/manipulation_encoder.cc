@@ -9,6 +9,7 @@
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
+#include "engine/core/quote.h"
 #include "engine/core/status_macros.h"
 #include "engine/data/dataset.h"
 #include "engine/features/layouts.h"
@@ -140,7 +141,7 @@ absl::Status CheckObject(const v1::ManipulationObservation& m, int i) {
   for (int j = 0; j < i; ++j) {
     if (m.objects(j).id() == o.id()) {
       return Bad(absl::StrCat("objects[", i, "]"),
-                 absl::StrCat("repeats the id \"", o.id(), "\""));
+                 absl::StrCat("repeats the id ", QuoteClient(o.id())));
     }
   }
   return absl::OkStatus();

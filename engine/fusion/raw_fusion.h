@@ -54,6 +54,10 @@ struct RawFusionOptions {
   uint32_t max_sample_rate_hz = 48000;
   // Most detections in one frame (--max-detections).
   uint32_t max_detections = 64;
+  // Longest detection id and type, bytes (--max-id-bytes; a session sets it
+  // from SessionOptions::max_id_bytes): longer is refused with
+  // INVALID_ARGUMENT naming the field.
+  uint32_t max_id_bytes = 128;
   // A sample may be at most this far ahead of the newest sample so far, s
   // (--raw-max-time-jump): one bad timestamp must not close thousands of
   // empty ticks.

@@ -8,6 +8,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "engine/core/quote.h"
 
 namespace wentwrong::fusion {
 namespace {
@@ -128,6 +129,18 @@ std::optional<RawRefusal> CheckDetections(const v1::ObjectDetections& f,
           field + ".confidence",
           absl::StrFormat("%s.confidence is %g: outside 0..1", field, c));
     }
+    const std::pair<const char*, const std::string*> names[] = {
+        {"id", &d.id()}, {"type", &d.type()}};
+    for (const auto& [name, value] : names) {
+      if (value->size() > options.max_id_bytes) {
+        return Invalid(
+            absl::StrCat(field, ".", name),
+            absl::StrFormat("%s.%s is %u bytes (%s); at most %u are allowed "
+                            "(--max-id-bytes)",
+                            field, name, value->size(), QuoteClient(*value),
+                            options.max_id_bytes));
+      }
+    }
     if (d.source() == v1::ObjectDetection::SOURCE_TEMPLATE) {
       if (d.id().empty()) {
         return Invalid(field + ".id", field +
@@ -136,9 +149,9 @@ std::optional<RawRefusal> CheckDetections(const v1::ObjectDetections& f,
       }
       if (!ids.insert(d.id()).second) {
         return Invalid(field + ".id",
-                       absl::StrFormat("%s.id \"%s\" is detected twice in "
+                       absl::StrFormat("%s.id %s is detected twice in "
                                        "one frame",
-                                       field, d.id()));
+                                       field, QuoteClient(d.id())));
       }
     }
   }
@@ -206,6 +219,7 @@ absl::Status ValidateRawFusionOptions(const RawFusionOptions& o) {
                ">= 1 and <= max_sample_rate_hz");
   }
   if (o.max_detections < 1) return Bad("max_detections", 0, ">= 1");
+  if (o.max_id_bytes < 1) return Bad("max_id_bytes", 0, ">= 1");
   if (o.max_pending_frames < 1) return Bad("max_pending_frames", 0, ">= 1");
   if (o.max_pending_readings < 1) {
     return Bad("max_pending_readings", 0, ">= 1");

@@ -48,8 +48,9 @@ std::optional<RawSensor> SensorOf(const v1::RawSample& sample);
 // INVALID_ARGUMENT for a missing kind, a non-finite or negative time or
 // value, a sample rate of 0, outside [min, max] or changing, 0 or more than
 // 2 channels or a changing count, empty PCM or a byte count that is not a
-// multiple of 2 * channels, a detection without a source, a template
-// without an id, a duplicate id in a frame, a negative size, a confidence
+// multiple of 2 * channels, a detection without a source, a detection id
+// or type over max_id_bytes, a template without an id, a duplicate id in a
+// frame, a negative size, a confidence
 // outside 0..1, a finger position outside 0..100 or a negative force or
 // distance; OUT_OF_RANGE for time going back for the sample's sensor, an
 // audio chunk starting before the previous one ended, or a time more than

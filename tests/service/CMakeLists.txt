@@ -10,6 +10,8 @@ target_link_libraries(wentwrong_test_models
 
 ww_test(session_test session_test.cc LIBS wentwrong_test_models)
 ww_test(session_identify_test session_identify_test.cc LIBS wentwrong_test_models)
+# Client strings: limits, bounded echoes, bounded memory, bounded answers.
+ww_test(session_limits_test session_limits_test.cc LIBS wentwrong_test_models)
 ww_test(identify_test identify_test.cc LIBS wentwrong_test_models
         wentwrong_features wentwrong_identify_base wentwrong_train
         wentwrong_model wentwrong_engines)
