@@ -202,6 +202,7 @@ std::shared_ptr<const ServingModelSet> ModelRegistry::LoadNewer(
     absl::StatusOr<std::shared_ptr<const ServingModelSet>> serving =
         read.ok() ? Build(*read) : read.status();
     if (serving.ok()) {
+      *newest_failed = false;  // a newer version is served: no failure
       Remember(name, *v, {*time, ""});
       outcomes->push_back({name, *v, true, ""});
       return *std::move(serving);

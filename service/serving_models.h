@@ -78,8 +78,9 @@ class ModelRegistry {
   // incomplete ones (no MANIFEST: still being written) silently. A set
   // keeps the version it served when nothing newer loads. The result is an
   // error only when something new went wrong: UNAVAILABLE when a set's
-  // newest version is newly found damaged and nothing newer loaded (it is
-  // not served), or a set cannot be listed or has no version that loads;
+  // newest version is newly found damaged and no version newer than the
+  // one served loaded, or a set cannot be listed or has no version that
+  // loads;
   // FailedPrecondition when the default set is not loaded afterwards. A
   // damaged version already reported, or one below the version swapped in,
   // fails no reload.
@@ -142,9 +143,9 @@ class ModelRegistry {
   bool Loadable(const std::string& set, const std::string& version,
                 std::string* damage) const;
   // The newest version of `set` newer than `served` (empty: none yet) that
-  // loads; null when none does. New damaged versions join `outcomes`;
-  // `newest_failed` is set when the newest complete version is newly found
-  // damaged and nothing loaded.
+  // loads; null when none does. Every version loaded or newly found
+  // damaged joins `outcomes`; `newest_failed` is set when the newest
+  // complete version is newly found damaged and nothing loaded.
   std::shared_ptr<const ServingModelSet> LoadNewer(
       const std::string& set, const std::string& served,
       std::vector<VersionOutcome>* outcomes, bool* newest_failed,

@@ -263,5 +263,96 @@ TEST_F(ModelRegistryTest, NoDefaultSetIsFailedPrecondition) {
   EXPECT_TRUE(registry.Find("other").ok());
 }
 
+// Damages version `v` of `name`: its LSTM bundle cut short.
+void Truncate(const fs::path& root, const std::string& name,
+              const std::string& v) {
+  const fs::path bundle = root / name / v / "lstm.pb";
+  fs::resize_file(bundle, fs::file_size(bundle) / 2);
+}
+
+TEST_F(ModelRegistryTest, BrokenVersionsDoNotUseUpTheResumeWindow) {
+  ModelRegistry registry = Registry(/*resume_versions=*/2);
+  ASSERT_TRUE(registry.Reload().ok());
+  const std::string v1 = WriteVersion("default");
+  ASSERT_TRUE(registry.Reload().ok());
+  ASSERT_EQ((*registry.Find(""))->set.version, v1);
+  // An episode began on v1. Then a truncated version, one without a
+  // MANIFEST, and a good one came.
+  const std::string truncated = WriteVersion("default");
+  Truncate(root_, "default", truncated);
+  const std::string incomplete = WriteVersion("default");
+  fs::remove(root_ / "default" / incomplete / model::kManifestFile);
+  const std::string v4 = WriteVersion("default");
+  std::vector<VersionOutcome> outcomes;
+  ASSERT_TRUE(registry.Reload(&outcomes).ok());
+  ASSERT_EQ((*registry.Find(""))->set.version, v4);
+  ASSERT_EQ(outcomes.size(), 1u);
+  EXPECT_TRUE(outcomes[0].loaded);
+  EXPECT_EQ(outcomes[0].version, v4);
+  // The two versions before v4 that load are v1 and the first one.
+  absl::StatusOr<std::shared_ptr<const ServingModelSet>> resumed =
+      registry.FindVersion("", v1);
+  ASSERT_TRUE(resumed.ok()) << resumed.status();
+  EXPECT_EQ((*resumed)->set.version, v1);
+  // Asked for, the damaged one says why.
+  const absl::Status damaged = registry.FindVersion("", truncated).status();
+  EXPECT_EQ(damaged.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(damaged.message(), HasSubstr("does not load"));
+}
+
+TEST_F(ModelRegistryTest, ADamagedVersionAboveTheRestFailsOneReloadOnly) {
+  ModelRegistry registry = Registry();
+  ASSERT_TRUE(registry.Reload().ok());
+  const std::string served = (*registry.Find(""))->set.version;
+  // A folder named by hand sorts above every written version.
+  const std::string v0 = served;
+  fs::copy(root_ / "default" / v0, root_ / "default" / "v9-by-hand",
+           fs::copy_options::recursive);
+  Truncate(root_, "default", "v9-by-hand");
+  std::vector<VersionOutcome> outcomes;
+  const absl::Status first = registry.Reload(&outcomes);
+  EXPECT_EQ(first.code(), absl::StatusCode::kUnavailable);
+  EXPECT_THAT(first.message(), HasSubstr("v9-by-hand"));
+  ASSERT_EQ(outcomes.size(), 1u);
+  EXPECT_FALSE(outcomes[0].loaded);
+  EXPECT_EQ(outcomes[0].version, "v9-by-hand");
+  EXPECT_FALSE(outcomes[0].reason.empty());
+  EXPECT_EQ(registry.failed_reloads(), 1u);
+  // Reported once: the next reloads are clean.
+  for (int i = 0; i < 2; ++i) {
+    outcomes.clear();
+    EXPECT_TRUE(registry.Reload(&outcomes).ok());
+    EXPECT_TRUE(outcomes.empty());
+  }
+  EXPECT_EQ(registry.failed_reloads(), 1u);
+  // A newer good version (it sorts below the damaged one) is swapped in
+  // and the reload is clean.
+  const std::string v1 = WriteVersion("default");
+  outcomes.clear();
+  EXPECT_TRUE(registry.Reload(&outcomes).ok());
+  EXPECT_EQ((*registry.Find(""))->set.version, v1);
+  ASSERT_EQ(outcomes.size(), 1u);
+  EXPECT_TRUE(outcomes[0].loaded);
+  EXPECT_EQ(registry.failed_reloads(), 1u);
+  EXPECT_EQ(registry.reloads(), 2u);
+}
+
+TEST_F(ModelRegistryTest, ADamagedNewVersionAboveAGoodNewOneIsReported) {
+  ModelRegistry registry = Registry();
+  ASSERT_TRUE(registry.Reload().ok());
+  const std::string good = WriteVersion("default");
+  const std::string bad = WriteVersion("default");
+  Truncate(root_, "default", bad);
+  std::vector<VersionOutcome> outcomes;
+  EXPECT_TRUE(registry.Reload(&outcomes).ok());
+  EXPECT_EQ((*registry.Find(""))->set.version, good);
+  ASSERT_EQ(outcomes.size(), 2u);
+  EXPECT_EQ(outcomes[0].version, bad);
+  EXPECT_FALSE(outcomes[0].loaded);
+  EXPECT_EQ(outcomes[1].version, good);
+  EXPECT_TRUE(outcomes[1].loaded);
+  EXPECT_EQ(registry.failed_reloads(), 0u);
+}
+
 }  // namespace
 }  // namespace wentwrong::service
