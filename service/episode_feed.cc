@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
+#include <string>
 #include <utility>
 
 #include "absl/strings/str_format.h"
@@ -28,6 +30,12 @@ FeedEvent Event(const char* type, const Json& data) {
   return FeedEvent{type, std::make_shared<const std::string>(data.dump())};
 }
 
+// Most generic values a step event carries: a client may send any number
+// of names the model does not read, and each watcher queues the event, so
+// it is cut here (the first names in order; "numericOmitted" counts the
+// rest).
+constexpr size_t kMaxFeedValues = 64;
+
 // The step event's data: what the paper's figure plots for one step.
 Json StepJson(const v1::Observation& observation, const v1::StepResult& step) {
   Json json = {{"step", step.step()}, {"t", step.t()}};
@@ -51,9 +59,17 @@ Json StepJson(const v1::Observation& observation, const v1::StepResult& step) {
         {"type", Short(v1::ActionType_Name(m.action().type()), "ACTION_TYPE_")},
         {"phase", m.action().phase()}};
   } else if (observation.has_generic()) {
+    // In name order, so that the values kept do not depend on the map's.
+    std::map<std::string, double> sorted(
+        observation.generic().numeric().begin(),
+        observation.generic().numeric().end());
     Json numeric = Json::object();
-    for (const auto& [name, value] : observation.generic().numeric()) {
+    for (const auto& [name, value] : sorted) {
+      if (numeric.size() >= kMaxFeedValues) break;
       numeric[name] = value;
+    }
+    if (sorted.size() > kMaxFeedValues) {
+      json["numericOmitted"] = sorted.size() - kMaxFeedValues;
     }
     json["numeric"] = std::move(numeric);
   }

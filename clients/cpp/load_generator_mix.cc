@@ -26,11 +26,13 @@ enum class Kind {
   kNan,
   kUnknownEngine,
   kOversize,
-  kNoRead
+  kNoRead,
+  kMaxStrings
 };
 constexpr Kind kKinds[] = {Kind::kBeforeStart, Kind::kSeqBack,
                            Kind::kNan,         Kind::kUnknownEngine,
-                           Kind::kOversize,    Kind::kNoRead};
+                           Kind::kOversize,    Kind::kNoRead,
+                           Kind::kMaxStrings};
 
 // What came back on one stream.
 struct Exchange {
@@ -86,6 +88,65 @@ Request EndRequest(uint64_t seq) {
   return end;
 }
 
+// `s` made exactly `n` bytes long: cut, or padded with its own bytes
+// ("x" for an empty one), so that distinct names stay distinct.
+std::string Pad(const std::string& s, size_t n) {
+  std::string out = s.empty() ? std::string("x") : s;
+  out.push_back('~');
+  while (out.size() < n) out.append(out.substr(0, n - out.size()));
+  out.resize(n);
+  return out;
+}
+
+// The episode with every string a client sends at its limit (names at
+// max_id_bytes, notes at max_note_bytes, the episode id at 256 bytes),
+// then one observation whose first object id is a byte over, then End.
+std::vector<Request> MaximalStrings(std::vector<Request> all,
+                                    const MixOptions& options) {
+  const size_t id = static_cast<size_t>(options.max_id_bytes);
+  const auto pad_action = [id](v1::ActionState* a) {
+    a->set_target(Pad(a->target(), id));
+    a->set_support(Pad(a->support(), id));
+  };
+  Request* last = nullptr;
+  for (Request& r : all) {
+    if (r.has_start()) {
+      r.mutable_start()->set_episode_id(Pad(r.start().episode_id(), 256));
+    } else if (r.has_plan()) {
+      pad_action(r.mutable_plan()->mutable_action());
+      r.mutable_plan()->set_note(
+          Pad(r.plan().note(), static_cast<size_t>(options.max_note_bytes)));
+    } else if (r.has_observation() && r.observation().has_manipulation()) {
+      v1::ManipulationObservation* m =
+          r.mutable_observation()->mutable_manipulation();
+      pad_action(m->mutable_action());
+      for (v1::ObjectBelief& o : *m->mutable_objects()) {
+        o.set_id(Pad(o.id(), id));
+        o.set_type(Pad(o.type(), id));
+        o.set_on(Pad(o.on(), id));
+      }
+      last = &r;
+    }
+  }
+  if (last == nullptr || all.size() < 2 ||
+      last->observation().manipulation().objects_size() == 0) {
+    return {};
+  }
+  // One over the limit, at a time after the last step: refused, naming
+  // the field; the episode goes on to End.
+  Request over = *last;
+  v1::Observation* o = over.mutable_observation();
+  o->set_t(o->t() + 1);
+  o->mutable_manipulation()->mutable_objects(0)->set_id(Pad("over", id + 1));
+  Request end = all.back();
+  all.pop_back();
+  over.set_seq(end.seq());
+  end.set_seq(end.seq() + 1);
+  all.push_back(std::move(over));
+  all.push_back(std::move(end));
+  return all;
+}
+
 // Why `e` is not what `kind` should get; empty when it is.
 std::string Check(Kind kind, const Exchange& e) {
   const grpc::StatusCode code = e.status.error_code();
@@ -136,11 +197,32 @@ std::string Check(Kind kind, const Exchange& e) {
       // ended, or the server, blocked writing, ended it.
       if (EndedIdentified(e) ||
           (code == grpc::StatusCode::DEADLINE_EXCEEDED &&
-           absl::StrContains(message, "--idle-timeout")) ||
-          code == grpc::StatusCode::CANCELLED) {
+           absl::StrContains(message, "--idle-timeout"))) {
         return "";
       }
       return Describe(e.status);
+    case Kind::kMaxStrings: {
+      // Everything at its limit is taken; the one over is refused naming
+      // its field, with a message that does not echo it whole.
+      const Response* error = FindError(e);
+      if (error == nullptr || CountErrors(e) != 1) {
+        return absl::StrCat(CountErrors(e), " request errors, want 1; ",
+                            Describe(e.status));
+      }
+      const v1::RequestError& r = error->error();
+      if (r.code() != 3 ||
+          r.field() != "observation.manipulation.objects[0].id" ||
+          !absl::StrContains(r.message(), "--max-id-bytes") ||
+          r.message().size() > 400) {
+        return absl::StrCat("request error code ", r.code(), " field ",
+                            r.field(), ": ", r.message().substr(0, 200));
+      }
+      if (!EndedIdentified(e)) {
+        return absl::StrCat("the episode did not go on to End: ",
+                            Describe(e.status));
+      }
+      return "";
+    }
   }
   return "unknown misbehaviour";
 }
@@ -151,7 +233,8 @@ const std::vector<std::string>& Misbehaviours() {
   static const std::vector<std::string>* const kNames =
       new std::vector<std::string>{
           "observation_before_start", "seq_back",         "nan_value",
-          "unknown_engine",           "oversize_message", "not_reading"};
+          "unknown_engine",           "oversize_message", "not_reading",
+          "maximal_strings"};
   return *kNames;
 }
 
@@ -383,6 +466,9 @@ void MixClients::Misbehave(int index) {
         requests = {all[0], plan, EndRequest(3)};
         break;
       }
+      case Kind::kMaxStrings:
+        requests = MaximalStrings(all, options_);
+        break;
       case Kind::kNoRead: {
         hold = true;
         // The episode again and again, each pass later in time.

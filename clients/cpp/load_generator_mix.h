@@ -61,6 +61,11 @@ struct MixOptions {
   // TLS and the bearer token of the clients' channels (episode_client.h);
   // RunLoad passes LoadOptions.security. Default: plaintext, no token.
   ChannelSecurity security;
+  // The server's --max-id-bytes and --max-note-bytes: the maximal-strings
+  // client sends every name and note at these lengths. Default wentwrongd's
+  // (128 and 1024).
+  int max_id_bytes = 128;
+  int max_note_bytes = 1024;
   // Seconds a misbehaving client waits between its streams (>= 0).
   // Default 1.
   double misbehave_pause_seconds = 1;
@@ -85,9 +90,13 @@ struct MixOptions {
 // reads none of its answers for not_reading_seconds: either they fit the
 // flow-control windows and it then reads them all and the End
 // identification, or the server, blocked writing to it, stops reading and
-// ends it at its idle timeout (DEADLINE_EXCEEDED naming --idle-timeout, or
-// CANCELLED when a write was stuck). The oversize and non-reading clients
-// use a connection of their own for each such stream.
+// ends it at its idle timeout (DEADLINE_EXCEEDED naming --idle-timeout);
+// a whole episode with every string at its limit (the episode id at 256
+// bytes, names at max_id_bytes, notes at max_note_bytes) and one object id
+// a byte over (every request answered, one RequestError naming
+// observation.manipulation.objects[0].id with a bounded message, then the
+// End identification). The oversize and non-reading clients use a
+// connection of their own for each such stream.
 const std::vector<std::string>& Misbehaviours();
 
 // Runs the clients against `target` from Start() to Stop(). Thread-safe

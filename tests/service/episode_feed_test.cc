@@ -369,5 +369,36 @@ TEST(EpisodeFeedTest, ShutdownEndsWatchersAndRefusesNewOnes) {
   EXPECT_EQ(run.watched_steps(), 0);
 }
 
+TEST(EpisodeFeedTest, AStepEventCarriesABoundedNumberOfGenericValues) {
+  // A generic observation may hold any number of names the model does not
+  // read; the event every watcher queues carries the first 64.
+  EpisodeFeed feed;
+  Metrics metrics;
+  std::unique_ptr<SessionObserver> observer =
+      feed.NewObserver(metrics.NewSessionObserver());
+  v1::SessionInfo info;
+  info.set_episode_id("generic");
+  const std::atomic<bool>* flag = observer->WatchFlag(info);
+  ASSERT_NE(flag, nullptr);
+  absl::StatusOr<std::unique_ptr<FeedWatcher>> watcher =
+      feed.Watch("generic");
+  ASSERT_TRUE(watcher.ok()) << watcher.status();
+  v1::Observation o;
+  for (int i = 0; i < 10'000; ++i) {
+    (*o.mutable_generic()->mutable_numeric())["value_" + std::to_string(i)] =
+        i;
+  }
+  v1::StepResult step;
+  observer->OnWatchedStep(info, o, step);
+  std::vector<FeedEvent> events;
+  ASSERT_TRUE((*watcher)->Next(kWait, &events));
+  ASSERT_EQ(Types(events), (std::vector<std::string>{"snapshot", "step"}));
+  const Json data = Json::parse(*events[1].data);
+  EXPECT_EQ(data["numeric"].size(), 64u);
+  EXPECT_EQ(data["numericOmitted"], 10'000 - 64);
+  EXPECT_LT(events[1].data->size(), 4096u);
+  observer->OnSessionClosed(info);
+}
+
 }  // namespace
 }  // namespace wentwrong::service

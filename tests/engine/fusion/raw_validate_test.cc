@@ -191,6 +191,34 @@ TEST(RawValidateTest, Detections) {
   EXPECT_EQ(Check(s).code, absl::StatusCode::kOk);
 }
 
+TEST(RawValidateTest, DetectionNamesAreLimitedAndQuotedBounded) {
+  RawFusionOptions o;
+  o.max_id_bytes = 16;
+  v1::RawSample s = Frame(0, 2);
+  s.mutable_objects()->mutable_detections(1)->set_id(std::string(16, 'i'));
+  s.mutable_objects()->mutable_detections(1)->set_type(std::string(16, 't'));
+  EXPECT_EQ(Check(s, RawValidationState(), o).code, absl::StatusCode::kOk);
+  s.mutable_objects()->mutable_detections(1)->set_id(std::string(1 << 20, 'i'));
+  RawRefusal r = Check(s, RawValidationState(), o);
+  EXPECT_EQ(r.code, absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(r.field, "raw.objects.detections[1].id");
+  EXPECT_NE(r.message.find("--max-id-bytes"), std::string::npos);
+  EXPECT_LT(r.message.size(), 300u);
+  s = Frame(0, 1);
+  s.mutable_objects()->mutable_detections(0)->set_type(std::string(17, 't'));
+  EXPECT_EQ(Check(s, RawValidationState(), o).field,
+            "raw.objects.detections[0].type");
+  // A long id detected twice is quoted, not echoed whole.
+  o.max_id_bytes = 1 << 20;
+  s = Frame(0, 2);
+  for (int i = 0; i < 2; ++i) {
+    s.mutable_objects()->mutable_detections(i)->set_id(std::string(1 << 20, 'd'));
+  }
+  r = Check(s, RawValidationState(), o);
+  EXPECT_EQ(r.field, "raw.objects.detections[1].id");
+  EXPECT_LT(r.message.size(), 300u);
+}
+
 TEST(RawValidateTest, TooManyDetections) {
   RawFusionOptions o;
   o.max_detections = 4;
