@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "absl/strings/str_format.h"
+#include "engine/core/quote.h"
 #include "google/protobuf/util/json_util.h"
 #include "nlohmann/json.hpp"
 
@@ -352,8 +353,9 @@ absl::StatusOr<std::unique_ptr<FeedWatcher>> EpisodeFeed::Watch(
     }
   }
   if (entry == nullptr) {
-    return absl::NotFoundError(absl::StrFormat(
-        "no running episode \"%s\" (GET /v1/episodes lists them)", episode_id));
+    return absl::NotFoundError(
+        absl::StrFormat("no running episode %s (GET /v1/episodes lists them)",
+                        QuoteClient(episode_id)));
   }
   if (watchers_.load() >= options_.max_watchers) {
     return absl::ResourceExhaustedError(

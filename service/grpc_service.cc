@@ -57,9 +57,9 @@ grpc::ServerUnaryReactor* AnomalyServiceImpl::Identify(
     return reactor;
   }
   const size_t bytes = request->Length();
-  if (absl::Status limited = limits_->Charge(
-          context->peer(), *principal,
-          principal->limits.max_message_bytes != 0 ? bytes : 0);
+  if (absl::Status limited =
+          limits_->Charge(context->peer(), *principal,
+                          principal->limits.max_message_bytes != 0 ? bytes : 0);
       !limited.ok()) {
     reactor->Finish(ToGrpcStatus(limited));
     return reactor;

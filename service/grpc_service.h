@@ -17,10 +17,11 @@
 
 namespace wentwrong::service {
 
-using RawAnomalyService = v1::AnomalyService::WithRawCallbackMethod_StreamEpisode<
-    v1::AnomalyService::WithRawCallbackMethod_Identify<
-        v1::AnomalyService::WithRawCallbackMethod_ListModels<
-            v1::AnomalyService::Service>>>;
+using RawAnomalyService =
+    v1::AnomalyService::WithRawCallbackMethod_StreamEpisode<
+        v1::AnomalyService::WithRawCallbackMethod_Identify<
+            v1::AnomalyService::WithRawCallbackMethod_ListModels<
+                v1::AnomalyService::Service>>>;
 
 class AnomalyServiceImpl final : public RawAnomalyService {
  public:

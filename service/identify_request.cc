@@ -85,9 +85,10 @@ absl::StatusOr<v1::IdentifyResponse> RunIdentify(
         return absl::ResourceExhaustedError(absl::StrCat(
             "the answer would be more than ", kMaxAnswerBytes,
             " bytes, the most a client accepts (", steps, " steps",
-            request.include_steps() ? " with include_steps" : "", ", ",
-            errors, " refused requests so far, at request ", i + 1, " of ",
-            requests.size(), "); ask without include_steps, send fewer "
+            request.include_steps() ? " with include_steps" : "", ", ", errors,
+            " refused requests so far, at request ", i + 1, " of ",
+            requests.size(),
+            "); ask without include_steps, send fewer "
             "refused requests, or stream the episode (StreamEpisode)"));
       }
       switch (a.kind_case()) {

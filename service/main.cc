@@ -19,11 +19,11 @@
 
 namespace {
 
+using wentwrong::service::kMaxIdBytesLimit;
+using wentwrong::service::kMaxNoteBytesLimit;
 using wentwrong::service::Server;
 using wentwrong::service::ServerOptions;
 using wentwrong::service::SessionOptions;
-using wentwrong::service::kMaxIdBytesLimit;
-using wentwrong::service::kMaxNoteBytesLimit;
 
 struct Flags {
   std::string grpc_address;
@@ -204,8 +204,7 @@ void RegisterText(wentwrong::cli::FlagSet& set, TextFlags& f) {
              "longest name a client sends: object ids, types and on, "
              "action targets and supports, detection ids and types, "
              "generic value names and categories");
-  set.AddInt("max-note-bytes", &f.max_note_bytes,
-             "longest plan-event note");
+  set.AddInt("max-note-bytes", &f.max_note_bytes, "longest plan-event note");
   set.AddInt("max-episode-objects", &f.max_episode_objects,
              "most distinct object ids one episode's observations name");
   set.AddInt("max-session-text-bytes", &f.max_session_text_bytes,
@@ -223,8 +222,7 @@ absl::Status ToTextOptions(const TextFlags& f, SessionOptions* options) {
         absl::StrFormat("--max-note-bytes: want 1..%d", kMaxNoteBytesLimit));
   }
   if (f.max_episode_objects < 1 || f.max_episode_objects > 1'000'000) {
-    return absl::InvalidArgumentError(
-        "--max-episode-objects: want 1..1000000");
+    return absl::InvalidArgumentError("--max-episode-objects: want 1..1000000");
   }
   if (f.max_session_text_bytes < 1024 ||
       f.max_session_text_bytes > (int64_t{1} << 30)) {

@@ -36,11 +36,11 @@ grpc::Status SerializeBuffer(const T& message, grpc::ByteBuffer* buffer) {
 // message, `where` saying where in the call it came ("after seq 3").
 inline grpc::Status Malformed(const std::string& type, size_t bytes,
                               const std::string& where) {
-  return grpc::Status(
-      grpc::StatusCode::INVALID_ARGUMENT,
-      "a request of " + std::to_string(bytes) + " bytes" +
-          (where.empty() ? "" : " " + where) + " does not parse as " + type +
-          " (malformed protobuf, or another message type)");
+  return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                      "a request of " + std::to_string(bytes) + " bytes" +
+                          (where.empty() ? "" : " " + where) +
+                          " does not parse as " + type +
+                          " (malformed protobuf, or another message type)");
 }
 
 }  // namespace wentwrong::service

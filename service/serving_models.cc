@@ -211,8 +211,9 @@ std::shared_ptr<const ServingModelSet> ModelRegistry::LoadNewer(
     if (reason.empty()) reason = serving.status().ToString();
     Remember(name, *v, {*time, reason});
     outcomes->push_back({name, *v, false, reason});
-    failures->push_back(absl::StrCat(name, " version ", *v, ": ", reason,
-                                     served.empty() ? "" : "; serving " + served));
+    failures->push_back(
+        absl::StrCat(name, " version ", *v, ": ", reason,
+                     served.empty() ? "" : "; serving " + served));
     any_new_failure = true;
     if (newest) *newest_failed = true;
     newest = false;
@@ -286,8 +287,8 @@ bool ModelRegistry::Loadable(const std::string& set, const std::string& version,
   if (!verdict.has_value()) {
     absl::StatusOr<model::ModelSetVersion> read =
         model::ReadVersion(options_.root / set / version, options_.read);
-    verdict = Verdict{*time, read.ok() ? "" : std::string(
-                                                 read.status().message())};
+    verdict =
+        Verdict{*time, read.ok() ? "" : std::string(read.status().message())};
     if (!read.ok() && verdict->reason.empty()) verdict->reason = "damaged";
     Remember(set, version, *verdict);
   }
@@ -303,9 +304,9 @@ absl::StatusOr<std::shared_ptr<const ServingModelSet>> ModelRegistry::Find(
   if (it != sets_.end()) return it->second;
   std::vector<std::string> served;
   for (const auto& [n, s] : sets_) served.push_back(n);
-  return absl::NotFoundError(
-      absl::StrCat("model set ", QuoteClient(wanted), " is not served (served: ",
-                   served.empty() ? "none" : absl::StrJoin(served, ", "), ")"));
+  return absl::NotFoundError(absl::StrCat(
+      "model set ", QuoteClient(wanted), " is not served (served: ",
+      served.empty() ? "none" : absl::StrJoin(served, ", "), ")"));
 }
 
 absl::StatusOr<std::shared_ptr<const ServingModelSet>>

@@ -81,8 +81,8 @@ absl::Status CheckStart(const v1::Start& start, const ServingModelSet& models,
       for (const auto& e : models.set.engines) have.push_back(e->name());
       return absl::NotFoundError(absl::StrCat(
           "start.engines[", i, "]: model set ", models.set.name, " ",
-          models.set.version, " has no engine ", QuoteClient(name),
-          " (it has ", absl::StrJoin(have, ", "), ")"));
+          models.set.version, " has no engine ", QuoteClient(name), " (it has ",
+          absl::StrJoin(have, ", "), ")"));
     }
     for (int j = 0; j < i; ++j) {
       if (start.engines(j) == name) {
@@ -100,9 +100,8 @@ absl::Status CheckStart(const v1::Start& start, const ServingModelSet& models,
   if (bound > kMaxAnswerBytes) {
     return absl::FailedPreconditionError(absl::StrCat(
         "an identification of this session could take ", bound,
-        " bytes, more than the ", kMaxAnswerBytes,
-        " a client accepts: with ", engines, " engines and --max-steps ",
-        options.max_steps,
+        " bytes, more than the ", kMaxAnswerBytes, " a client accepts: with ",
+        engines, " engines and --max-steps ", options.max_steps,
         start.options().include_labels()
             ? ", start.options.include_labels asks for too many labels; "
               "name fewer start.engines or leave include_labels out"

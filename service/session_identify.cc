@@ -218,8 +218,7 @@ size_t IdentificationBound(const ServingModelSet& models, int engines,
   for (const auto& f : models.encoder->schema().features()) {
     names.push_back(f.name());
   }
-  const size_t name =
-      std::max<size_t>(options.max_id_bytes, Longest(names));
+  const size_t name = std::max<size_t>(options.max_id_bytes, Longest(names));
   const size_t cause = std::max(Longest(classes), sizeof(kUnknownCause));
   const size_t num_classes = std::max<size_t>(classes.size(), 1);
   const size_t text = kTextFixedBytes + kNamesPerText * name +
@@ -234,10 +233,10 @@ size_t IdentificationBound(const ServingModelSet& models, int engines,
   const size_t evidence =
       Delimited(kScalarBytes + Delimited(name) + Delimited(text));
   const size_t detection = Delimited(kScalarBytes + Delimited(text));
-  const size_t id = kScalarBytes + Delimited(cause) + detection +
-                    static_cast<size_t>(std::max(engines, 0)) *
-                        Delimited(verdict) +
-                    options.evidence.max_items * evidence;
+  const size_t id =
+      kScalarBytes + Delimited(cause) + detection +
+      static_cast<size_t>(std::max(engines, 0)) * Delimited(verdict) +
+      options.evidence.max_items * evidence;
   return kScalarBytes + Delimited(id);  // the EpisodeResponse around it
 }
 

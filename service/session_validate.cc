@@ -53,7 +53,8 @@ std::optional<Refusal> CheckManipulation(const v1::ManipulationObservation& m,
   for (int i = 0; i < m.objects_size(); ++i) {
     const v1::ObjectBelief& o = m.objects(i);
     const auto field = [&](const char* name) {
-      return [&p, i, name] { return absl::StrCat(p, "objects[", i, "].", name); };
+      return
+          [&p, i, name] { return absl::StrCat(p, "objects[", i, "].", name); };
     };
     if (auto r = CheckId(o.id(), field("id"), options)) return r;
     if (auto r = CheckId(o.type(), field("type"), options)) return r;
@@ -109,9 +110,9 @@ std::optional<Refusal> CheckGeneric(const v1::GenericObservation& g,
     if (auto r = CheckGenericName(name, kNumeric, "name", options)) return r;
     if (!std::isfinite(value)) {
       const std::string field = absl::StrCat(kNumeric, "[\"", name, "\"]");
-      return Invalid(field, absl::StrCat(kNumeric, "[", QuoteClient(name),
-                                         "] is ", value,
-                                         "; it must be finite"));
+      return Invalid(
+          field, absl::StrCat(kNumeric, "[", QuoteClient(name), "] is ", value,
+                              "; it must be finite"));
     }
   }
   for (const auto& [name, value] : g.categorical()) {
@@ -233,12 +234,13 @@ std::optional<Refusal> CheckNewObjects(
     if (known.size() + ++added > options.max_episode_objects) {
       const std::string field =
           absl::StrCat("observation.manipulation.objects[", i, "].id");
-      return Refusal{
-          absl::StatusCode::kResourceExhausted, field,
-          absl::StrCat(field, " ", QuoteClient(id), " would be object ",
-                       known.size() + added, " of the episode; a session "
-                       "follows at most ", options.max_episode_objects,
-                       " (--max-episode-objects)")};
+      return Refusal{absl::StatusCode::kResourceExhausted, field,
+                     absl::StrCat(field, " ", QuoteClient(id),
+                                  " would be object ", known.size() + added,
+                                  " of the episode; a session "
+                                  "follows at most ",
+                                  options.max_episode_objects,
+                                  " (--max-episode-objects)")};
     }
   }
   return std::nullopt;
@@ -248,13 +250,14 @@ std::optional<Refusal> CheckKeptText(uint64_t kept, uint64_t more,
                                      const std::string& field,
                                      const SessionOptions& options) {
   if (kept + more <= options.max_session_text_bytes) return std::nullopt;
-  return Refusal{absl::StatusCode::kResourceExhausted, field,
-                 absl::StrCat(field, ": the session keeps ", kept,
-                              " bytes of names and notes already and this "
-                              "adds ", more, "; at most ",
-                              options.max_session_text_bytes,
-                              " are kept per session "
-                              "(--max-session-text-bytes)")};
+  return Refusal{
+      absl::StatusCode::kResourceExhausted, field,
+      absl::StrCat(field, ": the session keeps ", kept,
+                   " bytes of names and notes already and this "
+                   "adds ",
+                   more, "; at most ", options.max_session_text_bytes,
+                   " are kept per session "
+                   "(--max-session-text-bytes)")};
 }
 
 Refusal EncoderRefusal(const absl::Status& status) {

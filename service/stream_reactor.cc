@@ -167,17 +167,15 @@ void EpisodeReactor::OnReadDone(bool ok) {
   if (ok) {
     // Over a limit, the stream ends: the request is not handled.
     const size_t bytes = read_buffer_.Length();
-    if (absl::Status charged =
-            lease_.Charge(lease_.checks_bytes() ? bytes : 0);
+    if (absl::Status charged = lease_.Charge(lease_.checks_bytes() ? bytes : 0);
         !charged.ok()) {
       finish = ToGrpcStatus(charged);
     } else if (!ParseBuffer(&read_buffer_, &request_)) {
       core_->metrics().MalformedMessage("StreamEpisode");
-      finish = Malformed(
-          "wentwrong.v1.EpisodeRequest", bytes,
-          session_ == nullptr
-              ? "as the first request"
-              : absl::StrFormat("after seq %d", last_seq_));
+      finish = Malformed("wentwrong.v1.EpisodeRequest", bytes,
+                         session_ == nullptr
+                             ? "as the first request"
+                             : absl::StrFormat("after seq %d", last_seq_));
     } else {
       answers = Handle(&finish);
     }
@@ -328,8 +326,8 @@ void EpisodeReactor::ExpireIfIdleSince(int64_t cutoff_ns) {
   // CANCELLED as ServerContext::TryCancel would tell it.
   if (writing_) {
     grpc_call_cancel_with_status(context_->c_call(),
-                                 GRPC_STATUS_DEADLINE_EXCEEDED,
-                                 message.c_str(), nullptr);
+                                 GRPC_STATUS_DEADLINE_EXCEEDED, message.c_str(),
+                                 nullptr);
   }
   Pump(lock);
 }

@@ -29,9 +29,8 @@ enum class Kind {
   kNoRead,
   kMaxStrings
 };
-constexpr Kind kKinds[] = {Kind::kBeforeStart, Kind::kSeqBack,
-                           Kind::kNan,         Kind::kUnknownEngine,
-                           Kind::kOversize,    Kind::kNoRead,
+constexpr Kind kKinds[] = {Kind::kBeforeStart,   Kind::kSeqBack,  Kind::kNan,
+                           Kind::kUnknownEngine, Kind::kOversize, Kind::kNoRead,
                            Kind::kMaxStrings};
 
 // What came back on one stream.

@@ -380,13 +380,11 @@ TEST(EpisodeFeedTest, AStepEventCarriesABoundedNumberOfGenericValues) {
   info.set_episode_id("generic");
   const std::atomic<bool>* flag = observer->WatchFlag(info);
   ASSERT_NE(flag, nullptr);
-  absl::StatusOr<std::unique_ptr<FeedWatcher>> watcher =
-      feed.Watch("generic");
+  absl::StatusOr<std::unique_ptr<FeedWatcher>> watcher = feed.Watch("generic");
   ASSERT_TRUE(watcher.ok()) << watcher.status();
   v1::Observation o;
   for (int i = 0; i < 10'000; ++i) {
-    (*o.mutable_generic()->mutable_numeric())["value_" + std::to_string(i)] =
-        i;
+    (*o.mutable_generic()->mutable_numeric())["value_" + std::to_string(i)] = i;
   }
   v1::StepResult step;
   observer->OnWatchedStep(info, o, step);

@@ -123,8 +123,7 @@ std::vector<StringCase> StringCases() {
        },
        false},
       {"plan.note", nullptr,
-       [](v1::PlanEvent& e, std::string v) { e.set_note(std::move(v)); },
-       true},
+       [](v1::PlanEvent& e, std::string v) { e.set_note(std::move(v)); }, true},
   };
 }
 
@@ -152,7 +151,8 @@ TEST(SessionLimitsTest, EveryStringFieldIsRefusedPastItsLimitNamingIt) {
       request = PlanRequest(2, e);
     }
     const v1::RequestError error = OnlyError(*session, request);
-    EXPECT_EQ(error.code(), static_cast<int>(absl::StatusCode::kInvalidArgument));
+    EXPECT_EQ(error.code(),
+              static_cast<int>(absl::StatusCode::kInvalidArgument));
     EXPECT_EQ(error.field(), c.field);
     EXPECT_THAT(error.message(), HasSubstr("1048576 bytes"));
     EXPECT_THAT(error.message(),
@@ -217,8 +217,8 @@ TEST(SessionLimitsTest, GenericNamesAndCategoriesAreLimited) {
   // A NaN under a long (allowed) name quotes the name, bounded.
   options.max_id_bytes = kMaxIdBytesLimit;
   o.mutable_generic()->clear_categorical();
-  (*o.mutable_generic()->mutable_numeric())[std::string(kMaxIdBytesLimit, 'n')] =
-      std::nan("");
+  (*o.mutable_generic()
+        ->mutable_numeric())[std::string(kMaxIdBytesLimit, 'n')] = std::nan("");
   r = session_internal::CheckObservation(o, false, position, options);
   ASSERT_TRUE(r.has_value());
   EXPECT_LE(r->message.size(), kMaxMessageBytes);

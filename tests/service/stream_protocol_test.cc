@@ -137,9 +137,10 @@ class StreamProtocolTest : public ::testing::Test {
     ASSERT_NE(tcp_.server, nullptr);
   }
   double Malformed(const char* method) {
-    return MetricValue(*tcp_.server,
-                       std::string("wentwrong_malformed_messages_total{method=\"") +
-                           method + "\"}");
+    return MetricValue(
+        *tcp_.server,
+        std::string("wentwrong_malformed_messages_total{method=\"") + method +
+            "\"}");
   }
 
   TcpServer tcp_;
@@ -209,10 +210,10 @@ TEST_F(StreamProtocolTest, MalformedUnaryRequestsAreInvalidArgument) {
   EXPECT_TRUE(
       UnaryCall(tcp_.channel, kListModels, Bytes(v1::ListModelsRequest()))
           .ok());
-  EXPECT_TRUE(UnaryCall(tcp_.channel, kIdentify,
-                        Bytes(EpisodeIdentifyRequest(
-                            SampleEpisodes().episodes.at(0))))
-                  .ok());
+  EXPECT_TRUE(
+      UnaryCall(tcp_.channel, kIdentify,
+                Bytes(EpisodeIdentifyRequest(SampleEpisodes().episodes.at(0))))
+          .ok());
 }
 
 TEST(StreamIdleTest, AClientThatNeverReadsIsToldDeadlineExceeded) {
@@ -225,9 +226,9 @@ TEST(StreamIdleTest, AClientThatNeverReadsIsToldDeadlineExceeded) {
   grpc::ChannelArguments args;
   args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
   args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 1024);
-  std::shared_ptr<grpc::Channel> channel = grpc::CreateCustomChannel(
-      "127.0.0.1:" + std::to_string(tcp.ports.grpc),
-      grpc::InsecureChannelCredentials(), args);
+  std::shared_ptr<grpc::Channel> channel =
+      grpc::CreateCustomChannel("127.0.0.1:" + std::to_string(tcp.ports.grpc),
+                                grpc::InsecureChannelCredentials(), args);
   std::unique_ptr<v1::AnomalyService::Stub> stub =
       v1::AnomalyService::NewStub(channel);
   grpc::ClientContext context;

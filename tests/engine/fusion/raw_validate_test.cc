@@ -212,7 +212,8 @@ TEST(RawValidateTest, DetectionNamesAreLimitedAndQuotedBounded) {
   o.max_id_bytes = 1 << 20;
   s = Frame(0, 2);
   for (int i = 0; i < 2; ++i) {
-    s.mutable_objects()->mutable_detections(i)->set_id(std::string(1 << 20, 'd'));
+    s.mutable_objects()->mutable_detections(i)->set_id(
+        std::string(1 << 20, 'd'));
   }
   r = Check(s, RawValidationState(), o);
   EXPECT_EQ(r.field, "raw.objects.detections[1].id");
