@@ -146,6 +146,23 @@ std::vector<Request> MaximalStrings(std::vector<Request> all,
   return all;
 }
 
+// The one RequestError of `e`, whose episode then went on to End; null
+// (and `wrong` says what came instead) otherwise.
+const v1::RequestError* OneErrorThenEnd(const Exchange& e, std::string* wrong) {
+  const Response* error = FindError(e);
+  if (error == nullptr || CountErrors(e) != 1) {
+    *wrong = absl::StrCat(CountErrors(e), " request errors, want 1; ",
+                          Describe(e.status));
+    return nullptr;
+  }
+  if (!EndedIdentified(e)) {
+    *wrong =
+        absl::StrCat("the episode did not go on to End: ", Describe(e.status));
+    return nullptr;
+  }
+  return &error->error();
+}
+
 // Why `e` is not what `kind` should get; empty when it is.
 std::string Check(Kind kind, const Exchange& e) {
   const grpc::StatusCode code = e.status.error_code();
@@ -159,12 +176,10 @@ std::string Check(Kind kind, const Exchange& e) {
       return Describe(e.status);
     case Kind::kSeqBack:
     case Kind::kNan: {
-      const Response* error = FindError(e);
-      if (error == nullptr || CountErrors(e) != 1) {
-        return absl::StrCat(CountErrors(e), " request errors, want 1; ",
-                            Describe(e.status));
-      }
-      const v1::RequestError& r = error->error();
+      std::string wrong;
+      const v1::RequestError* error = OneErrorThenEnd(e, &wrong);
+      if (error == nullptr) return wrong;
+      const v1::RequestError& r = *error;
       const bool right =
           kind == Kind::kSeqBack
               ? r.code() == 3 && r.field() == "observation.t" &&
@@ -175,10 +190,6 @@ std::string Check(Kind kind, const Exchange& e) {
       if (!right) {
         return absl::StrCat("request error code ", r.code(), " field ",
                             r.field(), ": ", r.message());
-      }
-      if (!EndedIdentified(e)) {
-        return absl::StrCat("the episode did not go on to End: ",
-                            Describe(e.status));
       }
       return "";
     }
@@ -203,22 +214,16 @@ std::string Check(Kind kind, const Exchange& e) {
     case Kind::kMaxStrings: {
       // Everything at its limit is taken; the one over is refused naming
       // its field, with a message that does not echo it whole.
-      const Response* error = FindError(e);
-      if (error == nullptr || CountErrors(e) != 1) {
-        return absl::StrCat(CountErrors(e), " request errors, want 1; ",
-                            Describe(e.status));
-      }
-      const v1::RequestError& r = error->error();
+      std::string wrong;
+      const v1::RequestError* error = OneErrorThenEnd(e, &wrong);
+      if (error == nullptr) return wrong;
+      const v1::RequestError& r = *error;
       if (r.code() != 3 ||
           r.field() != "observation.manipulation.objects[0].id" ||
           !absl::StrContains(r.message(), "--max-id-bytes") ||
           r.message().size() > 400) {
         return absl::StrCat("request error code ", r.code(), " field ",
                             r.field(), ": ", r.message().substr(0, 200));
-      }
-      if (!EndedIdentified(e)) {
-        return absl::StrCat("the episode did not go on to End: ",
-                            Describe(e.status));
       }
       return "";
     }
