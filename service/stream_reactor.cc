@@ -184,17 +184,21 @@ void EpisodeReactor::OnReadDone(bool ok) {
   } else {
     answers = HandleHalfClose(&finish);
   }
+  // Serialized outside mu_: the writes wait for nothing but the queue.
+  std::vector<grpc::ByteBuffer> serialized(answers.size());
+  for (size_t i = 0; i < answers.size(); ++i) {
+    if (!SerializeBuffer(answers[i], &serialized[i]).ok()) {
+      serialized.resize(i);
+      finish = grpc::Status(grpc::StatusCode::INTERNAL,
+                            "an answer could not be serialized");
+      break;
+    }
+  }
   std::unique_lock<std::mutex> lock(mu_);
   reading_ = false;
   if (!finish_.has_value()) {
-    for (const v1::EpisodeResponse& answer : answers) {
-      grpc::ByteBuffer& bytes = queue_.emplace_back();
-      if (!SerializeBuffer(answer, &bytes).ok()) {
-        queue_.pop_back();
-        finish = grpc::Status(grpc::StatusCode::INTERNAL,
-                              "an answer could not be serialized");
-        break;
-      }
+    for (grpc::ByteBuffer& bytes : serialized) {
+      queue_.emplace_back().Swap(&bytes);  // ByteBuffer has no move
     }
     if (finish.has_value()) {
       if (finish->error_code() == grpc::StatusCode::UNAVAILABLE &&
@@ -321,9 +325,9 @@ void EpisodeReactor::ExpireIfIdleSince(int64_t cutoff_ns) {
                 EpisodeOutcome::kIdle);
   // A write the client does not read would hold the stream forever, and
   // Finish's status would wait behind it: cancel the call with the status
-  // instead (the transport sends it as trailers at once, ahead of the
-  // unread data), so that the client is told DEADLINE_EXCEEDED too, not
-  // CANCELLED as ServerContext::TryCancel would tell it.
+  // instead (the transport sends it in trailers at once and drops the
+  // answers not yet sent), so that the client, once it reads, is told
+  // DEADLINE_EXCEEDED too, not CANCELLED as ServerContext::TryCancel would.
   if (writing_) {
     grpc_call_cancel_with_status(context_->c_call(),
                                  GRPC_STATUS_DEADLINE_EXCEEDED, message.c_str(),
