@@ -160,11 +160,15 @@ TEST_F(StreamProtocolTest, AMalformedRequestMidStreamIsAnErrorNotAnEnd) {
   EXPECT_THAT(status.error_message(), HasSubstr("after seq 2"));
   EXPECT_THAT(status.error_message(),
               HasSubstr("does not parse as wentwrong.v1.EpisodeRequest"));
-  // SessionInfo and the observation's step; no Identification of a
-  // truncated episode.
-  ASSERT_EQ(answers.size(), 2u);
+  // SessionInfo and perhaps the observation's step (an error ends the
+  // stream at once, dropping answers not yet written); never an
+  // Identification of a truncated episode.
+  ASSERT_GE(answers.size(), 1u);
+  ASSERT_LE(answers.size(), 2u);
   EXPECT_TRUE(answers[0].has_session());
-  EXPECT_TRUE(answers[1].has_step());
+  for (const v1::EpisodeResponse& a : answers) {
+    EXPECT_FALSE(a.has_identification());
+  }
   EXPECT_EQ(Malformed("StreamEpisode"), 1);
 }
 
@@ -260,6 +264,11 @@ TEST(StreamIdleTest, AClientThatNeverReadsIsToldDeadlineExceeded) {
       << status.error_code() << " " << status.error_message();
   // The server's reaper said so, not the client's own deadline.
   EXPECT_EQ(status.error_message(), "idle for 1 s (--idle-timeout)");
+  // Counted when gRPC is done with the stream, which may be after the
+  // client has its status.
+  for (int i = 0; i < 500 && tcp.server->open_streams() > 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
   EXPECT_THAT(tcp.server->metrics().Serialize(),
               HasSubstr("wentwrong_episodes_total{outcome=\"idle\"} 1"));
 }
