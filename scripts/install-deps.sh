@@ -33,6 +33,8 @@ runtime_packages=(
   libabsl20220623 libprotobuf32 libgrpc29 libgrpc++1.51
   libprometheus-cpp-core1.0 libcpp-httplib0.11 liblbfgs0
   libopencv-core406 libopencv-ml406
+  # the episode store's back ends (service/store/)
+  libsqlite3-0 libpqxx-6.4 libpq5
   curl
 )
 
@@ -45,6 +47,9 @@ packages=(
   liblbfgs-dev libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev
   # TLS files, token digests and the test certificates (OpenSSL)
   libssl-dev
+  # the episode store (service/store/): SQLite and PostgreSQL's libpqxx;
+  # its tests start a real PostgreSQL server (initdb, pg_ctl)
+  libsqlite3-dev libpqxx-dev postgresql
   # test tools: promtool checks what /metrics serves
   prometheus
   # the Python client (clients/python): gRPC and Protobuf for Debian's

@@ -2,6 +2,7 @@
 # and the thin main.cc.
 find_package(prometheus-cpp CONFIG REQUIRED)
 add_subdirectory(security)
+add_subdirectory(store)
 
 # Sessions and the model sets they serve: no gRPC, so Identify, the stream
 # and the HTTP endpoint share one implementation.
@@ -33,6 +34,7 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 find_package(nlohmann_json 3 REQUIRED)
 add_library(wentwrong_server
   episode_feed.cc
+  episode_recording.cc
   grpc_service.cc
   http_server.cc
   metrics.cc
@@ -42,7 +44,7 @@ add_library(wentwrong_server
   stream_reactor.cc)
 target_link_libraries(wentwrong_server
   PUBLIC wentwrong_session wentwrong_service_proto wentwrong_security
-         gRPC::grpc++ prometheus-cpp::core PkgConfig::HTTPLIB
+         wentwrong_store gRPC::grpc++ prometheus-cpp::core PkgConfig::HTTPLIB
   PRIVATE gRPC::grpc++_reflection absl::strings absl::str_format
           nlohmann_json::nlohmann_json Threads::Threads)
 target_link_libraries(wentwrong_server PUBLIC wentwrong_limits)

@@ -6,6 +6,7 @@
 #include <utility>
 
 #include "service/status_codes.h"
+#include "service/store/history.h"
 
 namespace wentwrong::service {
 namespace {
@@ -63,7 +64,7 @@ grpc::ServerUnaryReactor* AnomalyServiceImpl::Identify(
     reactor->Finish(ToGrpcStatus(limited));
     return reactor;
   }
-  absl::StatusOr<v1::IdentifyResponse> answer = core_->Identify(*request);
+  absl::StatusOr<v1::IdentifyResponse> answer = core_->Identify(*request, principal->name);
   if (answer.ok()) *response = *std::move(answer);
   if (absl::IsUnavailable(answer.status()) && core_->draining()) {
     context->AddTrailingMetadata(
@@ -88,6 +89,56 @@ grpc::ServerUnaryReactor* AnomalyServiceImpl::ListModels(
   *response = core_->ListModels();
   reactor->Finish(grpc::Status::OK);
   return reactor;
+}
+
+namespace {
+
+// A unary call answered by `run` (the response or its error) once the
+// caller is allowed `scope`.
+template <typename Response, typename Run>
+grpc::ServerUnaryReactor* Unary(
+    grpc::CallbackServerContext* context,
+    const absl::StatusOr<security::Principal>& principal, Response* response,
+    Run run) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  if (!principal.ok()) {
+    reactor->Finish(ToGrpcStatus(principal.status()));
+    return reactor;
+  }
+  absl::StatusOr<Response> answer = run(*principal);
+  if (answer.ok()) *response = *std::move(answer);
+  reactor->Finish(ToGrpcStatus(answer.status()));
+  return reactor;
+}
+
+}  // namespace
+
+grpc::ServerUnaryReactor* AnomalyServiceImpl::ListHistory(
+    grpc::CallbackServerContext* context, const v1::ListHistoryRequest* request,
+    v1::ListHistoryResponse* response) {
+  return Unary(context, Authorize(*context, security::Scope::kRead), response,
+               [&](const security::Principal&) {
+                 return store::ListHistory(core_->recorder(), *request);
+               });
+}
+
+grpc::ServerUnaryReactor* AnomalyServiceImpl::GetHistory(
+    grpc::CallbackServerContext* context, const v1::GetHistoryRequest* request,
+    v1::GetHistoryResponse* response) {
+  return Unary(context, Authorize(*context, security::Scope::kRead), response,
+               [&](const security::Principal&) {
+                 return store::GetHistory(core_->recorder(), *request);
+               });
+}
+
+grpc::ServerUnaryReactor* AnomalyServiceImpl::Feedback(
+    grpc::CallbackServerContext* context, const v1::FeedbackRequest* request,
+    v1::FeedbackResponse* response) {
+  return Unary(context, Authorize(*context, security::Scope::kLabel), response,
+               [&](const security::Principal& principal) {
+                 return store::AddFeedback(core_->recorder(), *request,
+                                           principal.name);
+               });
 }
 
 }  // namespace wentwrong::service

@@ -1,7 +1,8 @@
 // The gRPC AnomalyService (callback API): StreamEpisode through one
 // EpisodeReactor per stream, Identify and ListModels as unary reactors.
 // Each call's `authorization: Bearer <token>` metadata is checked first
-// (StreamEpisode and Identify need scope stream, ListModels read): a
+// (StreamEpisode and Identify need scope stream, ListModels, ListHistory
+// and GetHistory read, Feedback label): a
 // refused call ends at once with UNAUTHENTICATED or PERMISSION_DENIED.
 #pragma once
 
@@ -37,6 +38,19 @@ class AnomalyServiceImpl final : public v1::AnomalyService::CallbackService {
       grpc::CallbackServerContext* context,
       const v1::ListModelsRequest* request,
       v1::ListModelsResponse* response) override;
+
+  // The episode store's history (scope read) and feedback (scope label):
+  // service/store/history.h on the callback thread.
+  grpc::ServerUnaryReactor* ListHistory(
+      grpc::CallbackServerContext* context,
+      const v1::ListHistoryRequest* request,
+      v1::ListHistoryResponse* response) override;
+  grpc::ServerUnaryReactor* GetHistory(grpc::CallbackServerContext* context,
+                                       const v1::GetHistoryRequest* request,
+                                       v1::GetHistoryResponse* response) override;
+  grpc::ServerUnaryReactor* Feedback(grpc::CallbackServerContext* context,
+                                     const v1::FeedbackRequest* request,
+                                     v1::FeedbackResponse* response) override;
 
  private:
   // The caller's principal if it may use `scope`, else the refusal.

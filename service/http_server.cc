@@ -4,13 +4,16 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <utility>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "google/protobuf/util/json_util.h"
+#include "absl/time/time.h"
 #include "service/status_codes.h"
+#include "service/store/history.h"
 
 namespace wentwrong::service {
 namespace {
@@ -87,6 +90,72 @@ absl::StatusOr<std::pair<std::string, int>> SplitAddress(
   return std::make_pair(host, port);
 }
 
+// A time parameter of /v1/history: RFC 3339 or seconds since 1970, as
+// microseconds. InvalidArgument naming the parameter.
+absl::StatusOr<int64_t> TimeParam(const httplib::Request& req,
+                                  const char* name) {
+  if (!req.has_param(name)) return 0;
+  const std::string text = req.get_param_value(name);
+  double seconds = 0;
+  if (absl::SimpleAtod(text, &seconds) && std::isfinite(seconds)) {
+    return static_cast<int64_t>(seconds * 1e6);
+  }
+  absl::Time time;
+  std::string error;
+  if (absl::ParseTime(absl::RFC3339_full, text, &time, &error)) {
+    return absl::ToUnixMicros(time);
+  }
+  return absl::InvalidArgumentError(absl::StrFormat(
+      "%s \"%s\": want RFC 3339 (2026-12-22T08:00:00Z) or seconds since "
+      "1970",
+      name, text));
+}
+
+// GET /v1/history's parameters as a ListHistoryRequest.
+absl::StatusOr<v1::ListHistoryRequest> HistoryQuery(
+    const httplib::Request& req) {
+  v1::ListHistoryRequest q;
+  q.set_robot_id(req.get_param_value("robot"));
+  q.set_site(req.get_param_value("site"));
+  q.set_cause(req.get_param_value("cause"));
+  absl::StatusOr<int64_t> since = TimeParam(req, "since");
+  if (!since.ok()) return since.status();
+  absl::StatusOr<int64_t> until = TimeParam(req, "until");
+  if (!until.ok()) return until.status();
+  q.set_since_us(*since);
+  q.set_until_us(*until);
+  if (req.has_param("labelled")) {
+    const std::string labelled = req.get_param_value("labelled");
+    if (labelled == "true" || labelled == "1") {
+      q.set_labelled(v1::ListHistoryRequest::LABELLED_YES);
+    } else if (labelled == "false" || labelled == "0") {
+      q.set_labelled(v1::ListHistoryRequest::LABELLED_NO);
+    } else if (!labelled.empty()) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "labelled \"%s\": want true or false", labelled));
+    }
+  }
+  if (req.has_param("page_size")) {
+    uint32_t size = 0;
+    if (!absl::SimpleAtoi(req.get_param_value("page_size"), &size)) {
+      return absl::InvalidArgumentError("page_size: want a count");
+    }
+    q.set_page_size(size);
+  }
+  q.set_page_token(req.get_param_value("page_token"));
+  return q;
+}
+
+// Answers `answer` as JSON, or its error.
+template <typename Message>
+void Answer(const absl::StatusOr<Message>& answer, httplib::Response& res) {
+  if (answer.ok()) {
+    SetMessage(*answer, res);
+  } else {
+    SetError(answer.status(), res);
+  }
+}
+
 }  // namespace
 
 HttpServer::HttpServer(ServiceCore* core, HttpServerOptions options)
@@ -97,7 +166,10 @@ HttpServer::HttpServer(ServiceCore* core, HttpServerOptions options)
   };
   server_->set_payload_max_length(options_.max_body_bytes);
   Route();
-  if (options_.serve_api) RouteDashboard();
+  if (options_.serve_api) {
+    RouteDashboard();
+    RouteHistory();
+  }
 }
 
 HttpServer::~HttpServer() { Stop(); }
@@ -206,7 +278,7 @@ void HttpServer::Route() {
                   return;
                 }
                 absl::StatusOr<v1::IdentifyResponse> answer =
-                    core_->Identify(request);
+                    core_->Identify(request, principal.name);
                 if (!answer.ok()) {
                   SetError(answer.status(), res);
                   return;
@@ -276,6 +348,56 @@ void HttpServer::RouteDashboard() {
               return true;
             });
       }));
+}
+
+void HttpServer::RouteHistory() {
+  store::Recorder* const recorder = core_->recorder();
+  server_->Get("/v1/history",
+               Guarded(security::Scope::kRead,
+                       [recorder](const httplib::Request& req,
+                                  httplib::Response& res,
+                                  const security::Principal&) {
+                         absl::StatusOr<v1::ListHistoryRequest> query =
+                             HistoryQuery(req);
+                         if (!query.ok()) {
+                           SetError(query.status(), res);
+                           return;
+                         }
+                         Answer(store::ListHistory(recorder, *query), res);
+                       }));
+  server_->Get(R"(/v1/history/([^/]+))",
+               Guarded(security::Scope::kRead,
+                       [recorder](const httplib::Request& req,
+                                  httplib::Response& res,
+                                  const security::Principal&) {
+                         v1::GetHistoryRequest request;
+                         request.set_id(req.matches[1]);
+                         Answer(store::GetHistory(recorder, request), res);
+                       }));
+  server_->Post(
+      R"(/v1/history/([^/]+)/feedback)",
+      Guarded(security::Scope::kLabel,
+              [recorder](const httplib::Request& req, httplib::Response& res,
+                         const security::Principal& principal) {
+                // The body's fields: cause, onset_seconds, note.
+                v1::FeedbackRequest request;
+                google::protobuf::util::JsonParseOptions strict;
+                if (google::protobuf::util::Status parsed =
+                        google::protobuf::util::JsonStringToMessage(
+                            req.body, &request, strict);
+                    !parsed.ok()) {
+                  SetError(absl::InvalidArgumentError(
+                               "the body is not feedback JSON ({\"cause\": "
+                               "..., \"onset_seconds\": ..., \"note\": "
+                               "...}): " +
+                               std::string(parsed.message())),
+                           res);
+                  return;
+                }
+                request.set_id(req.matches[1]);
+                Answer(store::AddFeedback(recorder, request, principal.name),
+                       res);
+              }));
 }
 
 absl::StatusOr<int> HttpServer::Start() {

@@ -14,6 +14,14 @@
 //                      step, identification, missed and end events
 //   GET  /v1/identifications
 //                      the fleet's recent identifications (JSON)
+//   GET  /v1/history   the recorded episodes (ListHistoryResponse JSON;
+//                      ?robot=&site=&cause=&since=&until=&labelled=
+//                      &page_size=&page_token=; docs/store.md)
+//   GET  /v1/history/{id}
+//                      one recorded episode (GetHistoryResponse JSON)
+//   POST /v1/history/{id}/feedback
+//                      {"cause":..., "onset_seconds":..., "note":...}
+//                      -> FeedbackResponse JSON
 //   GET  / and /<file> the dashboard page and its assets (dashboard_dir)
 //
 // Errors answer {"error":{"code":"INVALID_ARGUMENT","message":"..."}} with
@@ -23,7 +31,8 @@
 // With tokens (HttpServerOptions.gate), every endpoint but /healthz,
 // /readyz and the dashboard's files needs `Authorization: Bearer <token>`
 // with its scope: /v1/identify stream; /v1/models, /v1/episodes...,
-// /v1/identifications read; /metrics metrics. No or an unknown token: 401
+// /v1/identifications, GET /v1/history... read; the feedback label;
+// /metrics metrics. No or an unknown token: 401
 // with `WWW-Authenticate: Bearer`; a token without the scope: 403.
 #pragma once
 
@@ -106,6 +115,7 @@ class HttpServer {
       security::Scope scope, Handler handler) const;
   void Route();
   void RouteDashboard();
+  void RouteHistory();
 
   ServiceCore* const core_;
   const HttpServerOptions options_;

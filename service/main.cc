@@ -16,6 +16,7 @@
 #include "clients/cli/flags.h"
 #include "service/server.h"
 #include "service/server_options.h"
+#include "service/store/episode_store.h"
 
 namespace {
 
@@ -68,6 +69,14 @@ struct Flags {
   double tokens_reload_every;
   std::string metrics_address;
   int64_t resume_versions;
+  std::string state_dir;
+  std::string store;
+  bool no_store;
+  int64_t store_queue;
+  int64_t store_queue_bytes;
+  double store_retention;
+  int64_t store_max_episode_bytes;
+  double store_flush_timeout;
 };
 
 void Register(wentwrong::cli::FlagSet& set, Flags& f) {
@@ -180,6 +189,23 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
   set.AddString("metrics-address", &f.metrics_address,
                 "host:port serving /metrics alone (then not on "
                 "--http-address; empty: on --http-address)");
+  set.AddString("state-dir", &f.state_dir,
+                "folder of what the server keeps (the default episode store)");
+  set.AddString("store", &f.store,
+                "episode store: sqlite:PATH or postgresql://... (default: "
+                "sqlite:<state-dir>/episodes.db)");
+  set.AddBool("no-store", &f.no_store, "record no episodes");
+  set.AddInt("store-queue", &f.store_queue,
+             "most episodes waiting to be written to the store");
+  set.AddInt("store-queue-bytes", &f.store_queue_bytes,
+             "most bytes of episodes waiting to be written to the store");
+  set.AddDouble("store-retention", &f.store_retention,
+                "days recorded episodes are kept (0: forever)");
+  set.AddInt("store-max-episode-bytes", &f.store_max_episode_bytes,
+             "most bytes one episode's recording keeps (past it: truncated)");
+  set.AddDouble("store-flush-timeout", &f.store_flush_timeout,
+                "seconds a shutdown waits for the store's queue to be "
+                "written");
 }
 
 // <dir of this binary>/../dashboard when it exists, else empty.
@@ -191,6 +217,55 @@ std::string DefaultDashboardDir() {
   const std::filesystem::path dir =
       self.parent_path().parent_path() / "dashboard";
   return std::filesystem::is_directory(dir, error) ? dir.string() : "";
+}
+
+// The episode store's flags (docs/store.md).
+absl::Status StoreOptions(const Flags& f, ServerOptions* options) {
+  if (f.no_store && !f.store.empty()) {
+    return absl::InvalidArgumentError("--no-store and --store: choose one");
+  }
+  if (f.store_queue < 1 || f.store_queue > 1'000'000) {
+    return absl::InvalidArgumentError("--store-queue: want 1..1000000");
+  }
+  if (f.store_max_episode_bytes < 1024 ||
+      f.store_max_episode_bytes > f.store_queue_bytes) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "--store-max-episode-bytes %d: want 1024 up to --store-queue-bytes "
+        "(%d), so that every recording fits the queue",
+        f.store_max_episode_bytes, f.store_queue_bytes));
+  }
+  if (!(f.store_retention >= 0 && f.store_retention <= 36500)) {
+    return absl::InvalidArgumentError(
+        "--store-retention: want 0 (forever) up to 36500 days");
+  }
+  if (!(f.store_flush_timeout >= 0 && f.store_flush_timeout <= 3600)) {
+    return absl::InvalidArgumentError(
+        "--store-flush-timeout: want 0..3600 seconds");
+  }
+  std::string url = f.store;
+  if (url.empty() && !f.no_store) {
+    if (f.state_dir.empty()) {
+      return absl::InvalidArgumentError(
+          "--state-dir is empty: name a folder, or --store URL, or "
+          "--no-store");
+    }
+    url = "sqlite:" + (std::filesystem::path(f.state_dir) / "episodes.db")
+                          .string();
+  }
+  if (!url.empty()) {
+    if (absl::Status s = wentwrong::store::CheckStoreUrl(url); !s.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("--store: %s", s.message()));
+    }
+  }
+  options->store.url = url;
+  options->store.queue_episodes = static_cast<uint32_t>(f.store_queue);
+  options->store.queue_bytes = static_cast<uint64_t>(f.store_queue_bytes);
+  options->store.retention_days = f.store_retention;
+  options->recording.max_episode_bytes =
+      static_cast<uint64_t>(f.store_max_episode_bytes);
+  options->store_flush_timeout_s = f.store_flush_timeout;
+  return absl::OkStatus();
 }
 
 absl::Status ToOptions(const Flags& f, ServerOptions* options) {
@@ -331,7 +406,7 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   options->dashboard.queue_length = static_cast<uint32_t>(f.dashboard_queue);
   options->dashboard.recent_identifications =
       static_cast<uint32_t>(f.dashboard_recent);
-  return absl::OkStatus();
+  return StoreOptions(f, options);
 }
 
 // Written whole, then renamed into place, so a reader never sees half.
@@ -402,7 +477,15 @@ int main(int argc, char** argv) {
           defaults.tokens_file.string(),
           defaults.tokens_reload_every_s,
           defaults.metrics_address,
-          defaults.resume_versions};
+          defaults.resume_versions,
+          "state",
+          "",
+          false,
+          defaults.store.queue_episodes,
+          static_cast<int64_t>(defaults.store.queue_bytes),
+          defaults.store.retention_days,
+          static_cast<int64_t>(defaults.recording.max_episode_bytes),
+          defaults.store_flush_timeout_s};
   wentwrong::cli::FlagSet flags("wentwrongd [--flag value]...");
   Register(flags, f);
   ServerOptions options;

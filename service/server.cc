@@ -112,6 +112,18 @@ absl::StatusOr<Server::Ports> Server::Start() {
     started_ = true;
   }
   if (absl::Status status = StartSecurity(); !status.ok()) return status;
+  if (!options_.store.url.empty()) {
+    store::RecorderOptions store = options_.store;
+    store.log = Log;
+    recorder_ = std::make_unique<store::Recorder>(std::move(store),
+                                                  *metrics_.registry());
+    if (absl::Status status = recorder_->Start(); !status.ok()) {
+      return absl::Status(status.code(),
+                          absl::StrFormat("--store: %s", status.message()));
+    }
+    core_.SetRecorder(recorder_.get(), options_.recording);
+    Log("recording episodes to " + options_.store.url);
+  }
   (void)Reload();
   Ports ports;
   if (absl::Status status = StartGrpc(&ports); !status.ok()) return status;
@@ -326,6 +338,10 @@ void Server::Shutdown() {
   feed_.Shutdown();  // ends the event streams, which hold HTTP workers
   if (http_ != nullptr) http_->Stop();
   if (metrics_http_ != nullptr) metrics_http_->Stop();
+  if (recorder_ != nullptr) {
+    // Every stream has ended and handed its recording over.
+    recorder_->Stop(options_.store_flush_timeout_s);
+  }
   Log("stopped");
 }
 

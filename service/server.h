@@ -23,6 +23,7 @@
 #include "service/server_options.h"
 #include "service/service_core.h"
 #include "service/serving_models.h"
+#include "service/store/recorder.h"
 #include "service/stream_reactor.h"
 
 namespace wentwrong::service {
@@ -41,7 +42,10 @@ class Server {
   ~Server();  // Shutdown()
 
   // Reads the TLS files and the tokens file (InvalidArgument / NotFound
-  // naming the file and problem), loads the model sets, then serves gRPC,
+  // naming the file and problem), opens the episode store when one is named
+  // (InvalidArgument for a bad URL, FailedPrecondition for a schema newer
+  // than this build's; a store that cannot be reached is logged, and
+  // recording waits for it), loads the model sets, then serves gRPC,
   // HTTP and the metrics port. Returns the ports bound (the chosen ones for
   // port 0). A model load failure is logged and counted, and does not stop
   // the server (/readyz answers 503 until a reload loads the default set).
@@ -63,7 +67,8 @@ class Server {
   // whether every stream ended within --drain-timeout.
   bool Drain();
 
-  // Shuts gRPC and HTTP down now, cancelling running streams. Idempotent.
+  // Shuts gRPC and HTTP down now, cancelling running streams, then writes
+  // the recorder's queue (up to --store-flush-timeout). Idempotent.
   void Shutdown();
 
   // A channel to the gRPC server in this process (after Start).
@@ -75,6 +80,7 @@ class Server {
   ServiceCore& core() { return core_; }
   EpisodeFeed& feed() { return feed_; }
   security::Gate& gate() { return gate_; }
+  store::Recorder* recorder() { return recorder_.get(); }  // null: none
   size_t open_streams() const { return streams_.size(); }
 
  private:
@@ -91,6 +97,7 @@ class Server {
   std::optional<security::TlsFiles> tls_;  // set by Start when TLS is on
   ModelRegistry models_;
   EpisodeFeed feed_;
+  std::unique_ptr<store::Recorder> recorder_;  // set by Start with a store
   ServiceCore core_;
   StreamRegistry streams_;
   AnomalyServiceImpl service_;

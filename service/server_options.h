@@ -6,8 +6,10 @@
 #include <string>
 
 #include "service/episode_feed.h"
+#include "service/episode_recording.h"
 #include "service/security/limits.h"
 #include "service/session.h"
+#include "service/store/recorder.h"
 
 namespace wentwrong::service {
 
@@ -116,6 +118,17 @@ struct ServerOptions {
   // session.raw: --raw-max-wait (0.3 s), --max-audio-chunk-bytes (65536),
   // --max-detections (64), --raw-max-time-jump (5 s).
   SessionOptions session;
+  // The episode store (docs/store.md). store.url empty: nothing is
+  // recorded (the library's default; wentwrongd's is
+  // sqlite:<--state-dir>/episodes.db, --store URL names another, --no-store
+  // none). --store-queue (1000 episodes), --store-queue-bytes (256 MiB),
+  // --store-retention (30 days; 0 keeps them).
+  store::RecorderOptions store;
+  // --store-max-episode-bytes (16 MiB per episode's recording).
+  RecordingOptions recording;
+  // How long a shutdown waits for the queue to be written before what is
+  // left is counted as not recorded (--store-flush-timeout, seconds).
+  double store_flush_timeout_s = 5;
 };
 
 }  // namespace wentwrong::service

@@ -52,6 +52,7 @@ absl::StatusOr<ServiceCore::Slot> ServiceCore::Admit() {
 
 absl::StatusOr<std::unique_ptr<Session>> ServiceCore::StartSession(
     const v1::Start& start, SessionObserver* observer, Slot* slot) {
+  if (absl::Status tags = ValidateStartTags(start); !tags.ok()) return tags;
   absl::StatusOr<Slot> admitted = Admit();
   if (!admitted.ok()) return admitted.status();
   // A resumed stream must run on the version it began on.
@@ -69,7 +70,10 @@ absl::StatusOr<std::unique_ptr<Session>> ServiceCore::StartSession(
 }
 
 absl::StatusOr<v1::IdentifyResponse> ServiceCore::Identify(
-    const v1::IdentifyRequest& request) {
+    const v1::IdentifyRequest& request, const std::string& principal) {
+  if (absl::Status tags = ValidateStartTags(request.start()); !tags.ok()) {
+    return tags;
+  }
   absl::StatusOr<Slot> slot = Admit();
   if (!slot.ok()) return slot.status();
   absl::StatusOr<std::shared_ptr<const ServingModelSet>> models =
@@ -78,11 +82,39 @@ absl::StatusOr<v1::IdentifyResponse> ServiceCore::Identify(
     metrics_->EpisodeEnded(EpisodeOutcome::kError);
     return models.status();
   }
-  std::unique_ptr<SessionObserver> observer = NewSessionObserver();
+  std::unique_ptr<EpisodeRecording> recording =
+      NewRecording(principal, "identify");
   absl::StatusOr<v1::IdentifyResponse> response = RunIdentify(
-      request, *std::move(models), session_options_, observer.get());
+      request, *std::move(models), session_options_, recording.get());
   metrics_->EpisodeEnded(response.ok() ? EpisodeOutcome::kIdentified
                                        : EpisodeOutcome::kError);
+  if (recording->recording() && response.ok()) {
+    // The requests as the call stands for them, each with its answers.
+    std::vector<v1::EpisodeResponse> answers;
+    v1::EpisodeResponse& info = answers.emplace_back();
+    *info.mutable_session() = response->session();
+    for (const v1::EpisodeRequest& expanded : ExpandIdentifyRequest(request)) {
+      for (const v1::EpisodeResponse& error : response->errors()) {
+        if (error.seq() == expanded.seq()) answers.push_back(error);
+      }
+      if (expanded.has_end()) {
+        for (const v1::Identification& id : response->identifications()) {
+          v1::EpisodeResponse& answer = answers.emplace_back();
+          answer.set_seq(expanded.seq());
+          *answer.mutable_identification() = id;
+        }
+      }
+      recording->OnHandled(expanded, answers);
+      answers.clear();
+    }
+  }
+  if (response.ok()) {
+    recording->Finish(EpisodeOutcome::kIdentified, 0, "");
+  } else {
+    recording->Finish(EpisodeOutcome::kError,
+                      static_cast<int>(response.status().code()),
+                      std::string(response.status().message()));
+  }
   return response;
 }
 
@@ -90,6 +122,14 @@ std::unique_ptr<SessionObserver> ServiceCore::NewSessionObserver() const {
   std::unique_ptr<SessionObserver> metrics = metrics_->NewSessionObserver();
   if (feed_ == nullptr) return metrics;
   return feed_->NewObserver(std::move(metrics));
+}
+
+std::unique_ptr<EpisodeRecording> ServiceCore::NewRecording(
+    std::string principal, std::string transport) const {
+  return std::make_unique<EpisodeRecording>(recorder_, recording_options_,
+                                            NewSessionObserver(),
+                                            std::move(principal),
+                                            std::move(transport));
 }
 
 v1::ListModelsResponse ServiceCore::ListModels() const {

@@ -11,9 +11,11 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "service/episode_feed.h"
+#include "service/episode_recording.h"
 #include "service/metrics.h"
 #include "service/serving_models.h"
 #include "service/session.h"
+#include "service/store/recorder.h"
 #include "wentwrong/v1/service.pb.h"
 
 namespace wentwrong::service {
@@ -51,22 +53,36 @@ class ServiceCore {
   // Admits and starts a session for `start` (model set found through the
   // registry: NotFound for an unknown set; a resumed stream's
   // (start.options.resume) exact version through FindVersion:
-  // FailedPrecondition when it is not available; then Session::Create's
-  // errors).
+  // FailedPrecondition when it is not available; ValidateStartTags'
+  // errors; then Session::Create's errors).
   // `observer` may be null and must outlive the session.
   [[nodiscard]] absl::StatusOr<std::unique_ptr<Session>> StartSession(
       const v1::Start& start, SessionObserver* observer, Slot* slot);
 
   // A whole episode (gRPC Identify and POST /v1/identify): admitted like a
-  // stream, answered by RunIdentify, counted in the metrics.
+  // stream, answered by RunIdentify, counted in the metrics, recorded as
+  // `principal`'s.
   [[nodiscard]] absl::StatusOr<v1::IdentifyResponse> Identify(
-      const v1::IdentifyRequest& request);
+      const v1::IdentifyRequest& request, const std::string& principal = "");
 
   v1::ListModelsResponse ListModels() const;
 
   // The observer of one session: the metrics' one, wrapped by the episode
   // feed's when there is a feed. Serves one session at a time.
   std::unique_ptr<SessionObserver> NewSessionObserver() const;
+
+  // Records every session from now on into `recorder` (null: none), which
+  // must outlive the core. Called before serving.
+  void SetRecorder(store::Recorder* recorder, RecordingOptions options) {
+    recorder_ = recorder;
+    recording_options_ = options;
+  }
+  store::Recorder* recorder() const { return recorder_; }
+  // NewSessionObserver's observer behind the recording of one episode
+  // (which only passes calls on without a recorder). `principal`: who
+  // sends it; `transport`: "stream" or "identify".
+  std::unique_ptr<EpisodeRecording> NewRecording(std::string principal,
+                                                 std::string transport) const;
 
   // The retry hint of every UNAVAILABLE a drain answers (a session refused
   // while draining, a stream ended at --drain-timeout): trailing metadata
@@ -92,6 +108,8 @@ class ServiceCore {
   EpisodeFeed* const feed_;
   const uint32_t max_sessions_;
   const SessionOptions session_options_;
+  store::Recorder* recorder_ = nullptr;
+  RecordingOptions recording_options_;
   std::atomic<uint32_t> open_{0};
   std::atomic<bool> draining_{false};
 };

@@ -132,7 +132,7 @@ EpisodeReactor::EpisodeReactor(grpc::CallbackServerContext* context,
       core_(core),
       registry_(registry),
       principal_(std::move(principal)),
-      observer_(core->NewSessionObserver()),
+      observer_(core->NewRecording(principal_.name, "stream")),
       last_progress_ns_(NowNs()),
       lease_(std::move(lease)) {
   registry_->Add(this);
@@ -209,10 +209,13 @@ std::vector<v1::EpisodeResponse> EpisodeReactor::Handle(
                           request_.seq(), KindName(request_)));
       return {};
     }
-    return HandleStart(finish);
+    std::vector<v1::EpisodeResponse> answers = HandleStart(finish);
+    observer_->OnHandled(request_, answers);
+    return answers;
   }
   std::vector<v1::EpisodeResponse> answers;
   session_->Handle(request_, &answers);
+  observer_->OnHandled(request_, answers);
   Suppress(&answers);
   if (session_->ended()) *finish = grpc::Status::OK;
   return answers;
@@ -271,6 +274,7 @@ std::vector<v1::EpisodeResponse> EpisodeReactor::HandleHalfClose(
   end.set_seq(last_seq_ + 1);
   end.mutable_end();
   session_->Handle(end, &answers);
+  observer_->OnHandled(end, answers);
   Suppress(&answers);
   *finish = grpc::Status::OK;
   return answers;
@@ -360,12 +364,14 @@ void EpisodeReactor::Pump(std::unique_lock<std::mutex>& lock) {
 void EpisodeReactor::OnDone() {
   EpisodeOutcome outcome;
   int code;
+  std::string message;
   {
     // First, as in every reaction: orders this thread after the others.
     std::lock_guard<std::mutex> lock(mu_);
     outcome = outcome_;
     code = finish_.has_value() ? static_cast<int>(finish_->error_code())
                                : static_cast<int>(grpc::StatusCode::CANCELLED);
+    if (finish_.has_value()) message = finish_->error_message();
   }
   // Before the registry forgets the stream: once a server counts a stream
   // gone (Server::open_streams), its place under the limits is free.
@@ -374,6 +380,8 @@ void EpisodeReactor::OnDone() {
   core_->metrics().EpisodeEnded(outcome);
   if (code != 0) core_->metrics().StreamError(code);
   session_.reset();
+  // Handed to the store's queue whole, whatever the ending.
+  observer_->Finish(outcome, code, message);
   slot_.Release();
   Unref();
 }

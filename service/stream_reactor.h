@@ -14,6 +14,7 @@
 
 #include "absl/base/thread_annotations.h"
 #include "grpcpp/grpcpp.h"
+#include "service/episode_recording.h"
 #include "service/metrics.h"
 #include "service/security/limits.h"
 #include "service/security/principal.h"
@@ -129,7 +130,8 @@ class EpisodeReactor final
   ServiceCore* const core_;
   StreamRegistry* const registry_;
   const security::Principal principal_;
-  const std::unique_ptr<SessionObserver> observer_;
+  // The session's observer, recording the episode when a store is on.
+  const std::unique_ptr<EpisodeRecording> observer_;
   std::atomic<int> refs_{1};
   std::atomic<int64_t> last_progress_ns_;
 

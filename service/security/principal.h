@@ -11,8 +11,10 @@ namespace wentwrong::service::security {
 enum class Scope : uint32_t {
   kStream = 1u << 0,   // "stream": StreamEpisode, Identify (gRPC, HTTP)
   kRead = 1u << 1,     // "read": ListModels, /v1/models, the dashboard,
-                       // /v1/episodes..., /v1/identifications
+                       // /v1/episodes..., /v1/identifications, the
+                       // history (ListHistory, GetHistory, /v1/history...)
   kMetrics = 1u << 2,  // "metrics": /metrics
+  kLabel = 1u << 3,    // "label": Feedback, POST /v1/history/{id}/feedback
 };
 
 // Per-token overrides of the server's per-token limits (0: the flag's

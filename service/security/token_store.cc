@@ -55,10 +55,12 @@ absl::StatusOr<uint32_t> ParseScopes(absl::string_view text) {
       scopes |= static_cast<uint32_t>(Scope::kRead);
     } else if (part == "metrics") {
       scopes |= static_cast<uint32_t>(Scope::kMetrics);
+    } else if (part == "label") {
+      scopes |= static_cast<uint32_t>(Scope::kLabel);
     } else {
       return absl::InvalidArgumentError(absl::StrFormat(
           "unknown scope %s (want a comma list of stream, read, metrics, "
-          "or *)",
+          "label, or *)",
           Shown(part)));
     }
   }
@@ -134,6 +136,8 @@ const char* ScopeName(Scope scope) {
       return "read";
     case Scope::kMetrics:
       return "metrics";
+    case Scope::kLabel:
+      return "label";
   }
   return "unknown";
 }

@@ -7,7 +7,8 @@
 //   <name> <token> <scopes> [max_streams=N] [max_messages_per_second=R]
 //       [max_message_bytes=B]
 //
-// <scopes> is a comma list of stream, read and metrics, or `*` for all.
+// <scopes> is a comma list of stream, read, metrics and label, or `*` for
+// all.
 // Names and tokens are unique in a file. Tokens are kept only as their
 // SHA-256 digests, looked up in a hash map; a name is what logs and errors
 // show, never the token.
@@ -36,9 +37,10 @@ namespace wentwrong::service::security {
 // Every scope bit.
 inline constexpr uint32_t kAllScopes = static_cast<uint32_t>(Scope::kStream) |
                                        static_cast<uint32_t>(Scope::kRead) |
-                                       static_cast<uint32_t>(Scope::kMetrics);
+                                       static_cast<uint32_t>(Scope::kMetrics) |
+                                       static_cast<uint32_t>(Scope::kLabel);
 
-// "stream", "read", "metrics".
+// "stream", "read", "metrics", "label".
 const char* ScopeName(Scope scope);
 
 // The tokens of one file: SHA-256 digest of the token -> its principal.

@@ -73,3 +73,6 @@ foreach(name security_auth security_tls security_wentwrongd)
           wentwrong_security_test_certs wentwrong_client)
 endforeach()
 add_dependencies(security_wentwrongd_test wentwrongd wentwrong)
+
+# The episode store: SQLite files and a real PostgreSQL server per program.
+add_subdirectory(store)
