@@ -48,7 +48,9 @@ class ServerProcess {
                                      "--http-address",
                                      "127.0.0.1:0",
                                      "--ready-file",
-                                     ready_.string()};
+                                     ready_.string(),
+                                     "--state-dir",
+                                     (scratch / "state").string()};
     std::vector<char*> argv;
     for (std::string& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);

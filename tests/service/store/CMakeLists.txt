@@ -21,3 +21,4 @@ function(ww_store_test name)
 endfunction()
 ww_store_test(episode_store_test episode_store_test.cc
               LIBS wentwrong_store SQLite::SQLite3)
+ww_store_test(recorder_test recorder_test.cc LIBS wentwrong_store)

@@ -1,7 +1,9 @@
 // A real PostgreSQL server for tests: Debian's postgresql binaries, a
 // cluster made by initdb in a fresh temporary folder, served by pg_ctl on a
 // free loopback port, stopped (and the folder removed) by Stop or the
-// destructor. As root (sessions and CI) initdb and the server run as the
+// destructor. No fsync (a test's data need not survive the machine), but
+// every commit is written before it returns, so that a server stopped with
+// -m immediate keeps what it acknowledged. As root (sessions and CI) initdb and the server run as the
 // package's `postgres` user through runuser, since they refuse root.
 #pragma once
 
@@ -35,7 +37,7 @@ class PostgresServer {
     }
     const std::string options = absl::StrFormat(
         "-p %d -k %s -c listen_addresses=127.0.0.1 -c fsync=off "
-        "-c synchronous_commit=off -c full_page_writes=off",
+        "-c full_page_writes=off",
         port_, dir_.string());
     if (absl::Status s = Run(absl::StrFormat(
             "%s -D %s/data -l %s/log -w -t 60 -o '%s' start >%s/pg_ctl.out "
