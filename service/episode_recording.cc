@@ -135,7 +135,8 @@ void EpisodeRecording::Finish(EpisodeOutcome outcome, int code,
                               const std::string& message) {
   if (recorder_ == nullptr || finished_) return;
   finished_ = true;
-  if (!started_) return;  // no Start came: nothing to name it by
+  // No session began (no Start, or a Start refused): nothing to record.
+  if (!started_ || !record_.has_session()) return;
   record_.set_ended_at_us(NowUs());
   v1::RecordedEnding* ending = record_.mutable_ending();
   ending->set_kind(EndingKind(outcome));

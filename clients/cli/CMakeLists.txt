@@ -13,10 +13,11 @@ add_executable(wentwrong
   replay_failover.cc
   channel_flags.cc
   raw_agreement.cc
-  load_command.cc)
+  load_command.cc
+  export_command.cc)
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(wentwrong PRIVATE
   wentwrong_cli_flags wentwrong_sim wentwrong_data wentwrong_features
   wentwrong_engines wentwrong_model wentwrong_train wentwrong_eval
   wentwrong_client wentwrong_detect wentwrong_session wentwrong_sim_sound
-  nlohmann_json::nlohmann_json)
+  wentwrong_store_export nlohmann_json::nlohmann_json)

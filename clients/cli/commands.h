@@ -15,5 +15,6 @@ int RunTrain(const Args& args);      // train_command.cc
 int RunEval(const Args& args);       // eval_command.cc
 int RunReplay(const Args& args);     // replay_command.cc
 int RunLoad(const Args& args);       // load_command.cc
+int RunExport(const Args& args);     // export_command.cc
 
 }  // namespace wentwrong::cli

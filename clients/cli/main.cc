@@ -1,5 +1,6 @@
 // wentwrong: the command line: offline (simulate, import-csv, train, eval)
-// and against a running wentwrongd (replay, load).
+// and against a running wentwrongd (replay, load); on its episode store
+// (export).
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -27,6 +28,8 @@ constexpr Command kCommands[] = {
      "stream recorded episodes to wentwrongd and print its verdicts"},
     {"load", wentwrong::cli::RunLoad,
      "drive wentwrongd with many robots and measure it"},
+    {"export", wentwrong::cli::RunExport,
+     "write the episodes a store recorded as a data set"},
 };
 
 void PrintUsage(FILE* out) {

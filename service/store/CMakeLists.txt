@@ -16,3 +16,10 @@ target_link_libraries(wentwrong_store
   PUBLIC wentwrong_proto absl::status absl::statusor prometheus-cpp::core
   PRIVATE SQLite::SQLite3 PkgConfig::PQXX absl::strings absl::str_format
           Threads::Threads)
+
+# Recorded episodes as a data set folder (engine/data's format), for
+# `wentwrong export` and `wentwrong promote`.
+add_library(wentwrong_store_export export.cc)
+target_link_libraries(wentwrong_store_export
+  PUBLIC wentwrong_store wentwrong_data
+  PRIVATE absl::strings absl::str_format)

@@ -64,6 +64,23 @@ TEST(TokensFileTest, ReadsNamesScopesAndLimits) {
   const Principal& admin = table->by_digest.at(
       service::security::TokenDigest("admin-secret-0123456789"));
   EXPECT_EQ(admin.scopes, service::security::kAllScopes);
+  EXPECT_TRUE(admin.Allows(Scope::kLabel));
+}
+
+TEST(TokensFileTest, TheLabelScopeIsItsOwn) {
+  absl::StatusOr<service::security::TokenTable> table = ParseTokens(
+      "operator operator-secret-0123456789 read,label\n"
+      "viewer   viewer-secret-0123456789   read\n",
+      "tokens.txt");
+  ASSERT_TRUE(table.ok()) << table.status();
+  const Principal& op = table->by_digest.at(
+      service::security::TokenDigest("operator-secret-0123456789"));
+  EXPECT_TRUE(op.Allows(Scope::kLabel));
+  EXPECT_TRUE(op.Allows(Scope::kRead));
+  const Principal& viewer = table->by_digest.at(
+      service::security::TokenDigest("viewer-secret-0123456789"));
+  EXPECT_FALSE(viewer.Allows(Scope::kLabel));
+  EXPECT_STREQ(service::security::ScopeName(Scope::kLabel), "label");
 }
 
 TEST(TokensFileTest, ErrorsNameTheFileLineAndProblem) {

@@ -22,3 +22,4 @@ endfunction()
 ww_store_test(episode_store_test episode_store_test.cc
               LIBS wentwrong_store SQLite::SQLite3)
 ww_store_test(recorder_test recorder_test.cc LIBS wentwrong_store)
+ww_store_test(export_test export_test.cc LIBS wentwrong_store_export)

@@ -82,6 +82,8 @@ v1::EpisodeRecord MakeRecord(const std::string& episode_id, int steps,
     v1::RecordedStep* step = record.add_steps();
     step->set_seq(static_cast<uint64_t>(i + 2));
     step->mutable_observation()->set_t(0.1 * i);
+    step->mutable_observation()->mutable_manipulation()->set_laser_distance_m(
+        0.2 + 0.01 * i);
     step->mutable_result()->set_step(static_cast<uint32_t>(i));
     step->mutable_result()->set_t(0.1 * i);
     step->mutable_result()->set_detected(i >= steps / 2);
