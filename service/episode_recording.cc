@@ -55,8 +55,8 @@ absl::Status ValidateStartTags(const v1::Start& start) {
       return TooLong("start.labels key", key.size(), kMaxLabelKeyBytes);
     }
     if (value.size() > kMaxLabelValueBytes) {
-      return TooLong(absl::StrFormat("start.labels[\"%s\"]", key),
-                     value.size(), kMaxLabelValueBytes);
+      return TooLong(absl::StrFormat("start.labels[\"%s\"]", key), value.size(),
+                     kMaxLabelValueBytes);
     }
   }
   return absl::OkStatus();
@@ -65,8 +65,7 @@ absl::Status ValidateStartTags(const v1::Start& start) {
 EpisodeRecording::EpisodeRecording(store::Recorder* recorder,
                                    RecordingOptions options,
                                    std::unique_ptr<SessionObserver> inner,
-                                   std::string principal,
-                                   std::string transport)
+                                   std::string principal, std::string transport)
     : recorder_(recorder), options_(options), inner_(std::move(inner)) {
   if (recorder_ == nullptr) return;
   record_.set_principal(std::move(principal));
@@ -92,8 +91,8 @@ void EpisodeRecording::OnHandled(
     const std::vector<v1::EpisodeResponse>& answers) {
   if (recorder_ == nullptr || finished_) return;
   // Steps the session made for this request came before it returned.
-  for (int i = record_.steps_size() - 1;
-       i >= 0 && record_.steps(i).seq() == 0; --i) {
+  for (int i = record_.steps_size() - 1; i >= 0 && record_.steps(i).seq() == 0;
+       --i) {
     record_.mutable_steps(i)->set_seq(request.seq());
   }
   switch (request.kind_case()) {
@@ -110,9 +109,9 @@ void EpisodeRecording::OnHandled(
     default: {
       bool refused = false;
       for (const v1::EpisodeResponse& answer : answers) {
-        refused = refused || (answer.has_error() && request.kind_case() !=
-                                                        v1::EpisodeRequest::
-                                                            kRawBatch);
+        refused =
+            refused || (answer.has_error() &&
+                        request.kind_case() != v1::EpisodeRequest::kRawBatch);
       }
       if (!refused && Fits(request.ByteSizeLong())) {
         *record_.add_requests() = request;

@@ -64,7 +64,8 @@ grpc::ServerUnaryReactor* AnomalyServiceImpl::Identify(
     reactor->Finish(ToGrpcStatus(limited));
     return reactor;
   }
-  absl::StatusOr<v1::IdentifyResponse> answer = core_->Identify(*request, principal->name);
+  absl::StatusOr<v1::IdentifyResponse> answer =
+      core_->Identify(*request, principal->name);
   if (answer.ok()) *response = *std::move(answer);
   if (absl::IsUnavailable(answer.status()) && core_->draining()) {
     context->AddTrailingMetadata(

@@ -45,9 +45,10 @@ class AnomalyServiceImpl final : public v1::AnomalyService::CallbackService {
       grpc::CallbackServerContext* context,
       const v1::ListHistoryRequest* request,
       v1::ListHistoryResponse* response) override;
-  grpc::ServerUnaryReactor* GetHistory(grpc::CallbackServerContext* context,
-                                       const v1::GetHistoryRequest* request,
-                                       v1::GetHistoryResponse* response) override;
+  grpc::ServerUnaryReactor* GetHistory(
+      grpc::CallbackServerContext* context,
+      const v1::GetHistoryRequest* request,
+      v1::GetHistoryResponse* response) override;
   grpc::ServerUnaryReactor* Feedback(grpc::CallbackServerContext* context,
                                      const v1::FeedbackRequest* request,
                                      v1::FeedbackResponse* response) override;

@@ -10,8 +10,8 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "google/protobuf/util/json_util.h"
 #include "absl/time/time.h"
+#include "google/protobuf/util/json_util.h"
 #include "service/status_codes.h"
 #include "service/store/history.h"
 
@@ -131,8 +131,8 @@ absl::StatusOr<v1::ListHistoryRequest> HistoryQuery(
     } else if (labelled == "false" || labelled == "0") {
       q.set_labelled(v1::ListHistoryRequest::LABELLED_NO);
     } else if (!labelled.empty()) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "labelled \"%s\": want true or false", labelled));
+      return absl::InvalidArgumentError(
+          absl::StrFormat("labelled \"%s\": want true or false", labelled));
     }
   }
   if (req.has_param("page_size")) {
@@ -352,28 +352,27 @@ void HttpServer::RouteDashboard() {
 
 void HttpServer::RouteHistory() {
   store::Recorder* const recorder = core_->recorder();
-  server_->Get("/v1/history",
-               Guarded(security::Scope::kRead,
-                       [recorder](const httplib::Request& req,
-                                  httplib::Response& res,
-                                  const security::Principal&) {
-                         absl::StatusOr<v1::ListHistoryRequest> query =
-                             HistoryQuery(req);
-                         if (!query.ok()) {
-                           SetError(query.status(), res);
-                           return;
-                         }
-                         Answer(store::ListHistory(recorder, *query), res);
-                       }));
-  server_->Get(R"(/v1/history/([^/]+))",
-               Guarded(security::Scope::kRead,
-                       [recorder](const httplib::Request& req,
-                                  httplib::Response& res,
-                                  const security::Principal&) {
-                         v1::GetHistoryRequest request;
-                         request.set_id(req.matches[1]);
-                         Answer(store::GetHistory(recorder, request), res);
-                       }));
+  server_->Get(
+      "/v1/history",
+      Guarded(security::Scope::kRead, [recorder](const httplib::Request& req,
+                                                 httplib::Response& res,
+                                                 const security::Principal&) {
+        absl::StatusOr<v1::ListHistoryRequest> query = HistoryQuery(req);
+        if (!query.ok()) {
+          SetError(query.status(), res);
+          return;
+        }
+        Answer(store::ListHistory(recorder, *query), res);
+      }));
+  server_->Get(
+      R"(/v1/history/([^/]+))",
+      Guarded(security::Scope::kRead,
+              [recorder](const httplib::Request& req, httplib::Response& res,
+                         const security::Principal&) {
+                v1::GetHistoryRequest request;
+                request.set_id(req.matches[1]);
+                Answer(store::GetHistory(recorder, request), res);
+              }));
   server_->Post(
       R"(/v1/history/([^/]+)/feedback)",
       Guarded(security::Scope::kLabel,

@@ -249,8 +249,8 @@ absl::Status StoreOptions(const Flags& f, ServerOptions* options) {
           "--state-dir is empty: name a folder, or --store URL, or "
           "--no-store");
     }
-    url = "sqlite:" + (std::filesystem::path(f.state_dir) / "episodes.db")
-                          .string();
+    url = "sqlite:" +
+          (std::filesystem::path(f.state_dir) / "episodes.db").string();
   }
   if (!url.empty()) {
     if (absl::Status s = wentwrong::store::CheckStoreUrl(url); !s.ok()) {

@@ -126,10 +126,9 @@ std::unique_ptr<SessionObserver> ServiceCore::NewSessionObserver() const {
 
 std::unique_ptr<EpisodeRecording> ServiceCore::NewRecording(
     std::string principal, std::string transport) const {
-  return std::make_unique<EpisodeRecording>(recorder_, recording_options_,
-                                            NewSessionObserver(),
-                                            std::move(principal),
-                                            std::move(transport));
+  return std::make_unique<EpisodeRecording>(
+      recorder_, recording_options_, NewSessionObserver(), std::move(principal),
+      std::move(transport));
 }
 
 v1::ListModelsResponse ServiceCore::ListModels() const {

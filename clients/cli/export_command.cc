@@ -103,8 +103,8 @@ int RunExport(const Args& args) {
   }
   size_t labelled = 0;
   for (bool l : result->labelled) labelled += l ? 1 : 0;
-  std::printf("wrote %s: %zu episodes (%zu labelled), classes",
-              out.c_str(), result->dataset.episodes.size(), labelled);
+  std::printf("wrote %s: %zu episodes (%zu labelled), classes", out.c_str(),
+              result->dataset.episodes.size(), labelled);
   for (const std::string& c : result->dataset.info.classes()) {
     std::printf(" %s", c.c_str());
   }

@@ -61,7 +61,8 @@ absl::StatusOr<ExportResult> ExportEpisodes(EpisodeStore& store,
   for (;;) {
     absl::StatusOr<HistoryPage> page = store.List(query);
     if (!page.ok()) return page.status();
-    for (const v1::HistoryEntry& e : page->entries) ids.push_back(e.record_id());
+    for (const v1::HistoryEntry& e : page->entries)
+      ids.push_back(e.record_id());
     if (page->next_before_record_id == 0) break;
     query.before_record_id = page->next_before_record_id;
   }
@@ -125,9 +126,8 @@ absl::StatusOr<ExportResult> ExportEpisodes(EpisodeStore& store,
     const uint32_t n = static_cast<uint32_t>(record.steps_size());
     if (steps.cause != info.classes(0) && steps.onset_step < n) {
       e.set_onset_step(static_cast<int32_t>(steps.onset_step));
-      e.set_onset_t(record.steps(static_cast<int>(steps.onset_step))
-                        .observation()
-                        .t());
+      e.set_onset_t(
+          record.steps(static_cast<int>(steps.onset_step)).observation().t());
     }
     e.set_steps(n);
     std::vector<std::string> note = {

@@ -25,9 +25,11 @@ bool IsUtf8(std::string_view s) {
   size_t i = 0;
   while (i < s.size()) {
     const auto c = static_cast<unsigned char>(s[i]);
-    const size_t n = c < 0x80 ? 1 : (c >> 5) == 6 ? 2 : (c >> 4) == 14 ? 3
-                                : (c >> 3) == 30  ? 4
-                                                  : 0;
+    const size_t n = c < 0x80         ? 1
+                     : (c >> 5) == 6  ? 2
+                     : (c >> 4) == 14 ? 3
+                     : (c >> 3) == 30 ? 4
+                                      : 0;
     if (n == 0 || i + n > s.size()) return false;
     for (size_t k = 1; k < n; ++k) {
       if ((static_cast<unsigned char>(s[i + k]) >> 6) != 2) return false;
@@ -54,8 +56,7 @@ absl::Status ValidateFeedback(const StoredEpisode& episode,
       return absl::InvalidArgumentError(absl::StrFormat(
           "cause \"%s\": not one of the model's classes (%s) nor a new cause "
           "name (1 to %d of A-Z, 0-9 and _, starting with a letter)",
-          feedback.cause(), absl::StrJoin(classes, ", "),
-          kMaxCauseNameLength));
+          feedback.cause(), absl::StrJoin(classes, ", "), kMaxCauseNameLength));
     }
   }
   if (feedback.has_onset_seconds()) {
@@ -94,8 +95,8 @@ StepLabels LabelSteps(const v1::EpisodeRecord& record,
   }
   if (feedback.has_onset_seconds()) {
     uint32_t i = 0;
-    while (i < n && steps[static_cast<int>(i)].result().t() <
-                        feedback.onset_seconds()) {
+    while (i < n &&
+           steps[static_cast<int>(i)].result().t() < feedback.onset_seconds()) {
       ++i;
     }
     labels.onset_step = i;

@@ -43,9 +43,8 @@ absl::StatusOr<v1::ListHistoryResponse> ListHistory(
   if (!request.page_token().empty() &&
       (!absl::SimpleAtoi(request.page_token(), &query.before_record_id) ||
        query.before_record_id <= 0)) {
-    return absl::InvalidArgumentError(
-        absl::StrFormat("page_token \"%s\": not one this server gave",
-                        request.page_token()));
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "page_token \"%s\": not one this server gave", request.page_token()));
   }
   absl::StatusOr<std::shared_ptr<EpisodeStore>> store = StoreOf(recorder);
   if (!store.ok()) return store.status();

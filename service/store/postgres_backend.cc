@@ -135,20 +135,20 @@ class PostgresBackend final : public SqlBackend {
           absl::StrFormat("%s: %s", Redacted(uri_), Trimmed(e.what())));
     } catch (const pqxx::in_doubt_error& e) {
       connection_.reset();
-      return absl::UnavailableError(
-          absl::StrFormat("%s: commit in doubt: %s", Redacted(uri_),
-                          Trimmed(e.what())));
+      return absl::UnavailableError(absl::StrFormat(
+          "%s: commit in doubt: %s", Redacted(uri_), Trimmed(e.what())));
     } catch (const pqxx::sql_error& e) {
       // SQLSTATE classes of a server going away or out of resources (08
       // connection, 53 resources, 57 operator intervention such as a
       // shutdown, 58 system): the store is down, not the statement wrong.
       const std::string state = e.sqlstate();
-      const std::string klass = state.substr(0, std::min<size_t>(2, state.size()));
+      const std::string klass =
+          state.substr(0, std::min<size_t>(2, state.size()));
       if (klass == "08" || klass == "53" || klass == "57" || klass == "58" ||
           connection_ == nullptr || !connection_->is_open()) {
         connection_.reset();
-        return absl::UnavailableError(absl::StrFormat(
-            "%s: %s", Redacted(uri_), Trimmed(e.what())));
+        return absl::UnavailableError(
+            absl::StrFormat("%s: %s", Redacted(uri_), Trimmed(e.what())));
       }
       return absl::InternalError(absl::StrFormat(
           "%s: %s (in: %s)", Redacted(uri_), Trimmed(e.what()), e.query()));

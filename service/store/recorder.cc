@@ -15,7 +15,8 @@ int64_t NowUs() {
 }
 
 std::string Name(const v1::EpisodeRecord& record) {
-  std::string name = absl::StrFormat("episode \"%s\"", record.start().episode_id());
+  std::string name =
+      absl::StrFormat("episode \"%s\"", record.start().episode_id());
   if (!record.start().robot_id().empty()) {
     absl::StrAppendFormat(&name, " of robot \"%s\"", record.start().robot_id());
   }
@@ -73,9 +74,8 @@ Recorder::Recorder(RecorderOptions options, prometheus::Registry& registry)
                          .Help("Time to write one episode to the store")
                          .Register(registry)
                          .Add({}, prometheus::Histogram::BucketBoundaries{
-                                      0.0005, 0.001, 0.0025, 0.005, 0.01,
-                                      0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5,
-                                      5})) {
+                                      0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025,
+                                      0.05, 0.1, 0.25, 0.5, 1, 2.5, 5})) {
   for (const char* reason : {kDropQueueFull, kDropShutdown, kDropRejected}) {
     dropped_family_.Add({{"reason", reason}});
   }
@@ -273,8 +273,9 @@ void Recorder::WriteLoop() {
     lock.lock();
     if (!ok) {
       up_.Set(0);
-      changed_.wait_for(lock, retry, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(
-                                         mu_) { return stop_; });
+      changed_.wait_for(
+          lock, retry,
+          [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return stop_; });
       continue;
     }
     std::shared_ptr<EpisodeStore> store = store_;
@@ -325,8 +326,9 @@ void Recorder::WriteLoop() {
           options_.retry_seconds, counts().queued, error));
     }
     lock.lock();
-    changed_.wait_for(lock, retry, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(
-                                       mu_) { return stop_; });
+    changed_.wait_for(lock, retry, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+      return stop_;
+    });
   }
 }
 

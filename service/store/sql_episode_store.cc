@@ -267,8 +267,8 @@ class SqlEpisodeStore final : public EpisodeStore {
     absl::string_view rest = A(id);
     const bool by_record = absl::ConsumePrefix(&rest, "#");
     if (by_record && !absl::SimpleAtoi(rest, &record_id)) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "id \"#%s\": a record id is # and a number", id));
+      return absl::InvalidArgumentError(
+          absl::StrFormat("id \"#%s\": a record id is # and a number", id));
     }
     StoredEpisode out;
     std::lock_guard<std::mutex> lock(mu_);
@@ -325,9 +325,10 @@ class SqlEpisodeStore final : public EpisodeStore {
     std::vector<SqlValue> params;
     const auto add = [&](std::string_view condition, SqlValue value) {
       params.push_back(std::move(value));
-      absl::StrAppend(&where, " AND ",
-                      absl::StrReplaceAll(A(condition),
-                                          {{"$?", absl::StrCat("$", params.size())}}));
+      absl::StrAppend(
+          &where, " AND ",
+          absl::StrReplaceAll(A(condition),
+                              {{"$?", absl::StrCat("$", params.size())}}));
     };
     if (!q.robot_id.empty()) add("robot_id = $?", SqlValue::Text(q.robot_id));
     if (!q.site.empty()) add("site = $?", SqlValue::Text(q.site));
@@ -366,8 +367,7 @@ class SqlEpisodeStore final : public EpisodeStore {
     return page;
   }
 
-  absl::Status AddFeedback(int64_t record_id,
-                           const v1::Feedback& f) override {
+  absl::Status AddFeedback(int64_t record_id, const v1::Feedback& f) override {
     const SqlValue onset = f.has_onset_seconds()
                                ? SqlValue::Real(f.onset_seconds())
                                : SqlValue::Null();

@@ -31,9 +31,8 @@ class SqliteExecutor final : public SqlExecutor {
       std::string_view sql, const std::vector<SqlValue>& params) override {
     const std::string text = Placeholders(sql);
     sqlite3_stmt* stmt = nullptr;
-    if (int rc = sqlite3_prepare_v2(db_, text.c_str(),
-                                    static_cast<int>(text.size()), &stmt,
-                                    nullptr);
+    if (int rc = sqlite3_prepare_v2(
+            db_, text.c_str(), static_cast<int>(text.size()), &stmt, nullptr);
         rc != SQLITE_OK) {
       return Error(rc);
     }
@@ -155,7 +154,8 @@ class SqliteBackend final : public SqlBackend {
     // IMMEDIATE: the write lock up front, so that two processes on one
     // file wait on the busy timeout instead of failing at their first
     // write.
-    if (absl::StatusOr<std::vector<SqlRow>> begin = exec.Exec("BEGIN IMMEDIATE", {});
+    if (absl::StatusOr<std::vector<SqlRow>> begin =
+            exec.Exec("BEGIN IMMEDIATE", {});
         !begin.ok()) {
       return Drop(begin.status());
     }

@@ -6,8 +6,8 @@
 // history and feedback API over gRPC and HTTP, with the label scope.
 #include <chrono>
 #include <filesystem>
-#include <thread>
 #include <string>
+#include <thread>
 
 #include "absl/strings/match.h"
 #include "gmock/gmock.h"
@@ -114,7 +114,8 @@ TEST(RecordingTest, AStreamIsRecordedWhole) {
     EXPECT_EQ(record.steps(i).observation().t(),
               episode.steps[static_cast<size_t>(i)].observation().t());
   }
-  const auto ids = OfKind(result.responses, v1::EpisodeResponse::kIdentification);
+  const auto ids =
+      OfKind(result.responses, v1::EpisodeResponse::kIdentification);
   ASSERT_EQ(record.identifications_size(), static_cast<int>(ids.size()));
   EXPECT_EQ(record.identifications(record.identifications_size() - 1)
                 .SerializeAsString(),
@@ -317,9 +318,10 @@ TEST(HistoryTest, TheHttpEndpointsListGetAndTakeFeedback) {
   ASSERT_TRUE(ports.ok()) << ports.status();
   auto stub = v1::AnomalyService::NewStub(server->InProcessChannel());
   for (int i = 0; i < 3; ++i) {
-    const Episode& episode = SampleEpisodes().episodes.at(static_cast<size_t>(i));
-    ASSERT_TRUE(
-        RunStream(*stub, TaggedStream(episode, i == 0 ? "a" : "b")).status.ok());
+    const Episode& episode =
+        SampleEpisodes().episodes.at(static_cast<size_t>(i));
+    ASSERT_TRUE(RunStream(*stub, TaggedStream(episode, i == 0 ? "a" : "b"))
+                    .status.ok());
   }
   WaitRecorded(*server, 3);
   httplib::Client http("127.0.0.1", ports->http);
@@ -342,12 +344,13 @@ TEST(HistoryTest, TheHttpEndpointsListGetAndTakeFeedback) {
   ASSERT_TRUE(by_record);
   EXPECT_EQ(by_record->status, 200) << by_record->body;
 
-  auto bad = http.Post("/v1/history/" + id + "/feedback",
-                       R"({"cause":"LOC","onset_seconds":-1})",
-                       "application/json");
+  auto bad =
+      http.Post("/v1/history/" + id + "/feedback",
+                R"({"cause":"LOC","onset_seconds":-1})", "application/json");
   EXPECT_EQ(bad->status, 400);
   EXPECT_THAT(bad->body, HasSubstr("onset_seconds"));
-  auto junk = http.Post("/v1/history/" + id + "/feedback", "{", "application/json");
+  auto junk =
+      http.Post("/v1/history/" + id + "/feedback", "{", "application/json");
   EXPECT_EQ(junk->status, 400);
   auto good = http.Post("/v1/history/" + id + "/feedback",
                         R"({"cause":"LOC","onset_seconds":0.5,"note":"ok"})",

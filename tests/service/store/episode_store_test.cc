@@ -98,12 +98,14 @@ TEST_P(EpisodeStoreTest, FeedbackIsKeptInOrderAndTheLatestLabels) {
   EXPECT_EQ(got->entry.label().principal(), "bob");
   EXPECT_DOUBLE_EQ(got->entry.label().onset_seconds(), 1.2);
   EXPECT_EQ(got->entry.feedback_count(), 2u);
-  EXPECT_TRUE(absl::IsNotFound(store_->AddFeedback(*id + 100, Label("DIS", 1))));
+  EXPECT_TRUE(
+      absl::IsNotFound(store_->AddFeedback(*id + 100, Label("DIS", 1))));
 }
 
 TEST_P(EpisodeStoreTest, ListFiltersAndPages) {
   ASSERT_TRUE(store_->Put(MakeRecord("a", 5, "LOC", "r1", "lab")).ok());
-  absl::StatusOr<int64_t> b = store_->Put(MakeRecord("b", 5, "DIS", "r2", "lab"));
+  absl::StatusOr<int64_t> b =
+      store_->Put(MakeRecord("b", 5, "DIS", "r2", "lab"));
   ASSERT_TRUE(store_->Put(MakeRecord("c", 5, "DIS", "r2", "plant")).ok());
   ASSERT_TRUE(b.ok());
   ASSERT_TRUE(store_->AddFeedback(*b, Label("UNB", 0.2)).ok());
@@ -249,8 +251,7 @@ TEST(EpisodeStoreFaultTest, APostgresThatIsNotThereIsUnavailable) {
 
 TEST(EpisodeStoreFaultTest, BadUrlsAreRefused) {
   for (const char* url : {"", "sqlite:", "mysql://x", "/tmp/file.db"}) {
-    EXPECT_TRUE(absl::IsInvalidArgument(OpenEpisodeStore(url).status()))
-        << url;
+    EXPECT_TRUE(absl::IsInvalidArgument(OpenEpisodeStore(url).status())) << url;
   }
 }
 

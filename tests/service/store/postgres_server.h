@@ -3,8 +3,9 @@
 // free loopback port, stopped (and the folder removed) by Stop or the
 // destructor. No fsync (a test's data need not survive the machine), but
 // every commit is written before it returns, so that a server stopped with
-// -m immediate keeps what it acknowledged. As root (sessions and CI) initdb and the server run as the
-// package's `postgres` user through runuser, since they refuse root.
+// -m immediate keeps what it acknowledged. As root (sessions and CI) initdb and
+// the server run as the package's `postgres` user through runuser, since they
+// refuse root.
 #pragma once
 
 #include <netinet/in.h>
@@ -56,9 +57,10 @@ class PostgresServer {
   absl::Status Stop() {
     if (!running_) return absl::OkStatus();
     running_ = false;
-    return Run(absl::StrFormat("%s -D %s/data -m immediate -w stop >/dev/null "
-                               "2>&1",
-                               Bin("pg_ctl"), dir_.string()));
+    return Run(
+        absl::StrFormat("%s -D %s/data -m immediate -w stop >/dev/null "
+                        "2>&1",
+                        Bin("pg_ctl"), dir_.string()));
   }
 
   int port() const { return port_; }
@@ -83,10 +85,9 @@ class PostgresServer {
   // `command` as the postgres user when root.
   absl::Status Run(const std::string& command) const {
     const std::string line =
-        ::geteuid() == 0
-            ? absl::StrCat("runuser -u postgres -- sh -c '",
-                           Escaped(command), "'")
-            : command;
+        ::geteuid() == 0 ? absl::StrCat("runuser -u postgres -- sh -c '",
+                                        Escaped(command), "'")
+                         : command;
     const int rc = std::system(line.c_str());
     if (rc != 0) {
       return absl::InternalError(
@@ -151,9 +152,9 @@ class PostgresServer {
             "%s -D %s/data -U postgres -A trust --no-sync >%s/initdb.out 2>&1",
             Bin("initdb"), dir_.string(), dir_.string()));
         !s.ok()) {
-      return absl::InternalError(absl::StrCat(
-          "initdb failed: ", s.message(), "; see ", dir_.string(),
-          "/initdb.out"));
+      return absl::InternalError(absl::StrCat("initdb failed: ", s.message(),
+                                              "; see ", dir_.string(),
+                                              "/initdb.out"));
     }
     return absl::OkStatus();
   }

@@ -95,7 +95,8 @@ TEST(RecorderFaultTest, AStoreDownFillsTheQueueAndCountsTheRestByName) {
   // A file that is not a database: the store stays down.
   const std::string url = FreshStoreUrl("sqlite");
   const std::string path = url.substr(7);
-  std::filesystem::create_directories(std::filesystem::path(path).parent_path());
+  std::filesystem::create_directories(
+      std::filesystem::path(path).parent_path());
   std::ofstream(path) << std::string(4096, 'z');
   RecorderOptions options = Options(url, &logged);
   options.queue_episodes = 3;
@@ -107,8 +108,9 @@ TEST(RecorderFaultTest, AStoreDownFillsTheQueueAndCountsTheRestByName) {
   }
   EXPECT_EQ(recorder.counts().queued, 3u);
   EXPECT_EQ(recorder.counts().dropped, 2u);
-  EXPECT_TRUE(logged.Has("episode \"ep4\" of robot \"robot7\" not recorded "
-                         "(queue_full)"));
+  EXPECT_TRUE(
+      logged.Has("episode \"ep4\" of robot \"robot7\" not recorded "
+                 "(queue_full)"));
   EXPECT_TRUE(logged.Has("not a database"));
   const std::string metrics = MetricsText(registry);
   EXPECT_TRUE(absl::StrContains(

@@ -56,8 +56,7 @@ std::string FreshStoreUrl(const std::string& kind) {
 }
 
 v1::EpisodeRecord MakeRecord(const std::string& episode_id, int steps,
-                             const std::string& cause,
-                             const std::string& robot,
+                             const std::string& cause, const std::string& robot,
                              const std::string& site) {
   v1::EpisodeRecord record;
   v1::Start* start = record.mutable_start();
