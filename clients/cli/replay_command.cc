@@ -39,6 +39,8 @@ struct ReplayFlags {
   std::string server;
   std::string model_set;
   std::string engines;
+  std::string robot_id;
+  std::string site;
   bool realtime = false;
   double speed = 1;
   int64_t parallel = 1;
@@ -69,6 +71,10 @@ void AddFlags(FlagSet& flags, ReplayFlags* f) {
                   "model set to use (empty: the server's default)");
   flags.AddString("engines", &f->engines,
                   "engines, comma-separated (empty or all: every engine)");
+  flags.AddString("robot-id", &f->robot_id,
+                  "Start.robot_id of every episode, for the server's history");
+  flags.AddString("site", &f->site,
+                  "Start.site of every episode, for the server's history");
   flags.AddBool("realtime", &f->realtime,
                 "send observations at their recorded times");
   flags.AddDouble("speed", &f->speed, "speed factor of --realtime");
@@ -393,6 +399,8 @@ absl::Status CheckFlags(const ReplayFlags& f) {
 client::EpisodeRequestOptions RequestOptions(const ReplayFlags& f) {
   client::EpisodeRequestOptions o;
   o.model_set = f.model_set;
+  o.robot_id = f.robot_id;
+  o.site = f.site;
   if (!f.engines.empty() && f.engines != "all") {
     o.engines = absl::StrSplit(f.engines, ',', absl::SkipEmpty());
   }

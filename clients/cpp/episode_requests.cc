@@ -11,6 +11,8 @@ void FillStart(const Episode& episode, const EpisodeRequestOptions& options,
   start->set_episode_id(options.episode_id.empty() ? episode.info.id()
                                                    : options.episode_id);
   start->set_model_set(options.model_set);
+  start->set_robot_id(options.robot_id);
+  start->set_site(options.site);
   for (const std::string& engine : options.engines) start->add_engines(engine);
   *start->mutable_options() = options.start_options;
 }

@@ -18,6 +18,10 @@ struct EpisodeRequestOptions {
   std::string episode_id;
   // Start.model_set. Default empty: the server's default model set.
   std::string model_set;
+  // Start.robot_id and Start.site, for the server's episode history.
+  // Default empty: none.
+  std::string robot_id;
+  std::string site;
   // Start.engines. Default empty: every engine of the model set.
   std::vector<std::string> engines;
   // Start.options. Default: identify at the first detection and at End,

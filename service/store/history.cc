@@ -20,6 +20,23 @@ absl::StatusOr<std::shared_ptr<EpisodeStore>> StoreOf(
   return recorder->store();
 }
 
+// The store and the episode `id` names (an episode id or #<record id>).
+struct Found {
+  std::shared_ptr<EpisodeStore> store;
+  StoredEpisode episode;
+};
+absl::StatusOr<Found> Find(const Recorder* recorder, const std::string& id) {
+  if (id.empty()) {
+    return absl::InvalidArgumentError(
+        "id: required (an episode id, or # and a record id)");
+  }
+  absl::StatusOr<std::shared_ptr<EpisodeStore>> store = StoreOf(recorder);
+  if (!store.ok()) return store.status();
+  absl::StatusOr<StoredEpisode> episode = (*store)->Get(id);
+  if (!episode.ok()) return episode.status();
+  return Found{*std::move(store), *std::move(episode)};
+}
+
 }  // namespace
 
 absl::StatusOr<v1::ListHistoryResponse> ListHistory(
@@ -62,14 +79,9 @@ absl::StatusOr<v1::ListHistoryResponse> ListHistory(
 
 absl::StatusOr<v1::GetHistoryResponse> GetHistory(
     const Recorder* recorder, const v1::GetHistoryRequest& request) {
-  if (request.id().empty()) {
-    return absl::InvalidArgumentError(
-        "id: required (an episode id, or # and a record id)");
-  }
-  absl::StatusOr<std::shared_ptr<EpisodeStore>> store = StoreOf(recorder);
-  if (!store.ok()) return store.status();
-  absl::StatusOr<StoredEpisode> episode = (*store)->Get(request.id());
-  if (!episode.ok()) return episode.status();
+  absl::StatusOr<Found> found = Find(recorder, request.id());
+  if (!found.ok()) return found.status();
+  StoredEpisode* episode = &found->episode;
   v1::GetHistoryResponse response;
   *response.mutable_entry() = std::move(episode->entry);
   *response.mutable_record() = std::move(episode->record);
@@ -82,14 +94,9 @@ absl::StatusOr<v1::GetHistoryResponse> GetHistory(
 absl::StatusOr<v1::FeedbackResponse> AddFeedback(
     const Recorder* recorder, const v1::FeedbackRequest& request,
     const std::string& principal) {
-  if (request.id().empty()) {
-    return absl::InvalidArgumentError(
-        "id: required (an episode id, or # and a record id)");
-  }
-  absl::StatusOr<std::shared_ptr<EpisodeStore>> store = StoreOf(recorder);
-  if (!store.ok()) return store.status();
-  absl::StatusOr<StoredEpisode> episode = (*store)->Get(request.id());
-  if (!episode.ok()) return episode.status();
+  absl::StatusOr<Found> found = Find(recorder, request.id());
+  if (!found.ok()) return found.status();
+  const StoredEpisode* episode = &found->episode;
   v1::Feedback feedback;
   feedback.set_cause(request.cause());
   if (request.has_onset_seconds()) {
@@ -104,7 +111,7 @@ absl::StatusOr<v1::FeedbackResponse> AddFeedback(
     return valid;
   }
   const int64_t record_id = episode->entry.record_id();
-  if (absl::Status added = (*store)->AddFeedback(record_id, feedback);
+  if (absl::Status added = found->store->AddFeedback(record_id, feedback);
       !added.ok()) {
     return added;
   }

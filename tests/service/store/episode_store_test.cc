@@ -208,14 +208,9 @@ TEST(EpisodeStoreSchemaTest, NewerPostgresSchemaIsRefused) {
   const std::string url = FreshStoreUrl("postgresql");
   ASSERT_TRUE(OpenEpisodeStore(url).ok());
   const std::string db = url.substr(url.rfind('/') + 1);
-  // psql on that database: through the helper's server.
   testing::PostgresServer* server = testing::SharedPostgres();
   ASSERT_NE(server, nullptr);
-  const std::string command = absl::StrFormat(
-      "psql -X -q -h 127.0.0.1 -p %d -U postgres -d %s -c 'UPDATE "
-      "wentwrong_schema SET version = 7' >/dev/null",
-      server->port(), db);
-  ASSERT_EQ(std::system(command.c_str()), 0);
+  ASSERT_TRUE(server->Psql("UPDATE wentwrong_schema SET version = 7", db).ok());
   absl::StatusOr<std::unique_ptr<EpisodeStore>> store = OpenEpisodeStore(url);
   ASSERT_TRUE(absl::IsFailedPrecondition(store.status())) << store.status();
   EXPECT_TRUE(absl::StrContains(store.status().message(), "version 7"));

@@ -69,12 +69,14 @@ class PostgresServer {
     return absl::StrFormat("postgresql://postgres@127.0.0.1:%d/postgres",
                            port_);
   }
-  // Runs one SQL statement with psql; OK when it succeeded.
-  absl::Status Psql(const std::string& sql) const {
-    return Run(absl::StrFormat(
-        "psql -X -q -h 127.0.0.1 -p %d -U postgres -d postgres -v "
-        "ON_ERROR_STOP=1 -c \"%s\" >/dev/null 2>&1",
-        port_, sql));
+  // Runs one SQL statement (no double quotes in it) with psql on
+  // database `db`; OK when it succeeded.
+  absl::Status Psql(const std::string& sql,
+                    const std::string& db = "postgres") const {
+    return Run(
+        absl::StrFormat("psql -X -q -h 127.0.0.1 -p %d -U postgres -d %s -v "
+                        "ON_ERROR_STOP=1 -c \"%s\" >/dev/null 2>&1",
+                        port_, db, sql));
   }
 
  private:

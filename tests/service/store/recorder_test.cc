@@ -195,13 +195,7 @@ TEST(RecorderFaultTest, ANewerSchemaStopsTheStart) {
   const std::string db = url.substr(url.rfind('/') + 1);
   testing::PostgresServer* server = SharedPostgres();
   ASSERT_NE(server, nullptr);
-  ASSERT_EQ(std::system(absl::StrFormat(
-                            "psql -X -q -h 127.0.0.1 -p %d -U postgres -d %s "
-                            "-c 'UPDATE wentwrong_schema SET version = 2' "
-                            ">/dev/null",
-                            server->port(), db)
-                            .c_str()),
-            0);
+  ASSERT_TRUE(server->Psql("UPDATE wentwrong_schema SET version = 2", db).ok());
   Recorder recorder(Options(url, &logged), registry);
   const absl::Status started = recorder.Start();
   EXPECT_TRUE(absl::IsFailedPrecondition(started)) << started;
