@@ -41,7 +41,8 @@ trap 'exit 130' INT TERM HUP PIPE
 
 echo "== starting wentwrongd on $models/ (ports chosen by the system)"
 "$bin/wentwrongd" --models "$models" --grpc-address 127.0.0.1:0 \
-  --http-address 127.0.0.1:0 --ready-file "$ready" >"$log" 2>&1 &
+  --http-address 127.0.0.1:0 --ready-file "$ready" \
+  --state-dir "$work/state" >"$log" 2>&1 &
 server_pid=$!
 
 echo "== waiting for it to be ready (it writes $ready when it serves)"

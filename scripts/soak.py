@@ -265,7 +265,7 @@ def main(argv):
         [os.path.join(a.bin, "wentwrongd"), "--grpc-address", "127.0.0.1:0",
          "--http-address", "127.0.0.1:0", "--models", models,
          "--ready-file", ready, "--idle-timeout", str(a.idle_timeout),
-         "--dashboard-dir", ""],
+         "--dashboard-dir", "", "--state-dir", os.path.join(a.out, "state")],
         stdout=server_log, stderr=subprocess.STDOUT)
     if not wait_for(lambda: os.path.exists(ready) or server.poll() is not None, 60):
         log("wentwrongd did not get ready")
