@@ -23,3 +23,4 @@ ww_store_test(episode_store_test episode_store_test.cc
               LIBS wentwrong_store SQLite::SQLite3)
 ww_store_test(recorder_test recorder_test.cc LIBS wentwrong_store)
 ww_store_test(export_test export_test.cc LIBS wentwrong_store_export)
+ww_store_test(feedback_test feedback_test.cc LIBS wentwrong_store)
