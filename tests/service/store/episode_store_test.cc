@@ -245,7 +245,7 @@ TEST(EpisodeStoreFaultTest, APostgresThatIsNotThereIsUnavailable) {
 }
 
 TEST(EpisodeStoreFaultTest, BadUrlsAreRefused) {
-  for (const char* url : {"", "sqlite:", "mysql://x", "/tmp/file.db"}) {
+  for (const char* url : {"", "sqlite:", "mysql://x", "episodes.db"}) {
     EXPECT_TRUE(absl::IsInvalidArgument(OpenEpisodeStore(url).status())) << url;
   }
 }
