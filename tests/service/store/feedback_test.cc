@@ -54,8 +54,8 @@ TEST(FeedbackTest, BadFeedbackIsRefusedNamingTheField) {
   EXPECT_TRUE(
       absl::StrContains(Error(e, Said("DIS", 2.5)), "onset_seconds 2.5"));
   EXPECT_TRUE(absl::StrContains(Error(e, Said("DIS", -0.1)), "onset_seconds"));
-  EXPECT_TRUE(absl::StrContains(Error(e, Said("DIS", std::nan(""))),
-                                "onset_seconds"));
+  EXPECT_TRUE(
+      absl::StrContains(Error(e, Said("DIS", std::nan(""))), "onset_seconds"));
   EXPECT_TRUE(absl::StrContains(Error(e, Said("SAFE", 1.0)), "no onset"));
   EXPECT_TRUE(absl::StrContains(
       Error(e, Said("DIS", 1.0, std::string(kMaxFeedbackNoteBytes + 1, 'n'))),
