@@ -39,11 +39,13 @@ using ::testing::HasSubstr;
 constexpr char kStreamToken[] = "stream-secret-0123456789";
 constexpr char kReadToken[] = "read-secret-0123456789";
 constexpr char kMetricsToken[] = "metrics-secret-0123456789";
+constexpr char kLabelToken[] = "label-secret-0123456789";
 constexpr char kTokens[] =
     "# the tokens of the tests\n"
     "streamer stream-secret-0123456789  stream\n"
     "reader   read-secret-0123456789    read\n"
-    "watcher  metrics-secret-0123456789 metrics\n";
+    "watcher  metrics-secret-0123456789 metrics\n"
+    "labeller label-secret-0123456789   label\n";
 
 struct Running {
   std::unique_ptr<service::Server> server;
@@ -169,13 +171,16 @@ const char* TokenWith(Scope scope) {
       return kReadToken;
     case Scope::kMetrics:
       return kMetricsToken;
+    case Scope::kLabel:
+      return kLabelToken;
   }
   return "";
 }
 const char* NameOf(const char* token) {
-  return token == kStreamToken ? "streamer"
-         : token == kReadToken ? "reader"
-                               : "watcher";
+  return token == kStreamToken  ? "streamer"
+         : token == kReadToken  ? "reader"
+         : token == kLabelToken ? "labeller"
+                                : "watcher";
 }
 
 class SecurityAuthTest : public ::testing::Test {
