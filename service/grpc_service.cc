@@ -7,6 +7,7 @@
 
 #include "service/raw_messages.h"
 #include "service/status_codes.h"
+#include "service/store/history.h"
 
 namespace wentwrong::service {
 namespace {
@@ -72,7 +73,8 @@ grpc::ServerUnaryReactor* AnomalyServiceImpl::Identify(
     reactor->Finish(Malformed("wentwrong.v1.IdentifyRequest", bytes, ""));
     return reactor;
   }
-  absl::StatusOr<v1::IdentifyResponse> answer = core_->Identify(parsed);
+  absl::StatusOr<v1::IdentifyResponse> answer =
+      core_->Identify(parsed, principal->name);
   grpc::Status status = ToGrpcStatus(answer.status());
   if (answer.ok()) status = SerializeBuffer(*answer, response);
   if (absl::IsUnavailable(answer.status()) && core_->draining()) {
@@ -104,6 +106,73 @@ grpc::ServerUnaryReactor* AnomalyServiceImpl::ListModels(
   }
   reactor->Finish(SerializeBuffer(core_->ListModels(), response));
   return reactor;
+}
+
+namespace {
+
+// A unary call on raw bytes answered by `run` (the response or its error)
+// once the caller is allowed `scope` and the request parses as a
+// `Request` (otherwise INVALID_ARGUMENT, counted under `method`).
+template <typename Request, typename Response, typename Run>
+grpc::ServerUnaryReactor* Unary(
+    grpc::CallbackServerContext* context, ServiceCore* core, const char* method,
+    const grpc::ByteBuffer* request,
+    const absl::StatusOr<security::Principal>& principal,
+    grpc::ByteBuffer* response, Run run) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  if (!principal.ok()) {
+    reactor->Finish(ToGrpcStatus(principal.status()));
+    return reactor;
+  }
+  Request parsed;
+  grpc::ByteBuffer copy(*request);
+  if (!ParseBuffer(&copy, &parsed)) {
+    core->metrics().MalformedMessage(method);
+    reactor->Finish(
+        Malformed(Request::descriptor()->full_name(), request->Length(), ""));
+    return reactor;
+  }
+  absl::StatusOr<Response> answer = run(parsed, *principal);
+  grpc::Status status = ToGrpcStatus(answer.status());
+  if (answer.ok()) status = SerializeBuffer(*answer, response);
+  reactor->Finish(status);
+  return reactor;
+}
+
+}  // namespace
+
+grpc::ServerUnaryReactor* AnomalyServiceImpl::ListHistory(
+    grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+    grpc::ByteBuffer* response) {
+  return Unary<v1::ListHistoryRequest, v1::ListHistoryResponse>(
+      context, core_, "ListHistory", request,
+      Authorize(*context, security::Scope::kRead), response,
+      [&](const v1::ListHistoryRequest& parsed, const security::Principal&) {
+        return store::ListHistory(core_->recorder(), parsed);
+      });
+}
+
+grpc::ServerUnaryReactor* AnomalyServiceImpl::GetHistory(
+    grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+    grpc::ByteBuffer* response) {
+  return Unary<v1::GetHistoryRequest, v1::GetHistoryResponse>(
+      context, core_, "GetHistory", request,
+      Authorize(*context, security::Scope::kRead), response,
+      [&](const v1::GetHistoryRequest& parsed, const security::Principal&) {
+        return store::GetHistory(core_->recorder(), parsed);
+      });
+}
+
+grpc::ServerUnaryReactor* AnomalyServiceImpl::Feedback(
+    grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+    grpc::ByteBuffer* response) {
+  return Unary<v1::FeedbackRequest, v1::FeedbackResponse>(
+      context, core_, "Feedback", request,
+      Authorize(*context, security::Scope::kLabel), response,
+      [&](const v1::FeedbackRequest& parsed,
+          const security::Principal& principal) {
+        return store::AddFeedback(core_->recorder(), parsed, principal.name);
+      });
 }
 
 }  // namespace wentwrong::service

@@ -4,7 +4,8 @@
 // request that does not parse ends its call with INVALID_ARGUMENT saying
 // so, counted in wentwrong_malformed_messages_total{method}.
 // Each call's `authorization: Bearer <token>` metadata is checked first
-// (StreamEpisode and Identify need scope stream, ListModels read): a
+// (StreamEpisode and Identify need scope stream, ListModels, ListHistory
+// and GetHistory read, Feedback label): a
 // refused call ends at once with UNAUTHENTICATED or PERMISSION_DENIED.
 #pragma once
 
@@ -21,7 +22,10 @@ using RawAnomalyService =
     v1::AnomalyService::WithRawCallbackMethod_StreamEpisode<
         v1::AnomalyService::WithRawCallbackMethod_Identify<
             v1::AnomalyService::WithRawCallbackMethod_ListModels<
-                v1::AnomalyService::Service>>>;
+                v1::AnomalyService::WithRawCallbackMethod_ListHistory<
+                    v1::AnomalyService::WithRawCallbackMethod_GetHistory<
+                        v1::AnomalyService::WithRawCallbackMethod_Feedback<
+                            v1::AnomalyService::Service>>>>>>;
 
 class AnomalyServiceImpl final : public RawAnomalyService {
  public:
@@ -45,6 +49,18 @@ class AnomalyServiceImpl final : public RawAnomalyService {
   grpc::ServerUnaryReactor* ListModels(grpc::CallbackServerContext* context,
                                        const grpc::ByteBuffer* request,
                                        grpc::ByteBuffer* response) override;
+
+  // The episode store's history (scope read) and feedback (scope label):
+  // service/store/history.h on the callback thread.
+  grpc::ServerUnaryReactor* ListHistory(grpc::CallbackServerContext* context,
+                                        const grpc::ByteBuffer* request,
+                                        grpc::ByteBuffer* response) override;
+  grpc::ServerUnaryReactor* GetHistory(grpc::CallbackServerContext* context,
+                                       const grpc::ByteBuffer* request,
+                                       grpc::ByteBuffer* response) override;
+  grpc::ServerUnaryReactor* Feedback(grpc::CallbackServerContext* context,
+                                     const grpc::ByteBuffer* request,
+                                     grpc::ByteBuffer* response) override;
 
  private:
   // The caller's principal if it may use `scope`, else the refusal.

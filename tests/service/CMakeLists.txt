@@ -45,7 +45,7 @@ add_library(wentwrong_server_test_util server_test_util.cc)
 target_link_libraries(wentwrong_server_test_util
   PUBLIC wentwrong_server wentwrong_test_models GTest::gtest)
 foreach(name grpc_service stream_errors stream_protocol parallel_streams http server_metrics drain
-        drain_streams connection_age resume
+        drain_streams connection_age resume recording
         wentwrongd)
   ww_test(${name}_test ${name}_test.cc LIBS wentwrong_server_test_util)
 endforeach()
@@ -75,3 +75,6 @@ foreach(name security_auth security_tls security_wentwrongd)
           wentwrong_security_test_certs wentwrong_client)
 endforeach()
 add_dependencies(security_wentwrongd_test wentwrongd wentwrong)
+
+# The episode store: SQLite files and a real PostgreSQL server per program.
+add_subdirectory(store)
