@@ -220,6 +220,21 @@ TEST_F(StreamProtocolTest, MalformedUnaryRequestsAreInvalidArgument) {
           .ok());
 }
 
+TEST_F(StreamProtocolTest, MalformedHistoryAndFeedbackAreInvalidArgument) {
+  for (const char* method : {"ListHistory", "GetHistory", "Feedback"}) {
+    SCOPED_TRACE(method);
+    const grpc::Status status = UnaryCall(
+        tcp_.channel,
+        (std::string("/wentwrong.v1.AnomalyService/") + method).c_str(),
+        Garbage());
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_THAT(status.error_message(),
+                HasSubstr(std::string("does not parse as wentwrong.v1.") +
+                          method + "Request"));
+    EXPECT_EQ(Malformed(method), 1);
+  }
+}
+
 TEST(StreamIdleTest, AClientThatNeverReadsIsToldDeadlineExceeded) {
   service::ServerOptions options = InProcessOptions();
   options.idle_timeout_s = 1;
