@@ -6,6 +6,7 @@
 #include <cmath>
 #include <utility>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "engine/evidence/evidence_state.h"
@@ -378,7 +379,7 @@ EvidenceRecorder::EvidenceRecorder(const v1::FeatureSchema& schema,
   state_->schema = schema;
   state_->classes = std::move(classes);
   state_->options = options;
-  state_->generic = schema.encoder() == "generic/v1";
+  state_->generic = absl::StartsWith(schema.encoder(), "generic/");
   state_->departed.assign(schema.features_size(), false);
 }
 

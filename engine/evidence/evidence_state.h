@@ -63,7 +63,7 @@ struct RecorderState {
   v1::FeatureSchema schema;
   std::vector<std::string> classes;
   EvidenceOptions options;
-  bool generic = false;  // generic/v1 schema: feature departures
+  bool generic = false;  // generic/v1 or v2 schema: feature departures
 
   // Symptoms oldest first (by id).
   std::deque<Symptom> symptoms;

@@ -28,18 +28,29 @@ absl::Status CheckScaling(const v1::FeatureSpec& spec, int index) {
 namespace {
 
 using features_internal::kGenericEncoder;
+using features_internal::kGenericV2Encoder;
 using features_internal::kManipulationEncoder;
 
 // The unscaled schema for `info`'s observation kind.
-absl::StatusOr<v1::FeatureSchema> UnscaledSchema(const v1::DatasetInfo& info) {
+absl::StatusOr<v1::FeatureSchema> UnscaledSchema(
+    const v1::DatasetInfo& info, const FitSchemaOptions& options) {
   v1::FeatureSchema schema;
   std::vector<v1::FeatureSpec> specs;
   if (info.observation_kind() == kManipulationKind) {
     schema.set_encoder(kManipulationEncoder);
     specs = features_internal::ManipulationFeatures();
   } else if (info.observation_kind() == kGenericKind) {
-    schema.set_encoder(kGenericEncoder);
-    specs = features_internal::GenericFeatures(info);
+    if (options.generic_encoder == kGenericEncoder) {
+      schema.set_encoder(kGenericEncoder);
+      specs = features_internal::GenericFeatures(info);
+    } else if (options.generic_encoder == kGenericV2Encoder) {
+      schema.set_encoder(kGenericV2Encoder);
+      specs = features_internal::GenericV2Features(info, options.windows);
+    } else {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "FitSchema: generic_encoder \"", options.generic_encoder,
+          "\" is neither ", kGenericEncoder, " nor ", kGenericV2Encoder));
+    }
   } else {
     return absl::InvalidArgumentError(absl::StrCat(
         "no encoder for observation_kind \"", info.observation_kind(), "\""));
@@ -70,9 +81,13 @@ absl::StatusOr<std::unique_ptr<FeatureEncoder>> FeatureEncoder::Create(
   if (schema.encoder() == kGenericEncoder) {
     return features_internal::NewGenericEncoder(schema);
   }
-  return absl::InvalidArgumentError(absl::StrCat(
-      "unknown feature encoder \"", schema.encoder(), "\"; this build knows \"",
-      kManipulationEncoder, "\" and \"", kGenericEncoder, "\""));
+  if (schema.encoder() == kGenericV2Encoder) {
+    return features_internal::NewGenericV2Encoder(schema);
+  }
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown feature encoder \"", schema.encoder(),
+                   "\"; this build knows \"", kManipulationEncoder, "\", \"",
+                   kGenericEncoder, "\" and \"", kGenericV2Encoder, "\""));
 }
 
 absl::StatusOr<v1::FeatureSchema> FitSchema(
@@ -90,7 +105,7 @@ absl::StatusOr<v1::FeatureSchema> FitSchema(
     return absl::InvalidArgumentError(absl::StrCat(
         "FitSchema: min_scale ", options.min_scale, " must be positive"));
   }
-  WW_ASSIGN_OR_RETURN(v1::FeatureSchema schema, UnscaledSchema(info));
+  WW_ASSIGN_OR_RETURN(v1::FeatureSchema schema, UnscaledSchema(info, options));
   WW_ASSIGN_OR_RETURN(std::unique_ptr<FeatureEncoder> encoder,
                       FeatureEncoder::Create(schema));
   std::vector<Moments> moments(encoder->size());

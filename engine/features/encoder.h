@@ -4,6 +4,7 @@
 #pragma once
 
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -36,8 +37,8 @@ class FeatureEncoder {
   FeatureEncoder& operator=(const FeatureEncoder&) = delete;
 
   // Builds the encoder that `schema.encoder` names ("manipulation/v1",
-  // "generic/v1"). InvalidArgument for an unknown encoder or a schema whose
-  // features do not match what that encoder produces.
+  // "generic/v1", "generic/v2"). InvalidArgument for an unknown encoder or a
+  // schema whose features do not match what that encoder produces.
   [[nodiscard]] static absl::StatusOr<std::unique_ptr<FeatureEncoder>> Create(
       const v1::FeatureSchema& schema);
 
@@ -62,6 +63,16 @@ struct FitSchemaOptions {
   // constant on the training data: it gets scale 1 (centred, not amplified),
   // so that a value it takes later does not blow up. Default 1e-3.
   double min_scale = 1e-3;
+  // The encoder for observation_kind "generic": "generic/v2" (default) or
+  // "generic/v1" (the values alone, as models trained before v2 have).
+  std::string generic_encoder = "generic/v2";
+  // generic/v2's trailing windows, in steps (each in [2, 1000], distinct).
+  // Default {5, 20}: 5 steps follow a transient (a contact, a slip) within
+  // a few samples at the 10-50 Hz of robot force and joint streams; 20
+  // steps summarise the regime the arm is in over about a second, long
+  // enough to smooth sensor noise and short enough to move within an
+  // action. `--tune` may choose others (docs/features.md).
+  std::vector<int> windows = {5, 20};
 };
 
 // FitSchema with explicit options. InvalidArgument also for a min_scale that

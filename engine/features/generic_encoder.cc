@@ -24,12 +24,6 @@ struct NumericSlot {
   double inverse_scale;
 };
 
-// One categorical column: its indicators, by category.
-struct CategoricalSlot {
-  std::string source;
-  std::vector<std::pair<std::string, int>> categories;  // value, index
-};
-
 class GenericEncoder final : public FeatureEncoder {
  public:
   GenericEncoder(v1::FeatureSchema schema, std::vector<NumericSlot> numeric,
@@ -45,19 +39,9 @@ class GenericEncoder final : public FeatureEncoder {
   // Encodes one observation; state-free apart from the caller's time check.
   absl::Status Encode(const v1::GenericObservation& g, float* out) const {
     for (const NumericSlot& slot : numeric_) {
-      const auto it = g.numeric().find(slot.source);
-      if (it == g.numeric().end()) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("observation.generic.numeric has no value \"",
-                         slot.source, "\" (the model's features need it)"));
-      }
-      if (!std::isfinite(it->second)) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("observation.generic.numeric[\"", slot.source,
-                         "\"] is ", it->second, "; it must be finite"));
-      }
+      WW_ASSIGN_OR_RETURN(const double value, NumericValue(g, slot.source));
       out[slot.index] =
-          static_cast<float>((it->second - slot.mean) * slot.inverse_scale);
+          static_cast<float>((value - slot.mean) * slot.inverse_scale);
     }
     for (const CategoricalSlot& slot : categorical_) {
       WW_RETURN_IF_ERROR(EncodeCategory(g, slot, out));
@@ -66,49 +50,76 @@ class GenericEncoder final : public FeatureEncoder {
   }
 
  private:
-  static absl::Status EncodeCategory(const v1::GenericObservation& g,
-                                     const CategoricalSlot& slot, float* out) {
-    const auto it = g.categorical().find(slot.source);
-    if (it == g.categorical().end()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("observation.generic.categorical has no value \"",
-                       slot.source, "\" (the model's features need it)"));
-    }
-    bool found = false;
-    for (const auto& [value, index] : slot.categories) {
-      const bool match = value == it->second;
-      out[index] = match ? 1.0f : 0.0f;
-      found |= match;
-    }
-    if (found) return absl::OkStatus();
-    std::vector<std::string> known;
-    for (const auto& c : slot.categories) known.push_back(c.first);
-    return absl::InvalidArgumentError(absl::StrCat(
-        "observation.generic.categorical[\"", slot.source, "\"] is \"",
-        it->second, "\", not a category the model knows (",
-        absl::StrJoin(known, ", "), ")"));
-  }
-
   const v1::FeatureSchema schema_;
   const std::vector<NumericSlot> numeric_;
   const std::vector<CategoricalSlot> categorical_;
 };
 
+}  // namespace
+
+absl::StatusOr<double> NumericValue(const v1::GenericObservation& g,
+                                    const std::string& source) {
+  const auto it = g.numeric().find(source);
+  if (it == g.numeric().end()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("observation.generic.numeric has no value \"", source,
+                     "\" (the model's features need it)"));
+  }
+  if (!std::isfinite(it->second)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("observation.generic.numeric[\"", source, "\"] is ",
+                     it->second, "; it must be finite"));
+  }
+  return it->second;
+}
+
+absl::Status EncodeCategory(const v1::GenericObservation& g,
+                            const CategoricalSlot& slot, float* out) {
+  const auto it = g.categorical().find(slot.source);
+  if (it == g.categorical().end()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("observation.generic.categorical has no value \"",
+                     slot.source, "\" (the model's features need it)"));
+  }
+  bool found = false;
+  for (const auto& [value, index] : slot.categories) {
+    const bool match = value == it->second;
+    out[index] = match ? 1.0f : 0.0f;
+    found |= match;
+  }
+  if (found) return absl::OkStatus();
+  std::vector<std::string> known;
+  for (const auto& c : slot.categories) known.push_back(c.first);
+  return absl::InvalidArgumentError(absl::StrCat(
+      "observation.generic.categorical[\"", slot.source, "\"] is \"",
+      it->second, "\", not a category the model knows (",
+      absl::StrJoin(known, ", "), ")"));
+}
+
+absl::Status CheckTime(const v1::Observation& observation, bool started,
+                       double last_t, absl::string_view encoder) {
+  if (!observation.has_generic()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("observation.generic is missing (the model's encoder is ",
+                     encoder, ")"));
+  }
+  if (!std::isfinite(observation.t()) ||
+      (started && !(observation.t() > last_t))) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("observation.t ", observation.t(),
+                     " must be finite and after the previous step's ", last_t));
+  }
+  return absl::OkStatus();
+}
+
+namespace {
+
 class GenericState final : public EncoderState {
  public:
   explicit GenericState(const GenericEncoder& encoder) : encoder_(encoder) {}
   absl::Status Encode(const v1::Observation& observation, float* out) override {
-    if (!observation.has_generic()) {
-      return absl::InvalidArgumentError(
-          "observation.generic is missing (the model's encoder is "
-          "generic/v1)");
-    }
-    if (!std::isfinite(observation.t()) ||
-        (started_ && !(observation.t() > last_t_))) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "observation.t ", observation.t(),
-          " must be finite and after the previous step's ", last_t_));
-    }
+    WW_RETURN_IF_ERROR(
+        CheckTime(observation, started_, last_t_, kGenericEncoder));
     WW_RETURN_IF_ERROR(encoder_.Encode(observation.generic(), out));
     last_t_ = observation.t();
     started_ = true;

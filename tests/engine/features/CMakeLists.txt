@@ -1,3 +1,4 @@
 ww_test(manipulation_encoder_test manipulation_encoder_test.cc
   LIBS wentwrong_features)
 ww_test(generic_encoder_test generic_encoder_test.cc LIBS wentwrong_features)
+ww_test(generic_v2_encoder_test generic_v2_encoder_test.cc LIBS wentwrong_features)

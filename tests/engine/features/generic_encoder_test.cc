@@ -36,6 +36,13 @@ Dataset Imported() {
   return *std::move(d);
 }
 
+// generic/v1, which models trained before generic/v2 carry.
+FitSchemaOptions V1() {
+  FitSchemaOptions options;
+  options.generic_encoder = "generic/v1";
+  return options;
+}
+
 std::vector<std::string> Names(const v1::FeatureSchema& schema) {
   std::vector<std::string> names;
   for (const auto& f : schema.features()) names.push_back(f.name());
@@ -44,7 +51,7 @@ std::vector<std::string> Names(const v1::FeatureSchema& schema) {
 
 TEST(GenericEncoderTest, EncodesAnImportedCsv) {
   const Dataset d = Imported();
-  auto schema = FitSchema(d.info, testing::Pointers(d.episodes));
+  auto schema = FitSchema(d.info, testing::Pointers(d.episodes), V1());
   ASSERT_TRUE(schema.ok()) << schema.status();
   EXPECT_EQ(schema->encoder(), "generic/v1");
   EXPECT_THAT(Names(*schema), ElementsAre("current", "flat", "mode=fast",
@@ -71,7 +78,7 @@ TEST(GenericEncoderTest, EncodesAnImportedCsv) {
 
 TEST(GenericEncoderTest, MissingOrUnknownValuesAreNamed) {
   const Dataset d = Imported();
-  auto schema = FitSchema(d.info, testing::Pointers(d.episodes));
+  auto schema = FitSchema(d.info, testing::Pointers(d.episodes), V1());
   ASSERT_TRUE(schema.ok());
   auto encoder = FeatureEncoder::Create(*schema);
   ASSERT_TRUE(encoder.ok());
@@ -104,7 +111,7 @@ TEST(GenericEncoderTest, MissingOrUnknownValuesAreNamed) {
 
 TEST(GenericEncoderTest, SchemaMismatchIsRefused) {
   const Dataset d = Imported();
-  auto fitted = FitSchema(d.info, testing::Pointers(d.episodes));
+  auto fitted = FitSchema(d.info, testing::Pointers(d.episodes), V1());
   ASSERT_TRUE(fitted.ok());
   auto refused = [](const v1::FeatureSchema& s, const std::string& part) {
     auto encoder = FeatureEncoder::Create(s);
@@ -130,7 +137,7 @@ TEST(GenericEncoderTest, SchemaMismatchIsRefused) {
 
 TEST(GenericEncoderTest, MinScaleOption) {
   const Dataset d = Imported();
-  FitSchemaOptions options;
+  FitSchemaOptions options = V1();
   options.min_scale = 2.0;  // above the std of "current", sqrt(2)
   auto schema = FitSchema(d.info, testing::Pointers(d.episodes), options);
   ASSERT_TRUE(schema.ok());
