@@ -3,6 +3,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "engine/identify/crf/crf_kinds.h"
+#include "engine/identify/forest/forest_engine.h"
 #include "engine/identify/hmm/hmm_engine.h"
 #include "engine/identify/lstm/lstm_engine.h"
 
@@ -10,10 +11,8 @@ namespace wentwrong {
 
 const std::vector<EngineKind>& EngineKinds() {
   static const std::vector<EngineKind>* kinds = new std::vector<EngineKind>{
-      lstm::Kind(),
-      hmm::Kind(),
-      crf::LbfgsKind(),
-      crf::ArowKind(),
+      lstm::Kind(),    hmm::Kind(),    crf::LbfgsKind(),
+      crf::ArowKind(), forest::Kind(),
   };
   return *kinds;
 }

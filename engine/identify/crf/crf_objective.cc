@@ -126,22 +126,4 @@ double CrfObjective::Evaluate(const double* w, double* grad) {
   return last_nll_ + c2 * norm2;
 }
 
-double MacroF1(const std::vector<int64_t>& confusion, int num_labels) {
-  double sum = 0.0;
-  int classes = 0;
-  for (int c = 0; c < num_labels; ++c) {
-    int64_t tp = confusion[c * num_labels + c];
-    int64_t gold = 0;
-    int64_t pred = 0;
-    for (int k = 0; k < num_labels; ++k) {
-      gold += confusion[c * num_labels + k];
-      pred += confusion[k * num_labels + c];
-    }
-    if (gold + pred == 0) continue;
-    sum += 2.0 * tp / static_cast<double>(gold + pred);
-    ++classes;
-  }
-  return classes == 0 ? 0.0 : sum / classes;
-}
-
 }  // namespace wentwrong::crf

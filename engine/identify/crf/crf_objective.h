@@ -11,6 +11,7 @@
 
 #include "engine/identify/crf/crf_features.h"
 #include "engine/identify/crf/crf_model.h"
+#include "engine/identify/train_scores.h"
 
 namespace wentwrong::crf {
 
@@ -68,8 +69,7 @@ class CrfObjective {
   double last_nll_ = 0;
 };
 
-// Macro-averaged F-score of a confusion matrix (confusion[gold * L + pred])
-// over the classes that occur as gold or prediction; 0 if none does.
-double MacroF1(const std::vector<int64_t>& confusion, int num_labels);
+// MacroF1 of the confusion matrix lives in engine/identify/train_scores.h.
+using ::wentwrong::MacroF1;
 
 }  // namespace wentwrong::crf

@@ -407,21 +407,4 @@ absl::StatusOr<TrainedLstm> TrainLstm(const TrainingSet& data,
   }
 }
 
-double MacroF1(const std::vector<long>& confusion, int classes) {
-  double sum = 0;
-  int counted = 0;
-  for (int c = 0; c < classes; ++c) {
-    long gold = 0, pred = 0;
-    for (int k = 0; k < classes; ++k) {
-      gold += confusion[static_cast<size_t>(c) * classes + k];
-      pred += confusion[static_cast<size_t>(k) * classes + c];
-    }
-    if (gold == 0 && pred == 0) continue;
-    const double tp = static_cast<double>(confusion[c * (classes + 1)]);
-    sum += 2 * tp / static_cast<double>(gold + pred);
-    ++counted;
-  }
-  return counted > 0 ? sum / counted : 0;
-}
-
 }  // namespace wentwrong::lstm

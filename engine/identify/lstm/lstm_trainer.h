@@ -10,6 +10,7 @@
 #include "absl/status/statusor.h"
 #include "engine/identify/lstm/lstm_params.h"
 #include "engine/identify/registry.h"
+#include "engine/identify/train_scores.h"
 
 namespace wentwrong::lstm {
 
@@ -75,9 +76,7 @@ struct TrainedLstm {
 [[nodiscard]] absl::StatusOr<TrainedLstm> TrainLstm(
     const TrainingSet& data, const LstmTrainOptions& options);
 
-// Macro F-score over the classes of a confusion matrix (gold-major,
-// classes x classes); classes with neither gold nor predicted steps are left
-// out of the average.
-double MacroF1(const std::vector<long>& confusion, int classes);
+// MacroF1 of a confusion matrix lives in engine/identify/train_scores.h.
+using ::wentwrong::MacroF1;
 
 }  // namespace wentwrong::lstm

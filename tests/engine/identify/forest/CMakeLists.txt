@@ -1,0 +1,2 @@
+ww_test(forest_engine_test forest_engine_test.cc
+  LIBS wentwrong_forest wentwrong_engines wentwrong_train wentwrong_model_files)
