@@ -5,6 +5,7 @@
 #include <map>
 #include <string>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "clients/cli/commands.h"
 #include "clients/cli/detector_flags.h"
@@ -48,6 +49,11 @@ struct EvalFlags {
   bool quiet = false;
   std::map<std::string, std::string> params;
   bool detection = true;
+  bool baselines = true;
+  int64_t inner_folds = eval::EvalOptions{}.inner_folds;
+  std::string consensus = "weighted";
+  bool tune = false;
+  double tune_budget = 0;
   DetectorFlags detector_flags;
   int64_t rule_persistence = detect::ExpectationOptions{}.persistence;
 };
@@ -75,6 +81,24 @@ void AddFlags(FlagSet& flags, EvalFlags* f) {
   flags.AddBool("detection", &f->detection,
                 "also train the anomaly detector on every split and report "
                 "detection rate, delay and false alarms");
+  flags.AddBool("baselines", &f->baselines,
+                "also train the off-the-shelf episode classifiers (normal "
+                "Bayes, random trees) on every split and print them beside "
+                "the engines");
+  flags.AddInt("inner-folds", &f->inner_folds,
+               "inner validation folds of every split's training episodes "
+               "that weight each engine in the consensus (0: none, plain "
+               "majority)");
+  flags.AddBool("tune", &f->tune,
+                "choose each engine's parameters on every split by inner "
+                "validation on its training episodes, from a small grid "
+                "(docs/evaluation.md)");
+  flags.AddDouble("tune-budget", &f->tune_budget,
+                  "seconds the inner trainings of grid points other than "
+                  "the defaults may take (0: no limit)");
+  flags.AddString("consensus", &f->consensus,
+                  "how the engines' verdicts make the consensus: weighted "
+                  "(by inner validation) or majority");
   f->detector_flags.Add(flags);
   flags.AddInt("rule-persistence", &f->rule_persistence,
                "consecutive violating steps before an expectation rule "
@@ -96,6 +120,19 @@ absl::StatusOr<eval::EvalOptions> MakeOptions(const EvalFlags& f) {
   options.threads = static_cast<int>(f.threads);
   options.vote.min_anomaly_steps = static_cast<int>(f.min_steps);
   options.detection.enabled = f.detection;
+  options.baseline.enabled = f.baselines;
+  options.inner_folds = static_cast<int>(f.inner_folds);
+  options.tune = f.tune;
+  options.tune_budget_seconds = f.tune_budget;
+  if (f.tune && f.inner_folds < 2) {
+    return absl::InvalidArgumentError(
+        "--tune needs --inner-folds of 2 or more");
+  }
+  if (f.consensus != "weighted" && f.consensus != "majority") {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--consensus is \"", f.consensus, "\"; use weighted or majority"));
+  }
+  options.consensus.weighted = f.consensus == "weighted";
   f.detector_flags.ApplyTo(&options.detection.detector);
   options.detection.rules.persistence = static_cast<int>(f.rule_persistence);
   if (!f.quiet) options.progress = PrintProgress;
@@ -133,10 +170,11 @@ int RunEval(const Args& args) {
     return 2;
   }
   if (f.splits < 1 || f.threads < 1 || f.min_steps < 1 ||
-      f.rule_persistence < 1) {
+      f.rule_persistence < 1 || f.inner_folds < 0 || f.inner_folds == 1) {
     std::fprintf(stderr,
                  "wentwrong eval: --splits, --threads, --vote-min-steps and "
-                 "--rule-persistence must be at least 1\n");
+                 "--rule-persistence must be at least 1, --inner-folds 0 or "
+                 "at least 2\n");
     return 2;
   }
   const absl::Status s = Evaluate(f);

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <map>
 #include <numeric>
+#include <optional>
 #include <string>
 
 #include "absl/strings/str_cat.h"
@@ -21,6 +22,8 @@
 #include "engine/core/status_macros.h"
 #include "engine/data/dataset.h"
 #include "engine/detect/detector.h"
+#include "engine/eval/tune.h"
+#include "engine/identify/consensus.h"
 #include "engine/identify/registry.h"
 #include "engine/model/model_set.h"
 #include "engine/train/curve.h"
@@ -43,6 +46,9 @@ struct TrainFlags {
   bool detector = false;
   DetectorFlags detector_flags;
   SoundFlags sound;
+  bool tune = false;
+  double tune_budget = 0;
+  int64_t inner_folds = 0;
 };
 
 // Progress on stderr: a line rewritten in place on a terminal, else one
@@ -111,12 +117,53 @@ absl::Status TrainOne(const Dataset& dataset, const std::string& engine,
   options.seed = static_cast<uint64_t>(f.seed);
   options.threads = static_cast<int>(f.threads);
   options.params = params;
+  // Inner validation: the chosen parameters (--tune) and the engine's
+  // consensus weight, stored in the bundle.
+  std::optional<eval::TuneChoice> tuned;
+  if (f.tune || f.inner_folds >= 2) {
+    eval::TuneOptions tune;
+    tune.folds = f.inner_folds >= 2 ? static_cast<int>(f.inner_folds) : 3;
+    tune.seed = static_cast<uint64_t>(f.seed);
+    tune.search = f.tune;
+    tune.budget_seconds = f.tune_budget;
+    absl::StatusOr<eval::TuneChoice> choice =
+        eval::TuneEngine(dataset, all, engine, params, tune);
+    if (!choice.ok()) {
+      return absl::Status(choice.status().code(),
+                          absl::StrCat("tuning: ", choice.status().message()));
+    }
+    for (size_t g = 0; g < choice->grid.size(); ++g) {
+      const eval::GridScore& score = choice->scores[g];
+      std::printf(
+          "%-10s %s %-40s inner accuracy %s\n", engine.c_str(),
+          static_cast<int>(g) == choice->chosen ? "*" : " ",
+          eval::FormatParams(choice->grid[g]).c_str(),
+          score.total > 0
+              ? absl::StrFormat("%.3f (%d/%d)",
+                                static_cast<double>(score.right) / score.total,
+                                score.right, score.total)
+                    .c_str()
+              : "- (over the budget)");
+    }
+    options.params = choice->params;
+    tuned = std::move(*choice);
+  }
   options.progress = ProgressPrinter(engine, f.progress_every);
   absl::StatusOr<TrainResult> result =
       train::TrainEngine(dataset, all, engine, options);
   if (!result.ok()) {
     return absl::Status(result.status().code(),
                         absl::StrCat(engine, ": ", result.status().message()));
+  }
+  if (tuned.has_value()) {
+    const eval::GridScore& score = tuned->scores[tuned->chosen];
+    auto& metrics = *result->bundle.mutable_provenance()->mutable_metrics();
+    metrics["inner_right"] = static_cast<double>(score.right);
+    metrics["inner_total"] = static_cast<double>(score.total);
+    metrics["consensus_weight"] = ConsensusWeight(static_cast<int>(score.right),
+                                                  static_cast<int>(score.total),
+                                                  dataset.info.classes_size());
+    (*result->bundle.mutable_hyperparameters())["tuned"] = f.tune ? 1 : 0;
   }
   absl::Status added = writer.Add(result->bundle);
   if (!added.ok()) return added;
@@ -211,6 +258,16 @@ void AddFlags(FlagSet& flags, TrainFlags* f) {
   flags.AddBool("detector", &f->detector,
                 "also train the anomaly detector (detector.pb) on the same "
                 "episodes");
+  flags.AddBool("tune", &f->tune,
+                "choose each engine's parameters by inner validation on the "
+                "episodes from a small grid (docs/evaluation.md); the chosen "
+                "values and the engine's consensus weight go in its bundle");
+  flags.AddDouble("tune-budget", &f->tune_budget,
+                  "seconds an engine's grid points other than the defaults "
+                  "may take (0: no limit)");
+  flags.AddInt("inner-folds", &f->inner_folds,
+               "inner validation folds for --tune and the consensus weights "
+               "(0: 3 with --tune, none without)");
   f->detector_flags.Add(flags);
   f->sound.Add(flags);
   flags.Require("data");
@@ -283,7 +340,8 @@ absl::Status TrainAll(const TrainFlags& f) {
 int RunTrain(const Args& args) {
   TrainFlags f;
   FlagSet flags(
-      "wentwrong train --data DIR --engine lstm|hmm|crf-lbfgs|crf-arow|all "
+      "wentwrong train --data DIR --engine lstm|hmm|crf-lbfgs|crf-arow|forest|"
+      "all "
       "--out MODELSET_DIR [--detector] [--sound] [flags]");
   AddFlags(flags, &f);
   const absl::Status parsed = flags.Parse(args);
@@ -291,9 +349,11 @@ int RunTrain(const Args& args) {
     PrintHelp(flags);
     return 0;
   }
-  if (!parsed.ok() || f.threads < 1) {
+  if (!parsed.ok() || f.threads < 1 || f.inner_folds == 1 ||
+      f.inner_folds < 0) {
     std::fprintf(stderr, "wentwrong train: %s\n\n%s",
-                 parsed.ok() ? "--threads: at least 1"
+                 parsed.ok() ? "--threads: at least 1; --inner-folds: 0 or at "
+                               "least 2"
                              : std::string(parsed.message()).c_str(),
                  flags.Usage().c_str());
     return 2;

@@ -8,8 +8,9 @@ target_link_libraries(wentwrong_eval_report
           opencv_core opencv_imgproc opencv_imgcodecs)
 
 # The paper's protocol: splits, training, labelling, voting, summaries.
-add_library(wentwrong_eval protocol.cc detection.cc)
+add_library(wentwrong_eval protocol.cc detection.cc baseline.cc tune.cc)
 target_link_libraries(wentwrong_eval
   PUBLIC wentwrong_eval_report wentwrong_train wentwrong_data
          wentwrong_identify_base wentwrong_detect
-  PRIVATE wentwrong_engines wentwrong_features absl::strings Threads::Threads)
+  PRIVATE wentwrong_engines wentwrong_features absl::strings Threads::Threads
+          opencv_core opencv_ml)

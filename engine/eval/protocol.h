@@ -11,9 +11,11 @@
 
 #include "absl/status/statusor.h"
 #include "engine/data/dataset.h"
+#include "engine/eval/baseline.h"
 #include "engine/eval/detection.h"
 #include "engine/eval/split.h"
 #include "engine/eval/summary.h"
+#include "engine/identify/consensus.h"
 #include "engine/identify/registry.h"
 #include "engine/identify/vote.h"
 
@@ -49,6 +51,27 @@ struct EvalOptions {
   // training episodes (seed split.seed + split index) and scored with the
   // expectation rules on the test episodes (default: on, default options).
   DetectionOptions detection;
+  // Inner validation for the consensus weights: on every split each engine
+  // is also trained on `inner_folds` random (stratified) subsets of the
+  // training episodes holding out 1/inner_folds of them, and its episode
+  // verdicts on the held-out ones give its weight (ConsensusWeight over all
+  // folds). Test episodes are never seen. Default 3; 0: no inner
+  // validation, the consensus is the plain majority.
+  int inner_folds = 3;
+  // --tune: each engine's parameters chosen on every split by the inner
+  // folds from its grid (TuneGrid, under `params`), by the episode accuracy
+  // on the held-out inner episodes (default off: `params` as given).
+  bool tune = false;
+  // Wall time the inner trainings of grid points other than the defaults
+  // may take, seconds; past it they are skipped (0, default: no limit).
+  // A limit makes the choice depend on the machine's speed.
+  double tune_budget_seconds = 0;
+  // The consensus of the engines, reported as an engine named "consensus"
+  // when two or more engines are evaluated (default: weighted).
+  ConsensusOptions consensus;
+  // The off-the-shelf episode classifiers trained and scored on the same
+  // splits (default: on).
+  BaselineOptions baseline;
   // Called after every job, one call at a time; may be empty.
   std::function<void(const EvalProgress&)> progress;
 };

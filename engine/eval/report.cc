@@ -55,6 +55,16 @@ Json MetricJson(const MetricSummary& s) {
   return j;
 }
 
+Json CaseJson(const EvalReport& report, const EngineSummary& e,
+              const CaseKind& k) {
+  const ConfusionMatrix& m = e.*k.matrix;
+  return Json{{"labels", report.classes},
+              {"confusion", m.Rows()},
+              {"accuracy", MeanStdJson(e.*k.accuracy)},
+              {"episodes", m.Total()},
+              {"normalised", m.RowNormalised()}};
+}
+
 Json EngineJson(const EvalReport& report, const EngineSummary& e) {
   Json j;
   Json steps;
@@ -63,14 +73,7 @@ Json EngineJson(const EvalReport& report, const EngineSummary& e) {
   }
   steps["overall"] = MetricJson(e.overall);
   j["steps"] = steps;
-  for (const CaseKind& k : kCaseKinds) {
-    const ConfusionMatrix& m = e.*k.matrix;
-    j[k.key] = Json{{"labels", report.classes},
-                    {"confusion", m.Rows()},
-                    {"accuracy", MeanStdJson(e.*k.accuracy)},
-                    {"episodes", m.Total()},
-                    {"normalised", m.RowNormalised()}};
-  }
+  for (const CaseKind& k : kCaseKinds) j[k.key] = CaseJson(report, e, k);
   j["train_seconds"] = e.train_seconds.mean;
   j["train_seconds_std"] = e.train_seconds.std;
   j["step_confusion"] = Json{{"labels", report.classes},
@@ -133,6 +136,17 @@ void AppendCaseTable(const EvalReport& report, std::string* out) {
         out, absl::StrFormat("| %s | %s | %s | %.2f |\n", e.engine,
                              Cell(e.case_accuracy), Cell(e.case_all_accuracy),
                              e.train_seconds.mean));
+  }
+  for (const EngineSummary& e : report.baselines) {
+    absl::StrAppend(
+        out, absl::StrFormat("| %s (baseline) | %s | %s | - |\n", e.engine,
+                             Cell(e.case_accuracy), Cell(e.case_all_accuracy)));
+  }
+  if (!report.baselines.empty()) {
+    out->append(
+        "\nBaselines: off-the-shelf classifiers of whole episodes (OpenCV's "
+        "normal Bayes and random trees on each episode's summarised series), "
+        "trained on the same splits; they do not stream.\n");
   }
 }
 
@@ -268,6 +282,32 @@ std::string FormatTable(const EvalReport& report) {
     Pad(Cell(e.case_all_accuracy), kCol, &out);
     absl::StrAppend(&out, absl::StrFormat("%.2f\n", e.train_seconds.mean));
   }
+  for (size_t e = 0; e < report.tuning.size(); ++e) {
+    const TuningSummary& t = report.tuning[e];
+    std::vector<int> count(t.grid.size(), 0);
+    for (int g : t.chosen) ++count[g];
+    absl::StrAppend(&out, "tuned ", report.engines[e].engine, ":");
+    for (size_t g = 0; g < t.grid.size(); ++g) {
+      absl::StrAppend(&out, g == 0 ? " " : "; ", t.grid[g], " ", count[g], "/",
+                      t.chosen.size());
+    }
+    out.append("\n");
+  }
+  if (!report.consensus_rule.empty()) {
+    absl::StrAppend(&out, "consensus: ", report.consensus_rule, " vote");
+    for (size_t e = 0; e < report.consensus_weights.size(); ++e) {
+      absl::StrAppend(
+          &out, e == 0 ? "; weights " : ", ", report.engines[e].engine, " ",
+          absl::StrFormat("%.2f", Summarise(report.consensus_weights[e]).mean));
+    }
+    out.append("\n");
+  }
+  for (const EngineSummary& e : report.baselines) {
+    Pad(e.engine, kHead, &out);
+    Pad(Cell(e.case_accuracy), kCol, &out);
+    Pad(Cell(e.case_all_accuracy), kCol, &out);
+    out.append("(baseline: whole episodes, does not stream)\n");
+  }
   if (report.detection.has_value()) {
     out.append("\n");
     Pad("detection", kHead, &out);
@@ -305,6 +345,38 @@ std::string ResultsJson(const EvalReport& report) {
     engines[e.engine] = EngineJson(report, e);
   }
   j["engines"] = engines;
+  if (!report.tuning.empty()) {
+    Json tuning = Json::object();
+    for (size_t e = 0; e < report.tuning.size(); ++e) {
+      const TuningSummary& t = report.tuning[e];
+      std::vector<std::string> chosen;
+      for (int g : t.chosen) chosen.push_back(t.grid[g]);
+      tuning[report.engines[e].engine] =
+          Json{{"grid", t.grid},
+               {"chosen", chosen},
+               {"inner_accuracy", t.inner_accuracy}};
+    }
+    j["tuning"] = tuning;
+  }
+  if (!report.consensus_rule.empty()) {
+    Json weights = Json::object();
+    for (size_t e = 0; e < report.consensus_weights.size(); ++e) {
+      weights[report.engines[e].engine] =
+          MeanStdJson(Summarise(report.consensus_weights[e]));
+    }
+    j["consensus"] = Json{{"rule", report.consensus_rule},
+                          {"inner_folds", report.inner_folds},
+                          {"weights", weights}};
+  }
+  if (!report.baselines.empty()) {
+    Json baselines = Json::object();
+    for (const EngineSummary& e : report.baselines) {
+      Json b;
+      for (const CaseKind& k : kCaseKinds) b[k.key] = CaseJson(report, e, k);
+      baselines[e.engine] = b;
+    }
+    j["baselines"] = baselines;
+  }
   if (report.detection.has_value()) {
     j["detection"] = DetectionJson(*report.detection);
   }

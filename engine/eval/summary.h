@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "engine/core/types.h"
 #include "engine/eval/detection_summary.h"
 #include "engine/eval/metrics.h"
 
@@ -19,6 +20,8 @@ struct SplitOutcome {
   ConfusionMatrix cases;      // anomalous test episodes: cause vs voted cause
   ConfusionMatrix cases_all;  // every test episode, safe ones included
   double train_seconds = 0;
+  // Per test episode, the engine's step labels (for the consensus).
+  std::vector<Labels> test_labels;
 };
 
 struct MetricSummary {
@@ -56,6 +59,15 @@ struct EngineSummary {
     const std::string& engine, int num_classes,
     std::vector<SplitOutcome> splits);
 
+// What --tune chose for one engine (engine/eval/tune.h).
+struct TuningSummary {
+  std::vector<std::string> grid;  // FormatParams of every grid point
+  std::vector<int> chosen;        // per split, the chosen point
+  // Per split, every point's inner episode accuracy (-1: not run, over the
+  // time budget).
+  std::vector<std::vector<double>> inner_accuracy;
+};
+
 // A whole evaluation: what was run and what every engine did.
 struct EvalReport {
   std::string data;  // the data set's name
@@ -69,6 +81,18 @@ struct EvalReport {
   // Per split, the ids of its test episodes (data set order).
   std::vector<std::vector<std::string>> test_ids;
   std::vector<EngineSummary> engines;
+  // The off-the-shelf episode classifiers (engine/eval/baseline.h) on the
+  // same splits, when run: summarised as engines whose step matrices are
+  // empty (they label episodes, not steps).
+  std::vector<EngineSummary> baselines;
+  // Per engine (report.engines order), its consensus weight on every split
+  // (engine/identify/consensus.h), when the consensus was scored.
+  std::vector<std::vector<double>> consensus_weights;
+  // How the consensus was made: "weighted" or "majority"; empty without one.
+  std::string consensus_rule;
+  int inner_folds = 0;
+  // Per engine (report.engines order), with --tune.
+  std::vector<TuningSummary> tuning;
   // Detection figures, when the evaluation scored detection.
   std::optional<DetectionSummary> detection;
   double wall_seconds = 0;

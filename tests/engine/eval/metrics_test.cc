@@ -95,8 +95,8 @@ TEST(SummariseTest, MeanAndSampleStd) {
 
 SplitOutcome Outcome(const Labels& gold, const Labels& predicted,
                      double seconds) {
-  SplitOutcome s{ConfusionMatrix(3), ConfusionMatrix(3), ConfusionMatrix(3),
-                 seconds};
+  SplitOutcome s{
+      ConfusionMatrix(3), ConfusionMatrix(3), ConfusionMatrix(3), seconds, {}};
   EXPECT_TRUE(s.steps.AddLabels(gold, predicted).ok());
   return s;
 }

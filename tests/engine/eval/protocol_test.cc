@@ -18,6 +18,8 @@ EvalOptions Options(int threads) {
   o.engines = {"hmm", "crf-lbfgs"};
   o.params["crf-lbfgs"] = {{"max_iterations", "40"}};
   o.threads = threads;
+  o.inner_folds = 0;  // the consensus is then the plain majority
+  o.baseline.enabled = false;
   return o;
 }
 
@@ -40,7 +42,11 @@ TEST(RunEvaluationTest, PlantedSignalIsFoundAndEverythingIsCounted) {
   ASSERT_EQ(r->test_ids.size(), 3u);
   EXPECT_EQ(r->test_ids[0].size(), 6u);
   EXPECT_NE(r->test_ids[0], r->test_ids[1]);
-  ASSERT_EQ(r->engines.size(), 2u);
+  // The two engines and their consensus, with the same figures.
+  ASSERT_EQ(r->engines.size(), 3u);
+  EXPECT_EQ(r->engines[2].engine, "consensus");
+  EXPECT_EQ(r->consensus_rule, "weighted");
+  EXPECT_EQ(r->consensus_weights[0], (std::vector<double>{1, 1, 1}));
   for (const EngineSummary& e : r->engines) {
     EXPECT_EQ(e.splits.size(), 3u);
     EXPECT_EQ(e.steps.Total(), 3 * 6 * 24) << e.engine;
@@ -86,6 +92,48 @@ TEST(RunEvaluationTest, ErrorsNameTheSplitAndEngine) {
   EXPECT_THAT(RunEvaluation(d, o).status().message(), HasSubstr("named twice"));
   o.engines = {"nope"};
   EXPECT_EQ(RunEvaluation(d, o).status().code(), absl::StatusCode::kNotFound);
+}
+
+// With inner folds every engine gets a weight from its verdicts on held-out
+// training episodes; the consensus is scored like an engine; --tune reports
+// what it chose for every split; the baselines are scored on the same
+// splits.
+TEST(RunEvaluationTest, InnerFoldsWeightTheConsensusAndTuneChooses) {
+  const Dataset d = testing::ToyDataset();
+  EvalOptions o = Options(2);
+  o.engines = {"hmm", "forest"};
+  o.params.clear();
+  o.inner_folds = 2;
+  o.tune = true;
+  o.baseline.enabled = true;
+  absl::StatusOr<EvalReport> r = RunEvaluation(d, o);
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_EQ(r->engines.size(), 3u);
+  ASSERT_EQ(r->consensus_weights.size(), 2u);
+  for (const std::vector<double>& w : r->consensus_weights) {
+    ASSERT_EQ(w.size(), 3u);
+    for (double x : w) {
+      EXPECT_GE(x, 0);
+      EXPECT_NE(x, 1.0);  // a weight from the inner folds, not the default
+    }
+  }
+  const EngineSummary& consensus = r->engines[2];
+  EXPECT_EQ(consensus.cases_all.Total(), 3 * 6);
+  EXPECT_EQ(consensus.steps.Total(), 3 * 6 * 24);
+  EXPECT_GE(consensus.case_all_accuracy.mean, 0.75);
+  ASSERT_EQ(r->tuning.size(), 2u);
+  EXPECT_EQ(
+      r->tuning[1].grid,
+      (std::vector<std::string>{"defaults", "max_depth=6",
+                                "max_depth=20,min_samples=1", "balanced=1"}));
+  ASSERT_EQ(r->tuning[1].chosen.size(), 3u);
+  ASSERT_EQ(r->tuning[1].inner_accuracy[0].size(), 4u);
+  for (double a : r->tuning[1].inner_accuracy[0]) EXPECT_GE(a, 0);
+  ASSERT_EQ(r->baselines.size(), 2u);
+  EXPECT_EQ(r->baselines[0].engine, "normal-bayes");
+  EXPECT_EQ(r->baselines[1].engine, "random-trees");
+  EXPECT_EQ(r->baselines[1].cases_all.Total(), 3 * 6);
+  EXPECT_GE(r->baselines[1].case_all_accuracy.mean, 0.5);
 }
 
 }  // namespace
