@@ -2,26 +2,29 @@
 # Installs the Debian packages wentwrong needs to build, test and run its
 # demo, and only those that are missing. Safe to run again: with everything in
 # place it checks and exits.
-# Usage: scripts/install-deps.sh [--runtime | --fuzz] [--check | --list]
+# Usage: scripts/install-deps.sh [--runtime | --fuzz | --baselines] [--check | --list]
 #   --runtime only what wentwrongd needs to run (the container's runtime
 #             stage, Dockerfile); after installing, apt's cache and lists
 #             are removed.
 #   --fuzz    only what `make fuzz` needs beyond the build: clang and its
 #             libFuzzer and sanitizer runtimes.
+#   --baselines only what scripts/baselines.py needs (python3-sklearn).
 #   --check   list what is missing and exit 1 if anything is, install nothing.
 #   --list    print the package names, one a line, and exit.
 set -euo pipefail
 
 runtime=false
 fuzz=false
+baselines=false
 action=install
 for arg in "$@"; do
   case "$arg" in
     --runtime) runtime=true ;;
     --fuzz) fuzz=true ;;
+    --baselines) baselines=true ;;
     --check) action=check ;;
     --list) action=list ;;
-    *) echo "install-deps: unknown argument $arg (want --runtime, --fuzz, --check, --list)" >&2; exit 2 ;;
+    *) echo "install-deps: unknown argument $arg (want --runtime, --fuzz, --baselines, --check, --list)" >&2; exit 2 ;;
   esac
 done
 
@@ -68,6 +71,9 @@ if $runtime; then packages=("${runtime_packages[@]}"); fi
 # make fuzz: clang with libFuzzer and the sanitizer runtimes (Debian
 # bookworm's clang 14; libclang-rt-14-dev holds libclang_rt.fuzzer).
 if $fuzz; then packages=(clang libclang-rt-14-dev); fi
+# scripts/baselines.py (a check for docs, not a test dependency):
+# scikit-learn's classifiers on the same splits as wentwrong eval.
+if $baselines; then packages=(python3-sklearn); fi
 if [[ $action == list ]]; then
   printf '%s\n' "${packages[@]}"
   exit 0

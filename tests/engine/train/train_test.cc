@@ -43,7 +43,7 @@ TEST(TrainEngineTest, BundleIsCompleteAndLabelsTheTrainingData) {
   EXPECT_TRUE(model::ValidateBundle(b).ok());
   EXPECT_EQ(b.engine(), "crf-lbfgs");
   EXPECT_THAT(b.classes(), ElementsAre("SAFE", "UP", "DOWN"));
-  EXPECT_EQ(b.schema().encoder(), "generic/v1");
+  EXPECT_EQ(b.schema().encoder(), "generic/v2");
   EXPECT_EQ(b.provenance().data_name(), "toy");
   EXPECT_THAT(b.provenance().data_hash(), StartsWith("fnv1a64:"));
   EXPECT_EQ(b.provenance().train_episodes(), 18u);
@@ -85,7 +85,7 @@ TEST(TrainEngineTest, SchemaIsFittedOnTheTrainingEpisodesOnly) {
   ASSERT_TRUE(all.ok());
   double mean_some = 0, mean_all = 0;
   for (int i = 0; i < r->bundle.schema().features_size(); ++i) {
-    if (r->bundle.schema().features(i).source() == "b") {
+    if (r->bundle.schema().features(i).name() == "b") {
       mean_some = r->bundle.schema().features(i).mean();
       mean_all = all->bundle.schema().features(i).mean();
     }
