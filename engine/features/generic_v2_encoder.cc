@@ -272,15 +272,9 @@ std::vector<v1::FeatureSpec> GenericV2Features(
     }
   }
   specs.push_back(Continuous(kElapsed, "", kElapsed, 0));
-  for (const v1::CategoricalColumn& column : info.categorical()) {
-    for (const std::string& value : column.values()) {
-      v1::FeatureSpec& spec = specs.emplace_back();
-      spec.set_name(absl::StrCat(column.name(), "=", value));
-      spec.set_kind(kInd);
-      spec.set_group(column.name());
-      spec.set_source(column.name());
-      spec.set_category(value);
-    }
+  // The indicators, as generic/v1 makes them.
+  for (v1::FeatureSpec& spec : GenericFeatures(info)) {
+    if (spec.kind() == kInd) specs.push_back(std::move(spec));
   }
   return specs;
 }
