@@ -46,6 +46,7 @@ struct Flags {
   double unknown_confidence;
   int64_t threads;
   bool require_detection;
+  bool weighted_consensus;
   std::string dashboard_dir;
   int64_t dashboard_max_watchers;
   int64_t dashboard_queue;
@@ -124,6 +125,10 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
   set.AddBool("require-detection", &f.require_detection,
               "with a nominal detector, an episode nothing was detected in "
               "is safe whatever the engines voted");
+  set.AddBool("weighted-consensus", &f.weighted_consensus,
+              "weigh each engine's verdict by the consensus weight its "
+              "bundle carries (wentwrong train --tune); false: the plain "
+              "majority");
   set.AddString("dashboard-dir", &f.dashboard_dir,
                 "the dashboard page's folder, served at / (default: "
                 "<bin>/../dashboard when it exists; empty: no page)");
@@ -307,6 +312,7 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
       static_cast<uint32_t>(f.max_batch_samples);
   options->session.unknown_confidence = f.unknown_confidence;
   options->session.require_detection = f.require_detection;
+  options->session.consensus.weighted = f.weighted_consensus;
   options->session.raw.max_wait_seconds = f.raw_max_wait;
   options->session.raw.max_audio_chunk_bytes =
       static_cast<uint32_t>(f.max_audio_chunk_bytes);
@@ -381,6 +387,7 @@ int main(int argc, char** argv) {
           defaults.session.unknown_confidence,
           defaults.threads,
           defaults.session.require_detection,
+          defaults.session.consensus.weighted,
           DefaultDashboardDir(),
           defaults.dashboard.max_watchers,
           defaults.dashboard.queue_length,

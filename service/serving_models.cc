@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -87,6 +88,22 @@ absl::StatusOr<std::shared_ptr<const ServingModelSet>> ServingModelSet::Create(
                        " differ from the set's ",
                        absl::StrJoin(set.classes, ",")));
     }
+    serving->consensus_weights[engine->name()] = 1.0;
+  }
+  for (const v1::ModelBundle& bundle : set.bundles) {
+    const auto& metrics = bundle.provenance().metrics();
+    auto w = metrics.find("consensus_weight");
+    if (w == metrics.end() ||
+        !serving->consensus_weights.contains(bundle.engine())) {
+      continue;
+    }
+    if (!std::isfinite(w->second) || w->second < 0) {
+      return Invalid(BundleName(set, bundle.engine()),
+                     absl::StrCat("provenance.metrics[\"consensus_weight\"] "
+                                  "is ",
+                                  w->second, "; it must be finite and >= 0"));
+    }
+    serving->consensus_weights[bundle.engine()] = w->second;
   }
   if (set.detector_bundle.has_value()) {
     const std::string name = BundleName(set, model::kDetectorBundleEngine);

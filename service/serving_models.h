@@ -31,6 +31,10 @@ struct ServingModelSet {
   // set has none (raw sessions then hear NO_SOUND at every tick).
   std::shared_ptr<const fusion::SoundClassifier> sound;
   v1::ModelSetSummary summary;  // is_default is filled by the registry
+  // Each engine's consensus weight (engine/identify/consensus.h), by name:
+  // its bundle's provenance.metrics["consensus_weight"] (set by wentwrong
+  // train --tune or --inner-folds), 1 when the bundle has none.
+  std::map<std::string, double> consensus_weights;
 
   // Builds the encoder, the detector (from set.detector_bundle) and the
   // sound classifier (from set.sound_bundle) of `set`. InvalidArgument

@@ -116,6 +116,7 @@ struct Session::State {
   v1::StartOptions start;
   std::vector<std::shared_ptr<const Engine>> engines;  // info.engines order
   std::vector<std::string> engine_names;
+  std::vector<double> weights;  // consensus weights, info.engines order
   std::vector<std::unique_ptr<EngineState>> engine_states;
   std::unique_ptr<EncoderState> encoder;
   std::unique_ptr<detect::DetectorState> detector;  // null without one
@@ -491,6 +492,7 @@ v1::Identification Session::State::Identification(
   view.actions = &actions;
   session_internal::IdentifyContext context;
   context.engines = &engines;
+  context.weights = &weights;
   context.classes = &models->set.classes;
   context.options = &options;
   context.include_labels = start.include_labels();
@@ -532,6 +534,9 @@ absl::StatusOr<std::unique_ptr<Session>> Session::Create(
   for (const auto& engine : state->engines) {
     info.add_engines(engine->name());
     state->engine_names.push_back(engine->name());
+    auto w = models->consensus_weights.find(engine->name());
+    state->weights.push_back(w != models->consensus_weights.end() ? w->second
+                                                                  : 1.0);
     state->engine_states.push_back(engine->NewState());
   }
   info.set_nominal_detector(models->detector != nullptr);

@@ -27,6 +27,7 @@
 #include "engine/detect/expectations.h"
 #include "engine/evidence/evidence.h"
 #include "engine/fusion/raw_fusion.h"
+#include "engine/identify/consensus.h"
 #include "engine/identify/vote.h"
 #include "service/serving_models.h"
 #include "wentwrong/v1/service.pb.h"
@@ -63,6 +64,10 @@ struct SessionOptions {
   detect::ExpectationOptions expectations;
   evidence::EvidenceOptions evidence;
   VoteOptions vote;
+  // How the engines' verdicts make the cause (--weighted-consensus):
+  // weighted by the model set's consensus weights (default; each 1 when the set
+  // has none, the plain majority) or the plain majority.
+  ConsensusOptions consensus;
   // The fusion of raw samples: --raw-max-wait, --max-audio-chunk-bytes,
   // --max-detections, --raw-max-time-jump (engine/fusion/raw_fusion.h).
   fusion::RawFusionOptions raw;

@@ -66,7 +66,7 @@ v1::EngineVerdict Verdict(const Engine& engine, const FeatureMatrix* x,
 }
 
 struct Tally {
-  int count = 0;
+  double weight = 0;  // the consensus weights of the engines voting for it
   int64_t earliest_onset = INT64_MAX;  // the safe cause has none
   int first_engine = INT_MAX;
   // The onset of the engine most confident of the cause: its confidence
@@ -75,20 +75,32 @@ struct Tally {
   int confident_onset = -1;
 };
 
-// The cause most of `verdicts` give, with the onset of the engine most
-// confident of it (-1: none). Ties: the earliest onset, then the engine
-// order. Only verdicts `use`
-// accepts count; the safe class when none does.
+// The cause with the largest total consensus weight among `verdicts` (each
+// engine's weight from `weights`, all 1 under the plain majority or when
+// every weight is 0; engine/identify/consensus.h), with the onset of the
+// engine most confident of it (-1: none). Ties: the earliest onset, then
+// the engine order. Only verdicts `use` accepts count; the safe class when
+// none does.
 template <typename Use>
 std::pair<std::string, int> Consensus(
     const google::protobuf::RepeatedPtrField<v1::EngineVerdict>& verdicts,
-    const std::string& safe, Use use) {
+    const std::string& safe, const std::vector<double>* weights, bool weighted,
+    Use use) {
+  bool any_weight = false;
+  for (int i = 0; weights != nullptr && i < verdicts.size() &&
+                  i < static_cast<int>(weights->size());
+       ++i) {
+    any_weight = any_weight || (*weights)[i] > 0;
+  }
+  auto weight = [&](int i) {
+    return weighted && any_weight ? (*weights)[i] : 1.0;
+  };
   std::map<std::string, Tally> tallies;
   for (int i = 0; i < verdicts.size(); ++i) {
     const v1::EngineVerdict& v = verdicts[i];
     if (!use(v)) continue;
     Tally& t = tallies[v.cause()];
-    ++t.count;
+    t.weight += weight(i);
     if (v.has_onset_step()) {
       t.earliest_onset = std::min<int64_t>(t.earliest_onset, v.onset_step());
     }
@@ -101,8 +113,8 @@ std::pair<std::string, int> Consensus(
   const std::string* best = nullptr;
   const Tally* best_tally = nullptr;
   for (const auto& [cause, t] : tallies) {
-    const bool better = best == nullptr || t.count > best_tally->count ||
-                        (t.count == best_tally->count &&
+    const bool better = best == nullptr || t.weight > best_tally->weight ||
+                        (t.weight == best_tally->weight &&
                          (t.earliest_onset < best_tally->earliest_onset ||
                           (t.earliest_onset == best_tally->earliest_onset &&
                            t.first_engine < best_tally->first_engine)));
@@ -124,7 +136,8 @@ std::pair<std::string, int> Consensus(
 std::pair<std::string, int> Decide(const v1::Identification& id,
                                    const IdentifyContext& context) {
   const std::string& safe = (*context.classes)[kSafeClass];
-  auto consensus = Consensus(id.verdicts(), safe,
+  const bool weighted = context.options->consensus.weighted;
+  auto consensus = Consensus(id.verdicts(), safe, context.weights, weighted,
                              [](const v1::EngineVerdict&) { return true; });
   const std::optional<v1::Detection>& detection = *context.detection;
   if (!detection.has_value()) {
@@ -143,7 +156,7 @@ std::pair<std::string, int> Decide(const v1::Identification& id,
   for (const v1::EngineVerdict& v : id.verdicts()) any = any || confident(v);
   if (!any) return {kUnknownCause, static_cast<int>(detection->step())};
   if (consensus.first == safe) {
-    return Consensus(id.verdicts(), safe, confident);
+    return Consensus(id.verdicts(), safe, context.weights, weighted, confident);
   }
   return consensus;
 }

@@ -45,6 +45,8 @@ struct HistoryView {
 struct IdentifyContext {
   const std::vector<std::shared_ptr<const Engine>>* engines = nullptr;
   const std::vector<std::string>* classes = nullptr;
+  // Each engine's consensus weight, in `engines` order.
+  const std::vector<double>* weights = nullptr;
   const SessionOptions* options = nullptr;
   bool include_labels = false;
   const std::optional<v1::Detection>* detection = nullptr;

@@ -13,6 +13,7 @@
 
 #include "absl/strings/str_format.h"
 #include "engine/data/csv_import.h"
+#include "engine/identify/registry.h"
 #include "engine/model/model_set.h"
 #include "engine/train/train.h"
 #include "gmock/gmock.h"
@@ -58,16 +59,19 @@ class GenericStreamTest : public ::testing::Test {
     data_ = *std::move(data);
     std::vector<int> all(data_.episodes.size());
     std::iota(all.begin(), all.end(), 0);
-    TrainOptions options;
-    options.seed = 1;
-    options.params = {{"epochs", "5"}};
-    absl::StatusOr<TrainResult> trained =
-        train::TrainEngine(data_, all, "crf-arow", options);
-    ASSERT_TRUE(trained.ok()) << trained.status();
     absl::StatusOr<model::VersionWriter> writer =
         model::VersionWriter::Begin(root_, "generic");
     ASSERT_TRUE(writer.ok()) << writer.status();
-    ASSERT_TRUE(writer->Add(trained->bundle).ok());
+    for (const char* engine : {"crf-arow", "forest", "hmm"}) {
+      TrainOptions options;
+      options.seed = 1;
+      if (std::string(engine) == "crf-arow") options.params = {{"epochs", "5"}};
+      absl::StatusOr<TrainResult> trained =
+          train::TrainEngine(data_, all, engine, options);
+      ASSERT_TRUE(trained.ok()) << trained.status();
+      ASSERT_TRUE(writer->Add(trained->bundle).ok());
+      bundles_.push_back(trained->bundle);
+    }
     ASSERT_TRUE(writer->Commit().ok());
 
     service::ServerOptions server = InProcessOptions();
@@ -84,6 +88,7 @@ class GenericStreamTest : public ::testing::Test {
 
   fs::path root_;
   Dataset data_;
+  std::vector<v1::ModelBundle> bundles_;  // crf-arow, forest, hmm
   std::unique_ptr<service::Server> server_;
   std::unique_ptr<v1::AnomalyService::Stub> stub_;
 };
@@ -116,6 +121,47 @@ TEST_F(GenericStreamTest, MissingValueIsRefusedAndTheSessionGoesOn) {
   ASSERT_EQ(last.kind_case(), EpisodeResponse::kIdentification);
   EXPECT_EQ(last.identification().steps(),
             data_.episodes.at(2).steps.size() - 1);
+}
+
+// The served encoding (generic/v2, window statistics over a session's
+// ring buffers) and the engines' online steps give, bit for bit, the
+// probabilities of offline encoding: the forest's vote shares and the HMM's
+// filtered posteriors (a continuous function of every feature).
+TEST_F(GenericStreamTest, StreamedProbabilitiesEqualOfflineBitForBit) {
+  ASSERT_EQ(bundles_[1].schema().encoder(), "generic/v2");
+  for (int e : {0, 3}) {
+    const Episode& episode = data_.episodes.at(e);
+    StreamResult result = RunStream(*stub_, EpisodeStream(episode));
+    ASSERT_TRUE(result.status.ok()) << result.status.error_message();
+    const std::vector<EpisodeResponse> steps =
+        OfKind(result.responses, EpisodeResponse::kStep);
+    ASSERT_EQ(steps.size(), episode.steps.size());
+    for (const v1::ModelBundle& bundle : bundles_) {
+      if (bundle.engine() == "crf-arow") continue;
+      absl::StatusOr<std::unique_ptr<Engine>> engine = LoadEngine(bundle);
+      ASSERT_TRUE(engine.ok()) << engine.status();
+      absl::StatusOr<std::vector<LabelledSequence>> x =
+          train::EncodeEpisodes(bundle, data_, {e});
+      ASSERT_TRUE(x.ok()) << x.status();
+      std::unique_ptr<EngineState> state = (*engine)->NewState();
+      std::vector<float> probs((*engine)->num_classes());
+      for (size_t t = 0; t < steps.size(); ++t) {
+        state->Step((*x)[0].x.row(static_cast<Eigen::Index>(t)).data(),
+                    probs.data());
+        const v1::StepResult& served = steps[t].step();
+        const v1::EngineStep* mine = nullptr;
+        for (const v1::EngineStep& s : served.engines()) {
+          if (s.engine() == bundle.engine()) mine = &s;
+        }
+        ASSERT_NE(mine, nullptr) << bundle.engine();
+        ASSERT_EQ(mine->probabilities_size(), (*engine)->num_classes());
+        for (int k = 0; k < (*engine)->num_classes(); ++k) {
+          ASSERT_EQ(mine->probabilities(k), probs[k])
+              << bundle.engine() << " episode " << e << " step " << t;
+        }
+      }
+    }
+  }
 }
 
 TEST_F(GenericStreamTest, RawSamplesAreRefusedByAGenericSet) {
