@@ -20,6 +20,11 @@ Checks (each failure makes the exit code 1):
     min(5 minutes, a third of the run) after the start, W = min(2 minutes,
     a sixth of the run);
   - no crash: wentwrongd alive at every sample and exiting 0 on SIGTERM;
+  - the health probes answered 200 throughout (on --health-address and
+    --http-address) while a client sends chunked bodies over
+    --max-message-bytes (each answered 413) and --slow-header-connections
+    connections send their headers slowly (each cut at the header
+    deadline); scripts/soak_http.py;
   - every good reload swapped in its new version; the corrupted bundle
     refused (wentwrong_model_reloads_total{result="failed"} up by one) with
     the version before it still served and still answering.
@@ -41,6 +46,8 @@ import sys
 import tempfile
 import time
 import urllib.request
+
+import soak_http
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -78,6 +85,9 @@ def parse_args(argv):
                    help="allowed growth of RSS from the baseline to the end")
     p.add_argument("--channels", type=int, default=4,
                    help="gRPC connections of the robots")
+    p.add_argument("--slow-header-connections", type=int, default=4,
+                   help="connections sending their HTTP headers a line a "
+                        "second")
     p.add_argument("--engines", default="",
                    help="engines of every stream (empty: all)")
     p.add_argument("--bin", default=os.path.join(REPO, "build", "bin"),
@@ -264,6 +274,7 @@ def main(argv):
     server = subprocess.Popen(
         [os.path.join(a.bin, "wentwrongd"), "--grpc-address", "127.0.0.1:0",
          "--http-address", "127.0.0.1:0", "--models", models,
+         "--health-address", "127.0.0.1:0",
          "--ready-file", ready, "--idle-timeout", str(a.idle_timeout),
          "--dashboard-dir", ""],
         stdout=server_log, stderr=subprocess.STDOUT)
@@ -306,6 +317,9 @@ def main(argv):
         load_cmd.append("--resume")
     load_log = open(os.path.join(a.out, "load.log"), "w")
     load = subprocess.Popen(load_cmd, stdout=load_log, stderr=subprocess.STDOUT)
+    http_clients = soak_http.HttpClients(
+        ports["http_port"], ports["health_port"], a.slow_header_connections)
+    http_clients.start()
 
     samples, reloads, failures = [], [], []
     crashed = False
@@ -406,6 +420,8 @@ def main(argv):
         time.sleep(0.2)
     elapsed = time.monotonic() - t0
     cpu1 = cpu_seconds(server.pid)
+    http_counts, http_examples = http_clients.finish()
+    log(f"HTTP clients: {http_counts}")
     try:
         load.wait(timeout=duration + 300)
     except subprocess.TimeoutExpired:
@@ -458,6 +474,8 @@ def main(argv):
         failures.append(f"{len(reloads)} of {reloads_planned} reloads ran")
     if 0 < corrupt_at <= reloads_planned and not any(r["corrupt"] for r in reloads):
         failures.append("the corrupted bundle was never dropped")
+    failures += soak_http.checks(http_counts, http_examples, a.minutes)
+    summary["http_clients"] = http_counts
     memory = memory_check(samples, duration)
     if not memory:
         failures.append("too few memory samples")
@@ -549,6 +567,9 @@ def write_report(a, samples, reloads, summary, final, memory, failures,
         f"{a.reload_every:g} s.", "",
         f"Verdict: **{'PASSED' if not failures else 'FAILED'}**", "",
     ]
+    if summary.get("http_clients"):
+        lines += ["HTTP clients (scripts/soak_http.py): " + ", ".join(
+            f"{k} {v}" for k, v in summary["http_clients"].items()), ""]
     for f in failures:
         lines.append(f"- FAILED: {f}")
     if failures:

@@ -31,9 +31,14 @@ target_link_libraries(wentwrong_limits
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 find_package(nlohmann_json 3 REQUIRED)
+# OpenSSL: the HTTPS connections' own non-blocking reads and writes
+# (http_connection.cc), on httplib's SSL_CTX.
+find_package(OpenSSL REQUIRED)
 add_library(wentwrong_server
   episode_feed.cc
   grpc_service.cc
+  http_connection.cc
+  http_request_checks.cc
   http_server.cc
   metrics.cc
   server.cc
@@ -44,7 +49,7 @@ target_link_libraries(wentwrong_server
   PUBLIC wentwrong_session wentwrong_service_proto wentwrong_security
          gRPC::grpc++ prometheus-cpp::core PkgConfig::HTTPLIB
   PRIVATE gRPC::grpc++_reflection absl::strings absl::str_format
-          nlohmann_json::nlohmann_json Threads::Threads)
+          nlohmann_json::nlohmann_json Threads::Threads OpenSSL::SSL)
 target_link_libraries(wentwrong_server PUBLIC wentwrong_limits)
 
 add_executable(wentwrongd main.cc)

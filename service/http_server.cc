@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "google/protobuf/util/json_util.h"
+#include "service/http_request_checks.h"
 #include "service/status_codes.h"
 
 namespace wentwrong::service {
@@ -61,12 +62,9 @@ void SetMessage(const google::protobuf::Message& message,
   res.set_content(json, kJson);
 }
 
-std::unique_ptr<httplib::Server> NewServer(const HttpServerOptions& options) {
-  if (options.tls_cert.empty()) return std::make_unique<httplib::Server>();
-  const std::string ca = options.tls_client_ca.string();
-  return std::make_unique<httplib::SSLServer>(
-      options.tls_cert.c_str(), options.tls_key.c_str(),
-      ca.empty() ? nullptr : ca.c_str());
+void SetRefusal(const HttpRefusal& refusal, httplib::Response& res) {
+  res.status = refusal.status;
+  res.set_content(ErrorJson(refusal.code, refusal.message), kJson);
 }
 
 // "host:port" (the host may be [v6]); InvalidArgument without a port.
@@ -90,45 +88,128 @@ absl::StatusOr<std::pair<std::string, int>> SplitAddress(
 }  // namespace
 
 HttpServer::HttpServer(ServiceCore* core, HttpServerOptions options)
-    : core_(core), options_(std::move(options)), server_(NewServer(options_)) {
-  const size_t threads = std::max<uint32_t>(1, options_.threads);
-  server_->new_task_queue = [threads] {
-    return new httplib::ThreadPool(threads);
-  };
+    : core_(core), options_(WithWireLimit(std::move(options))) {
+  server_ = NewHttpServer(
+      options_.connection, std::max<uint32_t>(1, options_.threads),
+      options_.tls_cert, options_.tls_key, options_.tls_client_ca);
+  // Bodies are read by the /v1/identify handler, which bounds them
+  // however they are framed; this is httplib's own cap besides.
   server_->set_payload_max_length(options_.max_body_bytes);
+  server_->set_pre_routing_handler(
+      [this](const httplib::Request& req, httplib::Response& res) {
+        return PreRoute(req, res) ? httplib::Server::HandlerResponse::Handled
+                                  : httplib::Server::HandlerResponse::Unhandled;
+      });
+  // httplib answers `Expect: 100-continue` before routing: the same checks
+  // first, so that a refused client is told before it sends its body.
+  server_->set_expect_100_continue_handler([this](const httplib::Request& req,
+                                                  httplib::Response& res) {
+    security::Principal principal;
+    if (PreRoute(req, res)) return res.status;
+    if (options_.serve_api && req.method == "POST" &&
+        req.path == "/v1/identify" && !AdmitIdentify(req, res, &principal)) {
+      CloseAfterResponse(res, /*body_unread=*/true);
+      return res.status;
+    }
+    return 100;
+  });
   Route();
-  if (options_.serve_api) RouteDashboard();
+  if (options_.serve_api) {
+    RouteIdentify();
+    RouteDashboard();
+  }
 }
 
 HttpServer::~HttpServer() { Stop(); }
 
+HttpServerOptions HttpServer::WithWireLimit(HttpServerOptions options) {
+  // Chunk framing may double a body (small chunks); trailers and chunk
+  // extensions fit in a header's worth.
+  options.connection.max_body_wire_bytes =
+      2 * static_cast<uint64_t>(options.max_body_bytes) +
+      options.connection.max_header_bytes;
+  return options;
+}
+
+bool HttpServer::PreRoute(const httplib::Request& req,
+                          httplib::Response& res) const {
+  const bool body = HasBody(req);
+  if (HasControlCharacter(req.path)) {
+    SetRefusal({400, "INVALID_ARGUMENT",
+                "the path has a control character (%00-%1F or %7F)"},
+               res);
+  } else if (options_.serve_api && req.method == "POST" &&
+             req.path == "/v1/identify") {
+    return false;  // its handler reads the body, bounded
+  } else if (ReadsBody(req.method)) {
+    SetRefusal(
+        {404, "NOT_FOUND",
+         absl::StrFormat("no such endpoint: %s %s", req.method, req.path)},
+        res);
+  } else if (body) {
+    SetRefusal({400, "INVALID_ARGUMENT",
+                absl::StrFormat("a %s request carries no body", req.method)},
+               res);
+  } else {
+    return false;
+  }
+  // The body, if any, is not read: it must not be taken for a request.
+  if (body || ReadsBody(req.method)) CloseAfterResponse(res, body);
+  return true;
+}
+
+std::optional<security::Principal> HttpServer::Authorize(
+    const httplib::Request& req, security::Scope scope,
+    httplib::Response& res) const {
+  const security::Gate* const gate = options_.gate;
+  if (gate == nullptr) {
+    return security::Principal{"anonymous", security::kAllScopes, {}};
+  }
+  std::optional<std::string_view> authorization;
+  if (req.has_header("Authorization")) {
+    // Valid while req lives: a reference into its headers.
+    const auto it = req.headers.find("Authorization");
+    authorization = it->second;
+  }
+  absl::StatusOr<security::Principal> principal =
+      gate->Check(security::Transport::kHttp, authorization, scope);
+  if (!principal.ok()) {
+    if (absl::IsUnauthenticated(principal.status())) {
+      res.set_header("WWW-Authenticate", "Bearer");
+    }
+    SetError(principal.status(), res);
+    return std::nullopt;
+  }
+  return *std::move(principal);
+}
+
 std::function<void(const httplib::Request&, httplib::Response&)>
 HttpServer::Guarded(security::Scope scope, Handler handler) const {
-  const security::Gate* const gate = options_.gate;
-  return [gate, scope, handler = std::move(handler)](
+  return [this, scope, handler = std::move(handler)](
              const httplib::Request& req, httplib::Response& res) {
-    if (gate == nullptr) {
-      handler(req, res,
-              security::Principal{"anonymous", security::kAllScopes, {}});
-      return;
+    if (std::optional<security::Principal> principal =
+            Authorize(req, scope, res)) {
+      handler(req, res, *principal);
     }
-    std::optional<std::string_view> authorization;
-    if (req.has_header("Authorization")) {
-      // Valid while req lives: a reference into its headers.
-      const auto it = req.headers.find("Authorization");
-      authorization = it->second;
-    }
-    absl::StatusOr<security::Principal> principal =
-        gate->Check(security::Transport::kHttp, authorization, scope);
-    if (!principal.ok()) {
-      if (absl::IsUnauthenticated(principal.status())) {
-        res.set_header("WWW-Authenticate", "Bearer");
-      }
-      SetError(principal.status(), res);
-      return;
-    }
-    handler(req, res, *principal);
   };
+}
+
+bool HttpServer::AdmitIdentify(const httplib::Request& req,
+                               httplib::Response& res,
+                               security::Principal* principal) const {
+  std::optional<security::Principal> caller =
+      Authorize(req, security::Scope::kStream, res);
+  if (!caller.has_value()) return false;
+  *principal = *std::move(caller);
+  std::optional<HttpRefusal> refusal = CheckJsonContentType(req);
+  if (!refusal.has_value()) {
+    refusal = CheckBodyFraming(req, options_.max_body_bytes);
+  }
+  if (refusal.has_value()) {
+    SetRefusal(*refusal, res);
+    return false;
+  }
+  return true;
 }
 
 void HttpServer::Route() {
@@ -141,22 +222,50 @@ void HttpServer::Route() {
                                            "text/plain; version=0.0.4");
                          }));
   }
-  const uint32_t max_body = options_.max_body_bytes;
-  server_->set_error_handler(
-      [max_body](const httplib::Request&, httplib::Response& res) {
-        if (!res.body.empty()) return;
-        if (res.status == 413) {
-          res.set_content(
-              ErrorJson("RESOURCE_EXHAUSTED",
-                        absl::StrFormat("the body is larger than %d bytes "
-                                        "(--max-message-bytes)",
-                                        max_body)),
-              kJson);
-        } else if (res.status == 404) {
-          res.set_content(ErrorJson("NOT_FOUND", "no such endpoint"), kJson);
-        }
-      });
-  if (!options_.serve_api) return;
+  server_->set_error_handler([this](const httplib::Request&,
+                                    httplib::Response& res) {
+    if (!res.body.empty()) return;
+    const HttpConnectionOptions& connection = options_.connection;
+    switch (CurrentReadTrouble()) {
+      case ReadTrouble::kHeaderTimeout:
+        SetRefusal({408, "DEADLINE_EXCEEDED",
+                    absl::StrFormat("the request's headers did not arrive "
+                                    "within %g s (--http-header-timeout)",
+                                    connection.header_timeout_s)},
+                   res);
+        return;
+      case ReadTrouble::kHeaderTooLarge:
+        SetRefusal({431, "RESOURCE_EXHAUSTED",
+                    absl::StrFormat("the request line and headers are "
+                                    "larger than %d bytes "
+                                    "(--http-max-header-bytes)",
+                                    connection.max_header_bytes)},
+                   res);
+        return;
+      default:
+        break;
+    }
+    if (res.status == 413) {
+      // Only httplib's own cap can get here (bodies are refused with
+      // their message before httplib reads them).
+      res.set_content(
+          ErrorJson("RESOURCE_EXHAUSTED",
+                    absl::StrFormat("the body is larger than %d bytes "
+                                    "(--max-message-bytes)",
+                                    options_.max_body_bytes)),
+          kJson);
+    } else if (res.status == 404) {
+      res.set_content(ErrorJson("NOT_FOUND", "no such endpoint"), kJson);
+    } else if (res.status == 414) {
+      res.set_content(ErrorJson("INVALID_ARGUMENT",
+                                "the request line is longer than 8192 bytes"),
+                      kJson);
+    } else if (res.status == 400) {
+      res.set_content(ErrorJson("INVALID_ARGUMENT", "malformed HTTP request"),
+                      kJson);
+    }
+  });
+  if (!options_.serve_api && !options_.serve_probes) return;
   server_->Get("/healthz", [](const httplib::Request&, httplib::Response& res) {
     res.set_content("ok\n", "text/plain");
   });
@@ -174,45 +283,86 @@ void HttpServer::Route() {
     res.status = reason.empty() ? 200 : 503;
     res.set_content(reason.empty() ? "ready\n" : reason + "\n", "text/plain");
   });
+  if (!options_.serve_api) return;
   server_->Get("/v1/models",
                Guarded(security::Scope::kRead,
                        [this](const httplib::Request&, httplib::Response& res,
                               const security::Principal&) {
                          SetMessage(core_->ListModels(), res);
                        }));
-  server_->Post(
-      "/v1/identify",
-      Guarded(security::Scope::kStream,
-              [this](const httplib::Request& req, httplib::Response& res,
-                     const security::Principal& principal) {
-                if (options_.limits != nullptr) {
-                  if (absl::Status limited = options_.limits->Charge(
-                          absl::StrCat(req.remote_addr, ":", req.remote_port),
-                          principal, req.body.size());
-                      !limited.ok()) {
-                    SetError(limited, res);
-                    return;
-                  }
-                }
-                v1::IdentifyRequest request;
-                google::protobuf::util::Status parsed =
-                    google::protobuf::util::JsonStringToMessage(req.body,
-                                                                &request);
-                if (!parsed.ok()) {
-                  SetError(absl::InvalidArgumentError(
-                               "the body is not an IdentifyRequest in JSON: " +
-                               std::string(parsed.message())),
-                           res);
-                  return;
-                }
-                absl::StatusOr<v1::IdentifyResponse> answer =
-                    core_->Identify(request);
-                if (!answer.ok()) {
-                  SetError(answer.status(), res);
-                  return;
-                }
-                SetMessage(*answer, res);
-              }));
+}
+
+void HttpServer::RouteIdentify() {
+  server_->Post("/v1/identify", [this](const httplib::Request& req,
+                                       httplib::Response& res,
+                                       const httplib::ContentReader& content) {
+    security::Principal principal;
+    if (!AdmitIdentify(req, res, &principal)) {
+      CloseAfterResponse(res, HasBody(req));  // its body was not read
+      return;
+    }
+    // The body as it comes (Content-Length or chunked, decoded), cut at
+    // the limit: nothing past it is kept.
+    const size_t max_body = options_.max_body_bytes;
+    std::string body;
+    bool over = false;
+    const bool read = content([&](const char* data, size_t size) {
+      if (size > max_body - body.size()) {
+        over = true;
+        return false;
+      }
+      body.append(data, size);
+      return true;
+    });
+    if (!read || over) {
+      const ReadTrouble trouble = CurrentReadTrouble();
+      if (over || trouble == ReadTrouble::kBodyTooLarge) {
+        SetRefusal({413, "RESOURCE_EXHAUSTED",
+                    absl::StrFormat("the body is larger than %d bytes "
+                                    "(--max-message-bytes)",
+                                    max_body)},
+                   res);
+      } else if (trouble == ReadTrouble::kBodyTimeout) {
+        SetRefusal({408, "DEADLINE_EXCEEDED",
+                    absl::StrFormat("the body did not arrive within %g s "
+                                    "(--http-body-timeout)",
+                                    options_.connection.body_timeout_s)},
+                   res);
+      } else {
+        SetRefusal({400, "INVALID_ARGUMENT",
+                    "the body could not be read: bad chunked framing or "
+                    "content coding, or the connection closed"},
+                   res);
+      }
+      CloseAfterResponse(res, /*body_unread=*/true);
+      return;
+    }
+    if (options_.limits != nullptr) {
+      if (absl::Status limited = options_.limits->Charge(
+              absl::StrCat(req.remote_addr, ":", req.remote_port), principal,
+              body.size());
+          !limited.ok()) {
+        SetError(limited, res);
+        return;
+      }
+    }
+    v1::IdentifyRequest request;
+    google::protobuf::util::Status parsed =
+        google::protobuf::util::JsonStringToMessage(body, &request);
+    if (!parsed.ok()) {
+      SetError(absl::InvalidArgumentError(
+                   "the body is not an IdentifyRequest in JSON: " +
+                   std::string(parsed.message())),
+               res);
+      return;
+    }
+    absl::StatusOr<v1::IdentifyResponse> answer = core_->Identify(request);
+    if (!answer.ok()) {
+      SetError(answer.status(), res);
+      return;
+    }
+    SetMessage(*answer, res);
+  });
 }
 
 void HttpServer::RouteDashboard() {
@@ -248,7 +398,10 @@ void HttpServer::RouteDashboard() {
         absl::StatusOr<std::unique_ptr<FeedWatcher>> watched =
             feed->Watch(req.matches[1]);
         if (!watched.ok()) {
+          // 404 or 429: the connection goes, so that its worker is not
+          // kept waiting for the refused watcher's next request.
           SetError(watched.status(), res);
+          CloseAfterResponse(res, /*body_unread=*/false);
           return;
         }
         // Shared by the provider and the response: the watcher goes (and the

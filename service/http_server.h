@@ -18,7 +18,17 @@
 //
 // Errors answer {"error":{"code":"INVALID_ARGUMENT","message":"..."}} with
 // the HTTP status of the code (status_codes.h); bad JSON is 400, a body
-// over the limit 413.
+// over the limit 413 (however it is framed: Content-Length or chunked), a
+// body that is not application/json 415, one without Content-Length or
+// chunked framing 411. The token and these checks come before any of the
+// body is read, and a refused body closes the connection. A request to
+// another endpoint that carries (or, for POST, PUT, PATCH, DELETE, could
+// carry) a body is refused before it is read, and so is a path with a
+// control character (400; %00 decodes to one). Headers, bodies and idle
+// connections have deadlines and byte limits (http_connection.h).
+//
+// The probes /healthz and /readyz can also have a listener of their own
+// (serve_probes alone), whose workers the API's clients cannot occupy.
 //
 // With tokens (HttpServerOptions.gate), every endpoint but /healthz,
 // /readyz and the dashboard's files needs `Authorization: Bearer <token>`
@@ -31,10 +41,12 @@
 #include <filesystem>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <thread>
 
 #include "absl/status/statusor.h"
+#include "service/http_connection.h"
 #include "service/security/gate.h"
 #include "service/security/limits.h"
 #include "service/service_core.h"
@@ -62,10 +74,15 @@ struct HttpServerOptions {
   uint32_t event_keepalive_ms = 1000;
   // The flag `address` came from, for errors. Default "http-address".
   std::string address_flag = "http-address";
-  // Which endpoints are served: everything but /metrics (serve_api), and
-  // /metrics (serve_metrics). Default both.
+  // Which endpoints are served: the API, the dashboard and its streams
+  // (serve_api), /healthz and /readyz (serve_probes), /metrics
+  // (serve_metrics). Default all.
   bool serve_api = true;
+  bool serve_probes = true;
   bool serve_metrics = true;
+  // Deadlines and byte limits of each connection (http_connection.h);
+  // max_body_wire_bytes is set from max_body_bytes.
+  HttpConnectionOptions connection;
   // HTTPS with this certificate chain and key (PEM files, checked before:
   // security/tls_files.h); empty: plain HTTP. With tls_client_ca, clients
   // must present a certificate a CA in that file signed.
@@ -101,11 +118,26 @@ class HttpServer {
  private:
   using Handler = std::function<void(
       const httplib::Request&, httplib::Response&, const security::Principal&)>;
+  // The caller's principal for `scope`; nullopt when `res` holds the
+  // refusal (401 with WWW-Authenticate, or 403).
+  std::optional<security::Principal> Authorize(const httplib::Request& req,
+                                               security::Scope scope,
+                                               httplib::Response& res) const;
   // `handler` behind the credential check for `scope`.
   std::function<void(const httplib::Request&, httplib::Response&)> Guarded(
       security::Scope scope, Handler handler) const;
+  // `options` with connection.max_body_wire_bytes set from max_body_bytes.
+  static HttpServerOptions WithWireLimit(HttpServerOptions options);
   void Route();
+  void RouteIdentify();
   void RouteDashboard();
+  // Refuses, before its body is read, a request no handler reads a body
+  // of and a path with a control character; true when it answered.
+  bool PreRoute(const httplib::Request& req, httplib::Response& res) const;
+  // The checks of POST /v1/identify before its body is read: the token,
+  // the media type and the framing. False when `res` holds the refusal.
+  bool AdmitIdentify(const httplib::Request& req, httplib::Response& res,
+                     security::Principal* principal) const;
 
   ServiceCore* const core_;
   const HttpServerOptions options_;

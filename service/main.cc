@@ -68,6 +68,13 @@ struct Flags {
   double tokens_reload_every;
   std::string metrics_address;
   int64_t resume_versions;
+  std::string health_address;
+  double http_header_timeout;
+  int64_t http_max_header_bytes;
+  double http_body_timeout;
+  double http_write_timeout;
+  double http_keepalive_timeout;
+  int64_t http_keepalive_max_requests;
 };
 
 void Register(wentwrong::cli::FlagSet& set, Flags& f) {
@@ -80,7 +87,8 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
                 "the model set of a Start without model_set");
   set.AddString("ready-file", &f.ready_file,
                 "written when serving: {\"grpc_port\":N,\"http_port\":M,"
-                "\"pid\":P,\"metrics_port\":K} (empty: none)");
+                "\"pid\":P,\"metrics_port\":K,\"health_port\":H} (empty: "
+                "none)");
   set.AddInt("max-sessions", &f.max_sessions, "most sessions open at once");
   set.AddInt("max-steps", &f.max_steps, "most observations per episode");
   set.AddInt("max-objects", &f.max_objects, "most objects per observation");
@@ -180,6 +188,25 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
   set.AddString("metrics-address", &f.metrics_address,
                 "host:port serving /metrics alone (then not on "
                 "--http-address; empty: on --http-address)");
+  set.AddString("health-address", &f.health_address,
+                "host:port also serving /healthz and /readyz, with workers "
+                "of its own (empty: on --http-address only)");
+  set.AddDouble("http-header-timeout", &f.http_header_timeout,
+                "seconds an HTTP request's line and headers may take to "
+                "arrive (408)");
+  set.AddInt("http-max-header-bytes", &f.http_max_header_bytes,
+             "largest HTTP request line and headers together, bytes (431)");
+  set.AddDouble("http-body-timeout", &f.http_body_timeout,
+                "seconds an HTTP request body may take to arrive (408)");
+  set.AddDouble("http-write-timeout", &f.http_write_timeout,
+                "seconds an HTTP answer may wait for the client to read "
+                "before the connection is closed");
+  set.AddDouble("http-keepalive-timeout", &f.http_keepalive_timeout,
+                "seconds an idle HTTP connection is kept for its next "
+                "request, none while connections wait for a worker (0: one "
+                "request per connection)");
+  set.AddInt("http-keepalive-max-requests", &f.http_keepalive_max_requests,
+             "most requests on one HTTP connection");
 }
 
 // <dir of this binary>/../dashboard when it exists, else empty.
@@ -279,6 +306,33 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
     return absl::InvalidArgumentError(
         "--raw-max-time-jump: want more than 0, at most 3600 seconds");
   }
+  if (!(f.http_header_timeout > 0 && f.http_header_timeout <= 3600 &&
+        f.http_body_timeout > 0 && f.http_body_timeout <= 3600 &&
+        f.http_write_timeout > 0 && f.http_write_timeout <= 3600 &&
+        f.http_keepalive_timeout >= 0 && f.http_keepalive_timeout <= 3600)) {
+    return absl::InvalidArgumentError(
+        "--http-header-timeout, --http-body-timeout and --http-write-timeout: "
+        "want more than 0, --http-keepalive-timeout 0 or more; at most 3600 "
+        "seconds");
+  }
+  if (f.http_max_header_bytes < 1024 || f.http_max_header_bytes > 1 << 24) {
+    return absl::InvalidArgumentError(
+        "--http-max-header-bytes: want 1024..16777216");
+  }
+  if (f.http_keepalive_max_requests < 1 ||
+      f.http_keepalive_max_requests > UINT32_MAX) {
+    return absl::InvalidArgumentError(
+        "--http-keepalive-max-requests: want 1 or more");
+  }
+  options->health_address = f.health_address;
+  options->http_connection.header_timeout_s = f.http_header_timeout;
+  options->http_connection.max_header_bytes =
+      static_cast<uint32_t>(f.http_max_header_bytes);
+  options->http_connection.body_timeout_s = f.http_body_timeout;
+  options->http_connection.write_timeout_s = f.http_write_timeout;
+  options->http_connection.keepalive_timeout_s = f.http_keepalive_timeout;
+  options->http_connection.keepalive_max_requests =
+      static_cast<uint32_t>(f.http_keepalive_max_requests);
   options->grpc_address = f.grpc_address;
   options->http_address = f.http_address;
   options->models = f.models;
@@ -340,9 +394,9 @@ absl::Status WriteReadyFile(const std::string& path, const Server::Ports& p) {
   {
     std::ofstream out(tmp);
     out << absl::StrFormat(
-        "{\"grpc_port\":%d,\"http_port\":%d,\"pid\":%d,\"metrics_port\":%d}"
-        "\n",
-        p.grpc, p.http, static_cast<int>(getpid()), p.metrics);
+        "{\"grpc_port\":%d,\"http_port\":%d,\"pid\":%d,\"metrics_port\":%d,"
+        "\"health_port\":%d}\n",
+        p.grpc, p.http, static_cast<int>(getpid()), p.metrics, p.health);
     if (!out.good()) return absl::UnavailableError("cannot write " + tmp);
   }
   std::error_code error;
@@ -402,7 +456,14 @@ int main(int argc, char** argv) {
           defaults.tokens_file.string(),
           defaults.tokens_reload_every_s,
           defaults.metrics_address,
-          defaults.resume_versions};
+          defaults.resume_versions,
+          defaults.health_address,
+          defaults.http_connection.header_timeout_s,
+          defaults.http_connection.max_header_bytes,
+          defaults.http_connection.body_timeout_s,
+          defaults.http_connection.write_timeout_s,
+          defaults.http_connection.keepalive_timeout_s,
+          defaults.http_connection.keepalive_max_requests};
   wentwrong::cli::FlagSet flags("wentwrongd [--flag value]...");
   Register(flags, f);
   ServerOptions options;

@@ -120,10 +120,11 @@ absl::StatusOr<Server::Ports> Server::Start() {
     reloader_ = std::thread([this] { ReloadLoop(); });
   }
   Log(absl::StrFormat(
-      "listening: gRPC port %d, HTTP port %d%s (%s, %s)", ports.grpc,
+      "listening: gRPC port %d, HTTP port %d%s%s (%s, %s)", ports.grpc,
       ports.http,
       ports.metrics > 0 ? absl::StrFormat(", metrics port %d", ports.metrics)
                         : "",
+      ports.health > 0 ? absl::StrFormat(", health port %d", ports.health) : "",
       !tls_.has_value()                ? "plaintext"
       : options_.tls_client_ca.empty() ? "TLS"
                                        : "mutual TLS",
@@ -172,6 +173,7 @@ absl::Status Server::StartHttp(Ports* ports) {
                       : std::max(2u, std::thread::hardware_concurrency())) +
                  options_.dashboard.max_watchers;
   http.max_body_bytes = options_.max_message_bytes;
+  http.connection = options_.http_connection;
   http.dashboard_dir = options_.dashboard_dir;
   http.gate = &gate_;
   http.limits = &limits_;
@@ -181,6 +183,19 @@ absl::Status Server::StartHttp(Ports* ports) {
     http.tls_client_ca = tls_->client_ca_path;
   }
   const bool own_metrics = !options_.metrics_address.empty();
+  if (!options_.health_address.empty()) {
+    HttpServerOptions health = http;
+    health.address = options_.health_address;
+    health.address_flag = "health-address";
+    health.serve_api = false;
+    health.serve_metrics = false;
+    health.threads = 2;
+    health.dashboard_dir.clear();
+    health_http_ = std::make_unique<HttpServer>(&core_, health);
+    absl::StatusOr<int> port = health_http_->Start();
+    if (!port.ok()) return port.status();
+    ports->health = *port;
+  }
   if (!options_.http_address.empty()) {
     HttpServerOptions main = http;
     main.address = options_.http_address;
@@ -195,6 +210,7 @@ absl::Status Server::StartHttp(Ports* ports) {
     metrics.address = options_.metrics_address;
     metrics.address_flag = "metrics-address";
     metrics.serve_api = false;
+    metrics.serve_probes = false;
     metrics.threads = 2;
     metrics.dashboard_dir.clear();
     metrics_http_ = std::make_unique<HttpServer>(&core_, metrics);
@@ -326,6 +342,7 @@ void Server::Shutdown() {
   feed_.Shutdown();  // ends the event streams, which hold HTTP workers
   if (http_ != nullptr) http_->Stop();
   if (metrics_http_ != nullptr) metrics_http_->Stop();
+  if (health_http_ != nullptr) health_http_->Stop();
   Log("stopped");
 }
 

@@ -33,6 +33,7 @@ class Server {
     int grpc = 0;     // 0: no network port (in-process only)
     int http = 0;     // 0: no HTTP server
     int metrics = 0;  // 0: no metrics server of its own (--metrics-address)
+    int health = 0;   // 0: no probe server of its own (--health-address)
   };
 
   explicit Server(ServerOptions options);
@@ -45,6 +46,7 @@ class Server {
   // HTTP and the metrics port. Returns the ports bound (the chosen ones for
   // port 0). A model load failure is logged and counted, and does not stop
   // the server (/readyz answers 503 until a reload loads the default set).
+  // The probe port (--health-address) is bound first.
   // Unavailable when an address cannot be bound; FailedPrecondition when
   // called twice.
   [[nodiscard]] absl::StatusOr<Ports> Start();
@@ -97,6 +99,7 @@ class Server {
   std::unique_ptr<grpc::Server> grpc_;
   std::unique_ptr<HttpServer> http_;
   std::unique_ptr<HttpServer> metrics_http_;  // --metrics-address
+  std::unique_ptr<HttpServer> health_http_;   // --health-address
 
   std::mutex mu_;
   std::condition_variable stop_reloads_;

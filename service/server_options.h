@@ -6,6 +6,7 @@
 #include <string>
 
 #include "service/episode_feed.h"
+#include "service/http_connection.h"
 #include "service/security/limits.h"
 #include "service/session.h"
 
@@ -110,6 +111,16 @@ struct ServerOptions {
   // one): an HTTP server of its own with the same TLS and token rules, and
   // /metrics is no longer on --http-address. Empty: on --http-address.
   std::string metrics_address;
+  // Where /healthz and /readyz are also served (--health-address,
+  // host:port, port 0 picks one): an HTTP server of its own with two
+  // workers, so that the probes answer however the clients of
+  // --http-address use its workers. Empty: on --http-address only.
+  std::string health_address;
+  // Deadlines and byte limits of every HTTP connection (http_connection.h):
+  // --http-header-timeout (10 s), --http-max-header-bytes (65536),
+  // --http-body-timeout (30 s), --http-write-timeout (10 s),
+  // --http-keepalive-timeout (5 s), --http-keepalive-max-requests (100).
+  HttpConnectionOptions http_connection;
   // Per-session limits and thresholds: --max-steps (default 100000),
   // --max-objects (64), --unknown-confidence (0.5), --max-batch-samples
   // (256 raw samples per raw_batch request); raw fusion in

@@ -68,15 +68,21 @@ def _check_pod(where, deployment, flags, problems):
             if not _get(resources, kind, key):
                 problems.append(f"{cw}: resources.{kind}.{key} missing")
         ports = {p.get("name"): p.get("containerPort") for p in c.get("ports", [])}
-        if ports.get("grpc") != 50051 or ports.get("http") != 8080:
-            problems.append(f"{cw}: ports must be grpc 50051 and http 8080, got {ports}")
+        if (ports.get("grpc") != 50051 or ports.get("http") != 8080
+                or ports.get("health") != 8081):
+            problems.append(f"{cw}: ports must be grpc 50051, http 8080 and health 8081, "
+                            f"got {ports}")
+        env = {e.get("name"): e.get("value") for e in c.get("env", [])}
+        # The probes on the port of --health-address, whose workers clients
+        # of the http port cannot hold.
+        if not str(env.get("WENTWRONG_HEALTH_ADDRESS", "")).endswith(":8081"):
+            problems.append(f"{cw}: WENTWRONG_HEALTH_ADDRESS must serve the probes on 8081")
         for probe, path in (("readinessProbe", "/readyz"), ("livenessProbe", "/healthz")):
             get = _get(c, probe, "httpGet", default={})
             port = get.get("port")
             port = ports.get(port, port)
-            if get.get("path") != path or port != 8080:
-                problems.append(f"{cw}: {probe} must GET {path} on 8080, got {get}")
-        env = {e.get("name"): e.get("value") for e in c.get("env", [])}
+            if get.get("path") != path or port != 8081:
+                problems.append(f"{cw}: {probe} must GET {path} on 8081, got {get}")
         for name in env:
             if name.startswith("WENTWRONG_"):
                 flag = name[len("WENTWRONG_"):].lower().replace("_", "-")

@@ -51,6 +51,13 @@ add_dependencies(wentwrongd_test wentwrongd)
 target_link_libraries(server_metrics_test PRIVATE wentwrong_raw_test_util)
 target_link_libraries(resume_test PRIVATE wentwrong_model_files)
 target_link_libraries(connection_age_test PRIVATE wentwrong_client)
+# HTTP over raw sockets: bounded bodies, deadlines, probes under abuse.
+add_library(wentwrong_raw_http raw_http.cc)
+target_link_libraries(wentwrong_raw_http PRIVATE absl::strings absl::str_format)
+foreach(name http_bodies http_starvation)
+  ww_test(${name}_test ${name}_test.cc LIBS wentwrong_server_test_util
+          wentwrong_raw_http)
+endforeach()
 ww_test(generic_stream_test generic_stream_test.cc LIBS wentwrong_server_test_util
         wentwrong_data wentwrong_train wentwrong_model_files wentwrong_engines)
 

@@ -53,6 +53,10 @@ spec:
               value: "1000"
             - name: WENTWRONG_THREADS
               value: "2"
+            # The probes' own port and workers: they answer however
+            # clients use the workers of the http port.
+            - name: WENTWRONG_HEALTH_ADDRESS
+              value: "0.0.0.0:8081"
           ports:
             - name: grpc
               containerPort: 50051
@@ -60,26 +64,29 @@ spec:
             - name: http
               containerPort: 8080
               protocol: TCP
+            - name: health
+              containerPort: 8081
+              protocol: TCP
           # Ready when the default model set is loaded and not draining:
           # a draining pod leaves the Services' endpoints at once.
           readinessProbe:
             httpGet:
               path: /readyz
-              port: http
+              port: health
             periodSeconds: 5
             timeoutSeconds: 2
             failureThreshold: 2
           livenessProbe:
             httpGet:
               path: /healthz
-              port: http
+              port: health
             periodSeconds: 10
             timeoutSeconds: 2
             failureThreshold: 3
           startupProbe:
             httpGet:
               path: /healthz
-              port: http
+              port: health
             periodSeconds: 2
             failureThreshold: 30
           lifecycle:

@@ -1,0 +1,530 @@
+#include "service/http_connection.h"
+
+#include <fcntl.h>
+#include <netdb.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <openssl/err.h>
+#include <openssl/ssl.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <chrono>
+#include <climits>
+#include <condition_variable>
+#include <cstring>
+#include <deque>
+#include <functional>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+// Last: the <resolv.h> it includes defines _res.
+#include <httplib.h>
+
+namespace wentwrong::service {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// How often a wait looks whether the server stops or a worker is wanted.
+constexpr auto kSlice = std::chrono::milliseconds(50);
+// A connection closed after a refused body reads and drops what the client
+// still sends for up to this long or this many bytes, so that the client
+// reads the answer rather than a reset.
+constexpr auto kLinger = std::chrono::seconds(1);
+constexpr size_t kLingerBytes = 1 << 20;
+
+Clock::time_point After(double seconds) {
+  return Clock::now() +
+         std::chrono::duration_cast<Clock::duration>(
+             std::chrono::duration<double>(std::clamp(seconds, 0.0, 1e7)));
+}
+
+struct ConnectionState {
+  bool close_after = false;
+  bool linger = false;
+  ReadTrouble trouble = ReadTrouble::kNone;
+};
+
+// The connection the calling worker serves.
+thread_local ConnectionState* current_connection = nullptr;
+
+// httplib's task queue, which also tells how many accepted connections
+// wait for a worker.
+class WorkerPool final : public httplib::TaskQueue {
+ public:
+  explicit WorkerPool(size_t threads) {
+    for (size_t i = 0; i < std::max<size_t>(1, threads); ++i) {
+      workers_.emplace_back([this] { Work(); });
+    }
+  }
+  ~WorkerPool() override { shutdown(); }
+
+  void enqueue(std::function<void()> job) override {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      jobs_.push_back(std::move(job));
+      waiting_.store(jobs_.size(), std::memory_order_relaxed);
+    }
+    wake_.notify_one();
+  }
+
+  // Runs the jobs still queued (each closes its socket), then joins.
+  void shutdown() override {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      stopping_ = true;
+    }
+    wake_.notify_all();
+    for (std::thread& worker : workers_) {
+      if (worker.joinable()) worker.join();
+    }
+  }
+
+  size_t waiting() const { return waiting_.load(std::memory_order_relaxed); }
+
+ private:
+  void Work() {
+    for (;;) {
+      std::function<void()> job;
+      {
+        std::unique_lock<std::mutex> lock(mu_);
+        wake_.wait(lock, [this] { return stopping_ || !jobs_.empty(); });
+        if (jobs_.empty()) return;
+        job = std::move(jobs_.front());
+        jobs_.pop_front();
+        waiting_.store(jobs_.size(), std::memory_order_relaxed);
+      }
+      job();
+    }
+  }
+
+  std::mutex mu_;
+  std::condition_variable wake_;
+  std::deque<std::function<void()>> jobs_;
+  bool stopping_ = false;
+  std::atomic<size_t> waiting_{0};
+  std::vector<std::thread> workers_;
+};
+
+// Waits until `fd` is ready for `events`; false at `deadline` or when
+// `give_up` says so (looked at every kSlice).
+bool WaitFor(int fd, short events, Clock::time_point deadline,
+             const std::function<bool()>& give_up) {
+  for (;;) {
+    if (give_up()) return false;
+    const Clock::time_point now = Clock::now();
+    if (now >= deadline) return false;
+    const auto slice = std::min<Clock::duration>(deadline - now, kSlice);
+    const int ms = static_cast<int>(
+        std::chrono::ceil<std::chrono::milliseconds>(slice).count());
+    pollfd p{fd, events, 0};
+    const int ready = ::poll(&p, 1, std::max(1, ms));
+    if (ready > 0) return true;  // errors too: the next read or write says
+    if (ready < 0 && errno != EINTR) return false;
+  }
+}
+
+// Bytes in and out of a non-blocking socket.
+constexpr ssize_t kAgain = -1;   // wait for wanted(), then retry
+constexpr ssize_t kFailed = -2;  // the connection is broken
+
+class Transport {
+ public:
+  virtual ~Transport() = default;
+  // Bytes moved (> 0), 0 when the peer closed, kAgain or kFailed.
+  virtual ssize_t Read(char* data, size_t size) = 0;
+  virtual ssize_t Write(const char* data, size_t size) = 0;
+  // Decoded bytes waiting to be read (TLS).
+  virtual bool Pending() const { return false; }
+  // Says the server sends no more.
+  virtual void Shutdown() = 0;
+  short wanted() const { return wanted_; }
+
+ protected:
+  short wanted_ = POLLIN;
+};
+
+class PlainTransport final : public Transport {
+ public:
+  explicit PlainTransport(int fd) : fd_(fd) {}
+  ssize_t Read(char* data, size_t size) override {
+    return Result(::recv(fd_, data, size, 0), POLLIN);
+  }
+  ssize_t Write(const char* data, size_t size) override {
+    return Result(::send(fd_, data, size, MSG_NOSIGNAL), POLLOUT);
+  }
+  void Shutdown() override { ::shutdown(fd_, SHUT_WR); }
+
+ private:
+  ssize_t Result(ssize_t n, short wait_for) {
+    if (n >= 0) return n;
+    if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) {
+      wanted_ = wait_for;
+      return kAgain;
+    }
+    return kFailed;
+  }
+  const int fd_;
+};
+
+class TlsTransport final : public Transport {
+ public:
+  explicit TlsTransport(SSL* ssl) : ssl_(ssl) {}
+  ~TlsTransport() override { SSL_free(ssl_); }
+  TlsTransport(const TlsTransport&) = delete;
+  TlsTransport& operator=(const TlsTransport&) = delete;
+
+  // The handshake, until `deadline`.
+  bool Accept(int fd, Clock::time_point deadline,
+              const std::function<bool()>& give_up) {
+    for (;;) {
+      ERR_clear_error();
+      const int done = SSL_accept(ssl_);
+      if (done == 1) return true;
+      if (Result(done) != kAgain || !WaitFor(fd, wanted_, deadline, give_up)) {
+        return false;
+      }
+    }
+  }
+  ssize_t Read(char* data, size_t size) override {
+    ERR_clear_error();
+    return Result(SSL_read(ssl_, data, Clip(size)));
+  }
+  ssize_t Write(const char* data, size_t size) override {
+    ERR_clear_error();
+    return Result(SSL_write(ssl_, data, Clip(size)));
+  }
+  bool Pending() const override { return SSL_pending(ssl_) > 0; }
+  void Shutdown() override {
+    ERR_clear_error();
+    (void)SSL_shutdown(ssl_);
+    ERR_clear_error();
+  }
+
+ private:
+  static int Clip(size_t size) {
+    return static_cast<int>(std::min<size_t>(size, INT_MAX));
+  }
+  ssize_t Result(int n) {
+    if (n > 0) return n;
+    switch (SSL_get_error(ssl_, n)) {
+      case SSL_ERROR_WANT_READ:
+        wanted_ = POLLIN;
+        return kAgain;
+      case SSL_ERROR_WANT_WRITE:
+        wanted_ = POLLOUT;
+        return kAgain;
+      case SSL_ERROR_ZERO_RETURN:
+        return 0;
+      default:
+        ERR_clear_error();
+        return kFailed;
+    }
+  }
+  SSL* const ssl_;
+};
+
+// What httplib reads requests from and writes answers to: a buffered
+// transport whose reads fail past the deadline and byte budget of the
+// current phase (request head, or body), marking the connection's trouble.
+class ConnectionStream final : public httplib::Stream {
+ public:
+  ConnectionStream(int fd, Transport& transport, double write_timeout_s,
+                   std::function<bool()> stopping, ConnectionState& state)
+      : fd_(fd),
+        transport_(transport),
+        write_timeout_s_(write_timeout_s),
+        stopping_(std::move(stopping)),
+        state_(state) {}
+
+  void Begin(Clock::time_point deadline, uint64_t budget, ReadTrouble timeout,
+             ReadTrouble too_large) {
+    deadline_ = deadline;
+    budget_ = budget;
+    timeout_ = timeout;
+    too_large_ = too_large;
+  }
+  bool Buffered() const { return begin_ < end_ || transport_.Pending(); }
+  // Waits for the first byte of a request; false when none came by
+  // `deadline` or `give_up` said so.
+  bool WaitRequest(Clock::time_point deadline,
+                   const std::function<bool()>& give_up) {
+    return Buffered() || WaitFor(fd_, POLLIN, deadline, give_up);
+  }
+
+  bool is_readable() const override {
+    return Buffered() || WaitFor(fd_, POLLIN, deadline_, stopping_);
+  }
+  bool is_writable() const override {
+    return WaitFor(fd_, POLLOUT, After(write_timeout_s_), stopping_);
+  }
+
+  ssize_t read(char* ptr, size_t size) override {
+    if (size == 0) return 0;
+    if (budget_ == 0) return Fail(too_large_);
+    if (begin_ == end_) {
+      for (;;) {
+        const ssize_t n = transport_.Read(buffer_, sizeof buffer_);
+        if (n > 0) {
+          begin_ = 0;
+          end_ = static_cast<size_t>(n);
+          break;
+        }
+        if (n == 0) return 0;
+        if (n == kFailed) return -1;
+        if (!WaitFor(fd_, transport_.wanted(), deadline_, stopping_)) {
+          return stopping_() ? -1 : Fail(timeout_);
+        }
+      }
+    }
+    const size_t n =
+        static_cast<size_t>(std::min<uint64_t>({size, end_ - begin_, budget_}));
+    std::memcpy(ptr, buffer_ + begin_, n);
+    begin_ += n;
+    budget_ -= n;
+    return static_cast<ssize_t>(n);
+  }
+
+  ssize_t write(const char* ptr, size_t size) override {
+    if (size == 0) return 0;
+    const Clock::time_point deadline = After(write_timeout_s_);
+    for (;;) {
+      const ssize_t n = transport_.Write(ptr, size);
+      if (n > 0) return n;
+      if (n != kAgain ||
+          !WaitFor(fd_, transport_.wanted(), deadline, stopping_)) {
+        return -1;
+      }
+    }
+  }
+
+  void get_remote_ip_and_port(std::string& ip, int& port) const override {
+    Address(true, ip, port);
+  }
+  void get_local_ip_and_port(std::string& ip, int& port) const override {
+    Address(false, ip, port);
+  }
+  socket_t socket() const override { return fd_; }
+
+ private:
+  ssize_t Fail(ReadTrouble trouble) {
+    if (state_.trouble == ReadTrouble::kNone) state_.trouble = trouble;
+    return -1;
+  }
+  void Address(bool peer, std::string& ip, int& port) const {
+    sockaddr_storage address{};
+    socklen_t length = sizeof address;
+    sockaddr* const raw = reinterpret_cast<sockaddr*>(&address);
+    if ((peer ? ::getpeername(fd_, raw, &length)
+              : ::getsockname(fd_, raw, &length)) != 0) {
+      return;
+    }
+    char host[NI_MAXHOST];
+    char service[NI_MAXSERV];
+    if (::getnameinfo(raw, length, host, sizeof host, service, sizeof service,
+                      NI_NUMERICHOST | NI_NUMERICSERV) == 0) {
+      ip = host;
+      port = std::atoi(service);
+    }
+  }
+
+  const int fd_;
+  Transport& transport_;
+  const double write_timeout_s_;
+  const std::function<bool()> stopping_;
+  ConnectionState& state_;
+  char buffer_[16 * 1024];
+  size_t begin_ = 0;
+  size_t end_ = 0;
+  Clock::time_point deadline_ = Clock::now();
+  uint64_t budget_ = 0;
+  ReadTrouble timeout_ = ReadTrouble::kHeaderTimeout;
+  ReadTrouble too_large_ = ReadTrouble::kHeaderTooLarge;
+};
+
+using Process =
+    std::function<bool(httplib::Stream&, bool last, bool& closed,
+                       const std::function<void(httplib::Request&)>& setup)>;
+
+// Stops sending, then reads and drops what the client still sends (up to
+// kLinger, kLingerBytes), so that closing does not reset the connection
+// under an answer the client has not read yet.
+void Linger(int fd, Transport& transport,
+            const std::function<bool()>& stopping) {
+  transport.Shutdown();
+  const Clock::time_point deadline = Clock::now() + kLinger;
+  char sink[16 * 1024];
+  for (size_t dropped = 0; dropped < kLingerBytes;) {
+    const ssize_t n = transport.Read(sink, sizeof sink);
+    if (n > 0) {
+      dropped += static_cast<size_t>(n);
+    } else if (n != kAgain ||
+               !WaitFor(fd, transport.wanted(), deadline, stopping)) {
+      return;
+    }
+  }
+}
+
+// The requests of one accepted connection, answered by httplib's
+// `process` (Server::process_request).
+void Serve(int fd, Transport& transport, const HttpConnectionOptions& options,
+           Clock::time_point head_deadline, const WorkerPool* pool,
+           const std::function<bool()>& stopping, const Process& process) {
+  ConnectionState state;
+  current_connection = &state;
+  ConnectionStream stream(fd, transport, options.write_timeout_s, stopping,
+                          state);
+  const std::function<bool()> worker_wanted = [&] {
+    return stopping() || (pool != nullptr && pool->waiting() > 0);
+  };
+  const uint32_t most = std::max<uint32_t>(
+      1, options.keepalive_timeout_s > 0 ? options.keepalive_max_requests : 1);
+  for (uint32_t served = 0; served < most; ++served) {
+    if (served > 0) {
+      if (!stream.WaitRequest(After(options.keepalive_timeout_s),
+                              worker_wanted)) {
+        break;
+      }
+      head_deadline = After(options.header_timeout_s);
+    } else if (!stream.WaitRequest(head_deadline, stopping)) {
+      break;
+    }
+    state = ConnectionState{};
+    stream.Begin(head_deadline, options.max_header_bytes,
+                 ReadTrouble::kHeaderTimeout, ReadTrouble::kHeaderTooLarge);
+    const bool last = served + 1 == most;
+    bool closed = false;
+    const bool answered = process(stream, last, closed, [&](httplib::Request&) {
+      stream.Begin(After(options.body_timeout_s), options.max_body_wire_bytes,
+                   ReadTrouble::kBodyTimeout, ReadTrouble::kBodyTooLarge);
+    });
+    if (!answered || closed || last || state.close_after ||
+        state.trouble != ReadTrouble::kNone) {
+      break;
+    }
+  }
+  if (state.linger || state.trouble != ReadTrouble::kNone) {
+    Linger(fd, transport, stopping);
+  }
+  current_connection = nullptr;
+}
+
+// Non-blocking (every wait has a deadline), and no Nagle delay.
+void Prepare(int fd) {
+  const int flags = ::fcntl(fd, F_GETFL, 0);
+  if (flags >= 0) ::fcntl(fd, F_SETFL, flags | O_NONBLOCK);
+  const int on = 1;
+  ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &on, sizeof on);
+}
+
+// The two servers: httplib's, with process_and_close_socket (which httplib
+// calls on a worker for each accepted socket) replaced by Serve.
+class PlainServer final : public httplib::Server {
+ public:
+  PlainServer(const HttpConnectionOptions& options, size_t threads)
+      : options_(options) {
+    new_task_queue = [this, threads] {
+      WorkerPool* const pool = new WorkerPool(threads);
+      pool_.store(pool);
+      return pool;
+    };
+  }
+
+ private:
+  bool process_and_close_socket(socket_t sock) override {
+    const Clock::time_point head_deadline = After(options_.header_timeout_s);
+    Prepare(sock);
+    PlainTransport transport(sock);
+    Serve(
+        sock, transport, options_, head_deadline, pool_.load(),
+        [this] { return svr_sock_ == INVALID_SOCKET; },
+        [this](httplib::Stream& stream, bool last, bool& closed,
+               const std::function<void(httplib::Request&)>& setup) {
+          return process_request(stream, last, closed, setup);
+        });
+    ::close(sock);
+    return true;
+  }
+
+  const HttpConnectionOptions options_;
+  std::atomic<WorkerPool*> pool_{nullptr};
+};
+
+class TlsServer final : public httplib::SSLServer {
+ public:
+  TlsServer(const HttpConnectionOptions& options, size_t threads,
+            const std::string& cert, const std::string& key,
+            const std::string& client_ca)
+      : httplib::SSLServer(cert.c_str(), key.c_str(),
+                           client_ca.empty() ? nullptr : client_ca.c_str()),
+        options_(options) {
+    new_task_queue = [this, threads] {
+      WorkerPool* const pool = new WorkerPool(threads);
+      pool_.store(pool);
+      return pool;
+    };
+  }
+
+ private:
+  bool process_and_close_socket(socket_t sock) override {
+    const Clock::time_point head_deadline = After(options_.header_timeout_s);
+    const std::function<bool()> stopping = [this] {
+      return svr_sock_ == INVALID_SOCKET;
+    };
+    Prepare(sock);
+    if (SSL* const ssl = SSL_new(ssl_context()); ssl != nullptr) {
+      TlsTransport transport(ssl);
+      if (SSL_set_fd(ssl, sock) == 1 &&
+          transport.Accept(sock, head_deadline, stopping)) {
+        Serve(sock, transport, options_, head_deadline, pool_.load(), stopping,
+              [this, ssl](httplib::Stream& stream, bool last, bool& closed,
+                          const std::function<void(httplib::Request&)>& setup) {
+                return process_request(stream, last, closed,
+                                       [ssl, &setup](httplib::Request& req) {
+                                         req.ssl = ssl;
+                                         setup(req);
+                                       });
+              });
+        transport.Shutdown();
+      }
+    }
+    ::close(sock);
+    return true;
+  }
+
+  const HttpConnectionOptions options_;
+  std::atomic<WorkerPool*> pool_{nullptr};
+};
+
+}  // namespace
+
+ReadTrouble CurrentReadTrouble() {
+  return current_connection == nullptr ? ReadTrouble::kNone
+                                       : current_connection->trouble;
+}
+
+void CloseAfterResponse(httplib::Response& res, bool body_unread) {
+  res.set_header("Connection", "close");
+  if (current_connection != nullptr) {
+    current_connection->close_after = true;
+    current_connection->linger = current_connection->linger || body_unread;
+  }
+}
+
+std::unique_ptr<httplib::Server> NewHttpServer(
+    const HttpConnectionOptions& options, size_t threads,
+    const std::filesystem::path& tls_cert, const std::filesystem::path& tls_key,
+    const std::filesystem::path& tls_client_ca) {
+  if (tls_cert.empty()) return std::make_unique<PlainServer>(options, threads);
+  return std::make_unique<TlsServer>(options, threads, tls_cert.string(),
+                                     tls_key.string(), tls_client_ca.string());
+}
+
+}  // namespace wentwrong::service
