@@ -40,6 +40,7 @@ add_library(wentwrong_server
   http_connection.cc
   http_request_checks.cc
   http_server.cc
+  http_transport.cc
   metrics.cc
   server.cc
   service_core.cc

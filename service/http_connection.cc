@@ -4,17 +4,13 @@
 #include <netdb.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
-#include <openssl/err.h>
-#include <openssl/ssl.h>
-#include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
-#include <cerrno>
 #include <chrono>
-#include <climits>
+#include <cmath>
 #include <condition_variable>
 #include <cstring>
 #include <deque>
@@ -24,6 +20,8 @@
 #include <thread>
 #include <vector>
 
+#include "service/http_transport.h"
+
 // Last: the <resolv.h> it includes defines _res.
 #include <httplib.h>
 
@@ -32,8 +30,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-// How often a wait looks whether the server stops or a worker is wanted.
-constexpr auto kSlice = std::chrono::milliseconds(50);
 // A connection closed after a refused body reads and drops what the client
 // still sends for up to this long or this many bytes, so that the client
 // reads the answer rather than a reset.
@@ -111,124 +107,6 @@ class WorkerPool final : public httplib::TaskQueue {
   bool stopping_ = false;
   std::atomic<size_t> waiting_{0};
   std::vector<std::thread> workers_;
-};
-
-// Waits until `fd` is ready for `events`; false at `deadline` or when
-// `give_up` says so (looked at every kSlice).
-bool WaitFor(int fd, short events, Clock::time_point deadline,
-             const std::function<bool()>& give_up) {
-  for (;;) {
-    if (give_up()) return false;
-    const Clock::time_point now = Clock::now();
-    if (now >= deadline) return false;
-    const auto slice = std::min<Clock::duration>(deadline - now, kSlice);
-    const int ms = static_cast<int>(
-        std::chrono::ceil<std::chrono::milliseconds>(slice).count());
-    pollfd p{fd, events, 0};
-    const int ready = ::poll(&p, 1, std::max(1, ms));
-    if (ready > 0) return true;  // errors too: the next read or write says
-    if (ready < 0 && errno != EINTR) return false;
-  }
-}
-
-// Bytes in and out of a non-blocking socket.
-constexpr ssize_t kAgain = -1;   // wait for wanted(), then retry
-constexpr ssize_t kFailed = -2;  // the connection is broken
-
-class Transport {
- public:
-  virtual ~Transport() = default;
-  // Bytes moved (> 0), 0 when the peer closed, kAgain or kFailed.
-  virtual ssize_t Read(char* data, size_t size) = 0;
-  virtual ssize_t Write(const char* data, size_t size) = 0;
-  // Decoded bytes waiting to be read (TLS).
-  virtual bool Pending() const { return false; }
-  // Says the server sends no more.
-  virtual void Shutdown() = 0;
-  short wanted() const { return wanted_; }
-
- protected:
-  short wanted_ = POLLIN;
-};
-
-class PlainTransport final : public Transport {
- public:
-  explicit PlainTransport(int fd) : fd_(fd) {}
-  ssize_t Read(char* data, size_t size) override {
-    return Result(::recv(fd_, data, size, 0), POLLIN);
-  }
-  ssize_t Write(const char* data, size_t size) override {
-    return Result(::send(fd_, data, size, MSG_NOSIGNAL), POLLOUT);
-  }
-  void Shutdown() override { ::shutdown(fd_, SHUT_WR); }
-
- private:
-  ssize_t Result(ssize_t n, short wait_for) {
-    if (n >= 0) return n;
-    if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) {
-      wanted_ = wait_for;
-      return kAgain;
-    }
-    return kFailed;
-  }
-  const int fd_;
-};
-
-class TlsTransport final : public Transport {
- public:
-  explicit TlsTransport(SSL* ssl) : ssl_(ssl) {}
-  ~TlsTransport() override { SSL_free(ssl_); }
-  TlsTransport(const TlsTransport&) = delete;
-  TlsTransport& operator=(const TlsTransport&) = delete;
-
-  // The handshake, until `deadline`.
-  bool Accept(int fd, Clock::time_point deadline,
-              const std::function<bool()>& give_up) {
-    for (;;) {
-      ERR_clear_error();
-      const int done = SSL_accept(ssl_);
-      if (done == 1) return true;
-      if (Result(done) != kAgain || !WaitFor(fd, wanted_, deadline, give_up)) {
-        return false;
-      }
-    }
-  }
-  ssize_t Read(char* data, size_t size) override {
-    ERR_clear_error();
-    return Result(SSL_read(ssl_, data, Clip(size)));
-  }
-  ssize_t Write(const char* data, size_t size) override {
-    ERR_clear_error();
-    return Result(SSL_write(ssl_, data, Clip(size)));
-  }
-  bool Pending() const override { return SSL_pending(ssl_) > 0; }
-  void Shutdown() override {
-    ERR_clear_error();
-    (void)SSL_shutdown(ssl_);
-    ERR_clear_error();
-  }
-
- private:
-  static int Clip(size_t size) {
-    return static_cast<int>(std::min<size_t>(size, INT_MAX));
-  }
-  ssize_t Result(int n) {
-    if (n > 0) return n;
-    switch (SSL_get_error(ssl_, n)) {
-      case SSL_ERROR_WANT_READ:
-        wanted_ = POLLIN;
-        return kAgain;
-      case SSL_ERROR_WANT_WRITE:
-        wanted_ = POLLOUT;
-        return kAgain;
-      case SSL_ERROR_ZERO_RETURN:
-        return 0;
-      default:
-        ERR_clear_error();
-        return kFailed;
-    }
-  }
-  SSL* const ssl_;
 };
 
 // What httplib reads requests from and writes answers to: a buffered
@@ -401,10 +279,15 @@ void Serve(int fd, Transport& transport, const HttpConnectionOptions& options,
                  ReadTrouble::kHeaderTimeout, ReadTrouble::kHeaderTooLarge);
     const bool last = served + 1 == most;
     bool closed = false;
-    const bool answered = process(stream, last, closed, [&](httplib::Request&) {
-      stream.Begin(After(options.body_timeout_s), options.max_body_wire_bytes,
-                   ReadTrouble::kBodyTimeout, ReadTrouble::kBodyTooLarge);
-    });
+    const bool answered =
+        process(stream, last, closed, [&](httplib::Request& req) {
+          // httplib cuts every answer, errors too, into the ranges asked for,
+          // each a copy in memory: several are not served.
+          if (req.ranges.size() > 1) req.ranges.clear();
+          stream.Begin(After(options.body_timeout_s),
+                       options.max_body_wire_bytes, ReadTrouble::kBodyTimeout,
+                       ReadTrouble::kBodyTooLarge);
+        });
     if (!answered || closed || last || state.close_after ||
         state.trouble != ReadTrouble::kNone) {
       break;
@@ -522,9 +405,19 @@ std::unique_ptr<httplib::Server> NewHttpServer(
     const HttpConnectionOptions& options, size_t threads,
     const std::filesystem::path& tls_cert, const std::filesystem::path& tls_key,
     const std::filesystem::path& tls_client_ca) {
-  if (tls_cert.empty()) return std::make_unique<PlainServer>(options, threads);
-  return std::make_unique<TlsServer>(options, threads, tls_cert.string(),
-                                     tls_key.string(), tls_client_ca.string());
+  std::unique_ptr<httplib::Server> server;
+  if (tls_cert.empty()) {
+    server = std::make_unique<PlainServer>(options, threads);
+  } else {
+    server =
+        std::make_unique<TlsServer>(options, threads, tls_cert.string(),
+                                    tls_key.string(), tls_client_ca.string());
+  }
+  // What httplib's `Keep-Alive: timeout=T, max=N` answer header says.
+  server->set_keep_alive_timeout(
+      static_cast<time_t>(std::ceil(options.keepalive_timeout_s)));
+  server->set_keep_alive_max_count(options.keepalive_max_requests);
+  return server;
 }
 
 }  // namespace wentwrong::service

@@ -10,6 +10,9 @@
 //   - a kept-alive connection waits keepalive_timeout_s for its next
 //     request, and gives its worker up at once when accepted connections
 //     wait for one, so idle connections never starve new ones;
+//   - a request asking for several byte ranges gets none (httplib would
+//     answer each range with a copy of the body, built in memory; the
+//     handlers refuse such a request, 416);
 //   - TCP_NODELAY is set (keep-alive answers are not held back by
 //     Nagle's algorithm against the client's delayed ACKs);
 //   - a handler can close the connection after its answer

@@ -138,6 +138,13 @@ bool HttpServer::PreRoute(const httplib::Request& req,
     SetRefusal({400, "INVALID_ARGUMENT",
                 "the path has a control character (%00-%1F or %7F)"},
                res);
+  } else if (req.get_header_value("Range").find(',') != std::string::npos) {
+    // httplib answers several ranges with a multipart body made in
+    // memory, a copy of the answer each: a header of thousands would make
+    // it thousands of times the answer (the connection drops the ranges).
+    SetRefusal(
+        {416, "INVALID_ARGUMENT", "one byte range at most (Range has several)"},
+        res);
   } else if (options_.serve_api && req.method == "POST" &&
              req.path == "/v1/identify") {
     return false;  // its handler reads the body, bounded

@@ -228,7 +228,7 @@ TEST_F(HttpBodiesTest, BodiesNoEndpointReadsAreRefusedUnread) {
 
 // Defect: /index.html%00.js served index.html. A control character in a
 // path is refused, on every endpoint.
-TEST_F(HttpBodiesTest, APathWithAControlCharacterIs400) {
+TEST_F(HttpBodiesTest, BadPathsAndRangesOfThePageAreRefused) {
   const fs::path dir = TempDir("page");
   std::ofstream(dir / "index.html") << "<html>page</html>\n";
   service::ServerOptions options = InProcessOptions();
@@ -245,6 +245,18 @@ TEST_F(HttpBodiesTest, APathWithAControlCharacterIs400) {
   httplib::Result page = client.Get("/index.html");
   ASSERT_TRUE(page);
   EXPECT_EQ(page->status, 200);
+  // Defect: each range of a Range header was a copy of the file in the
+  // answer, built in memory. One range is served, several refused.
+  std::string ranges = "bytes=0-";
+  for (int i = 0; i < 2000; ++i) ranges += ",0-";
+  httplib::Result many = client.Get("/index.html", {{"Range", ranges}});
+  ASSERT_TRUE(many);
+  EXPECT_EQ(many->status, 416);
+  EXPECT_LT(many->body.size(), 1000u);
+  httplib::Result one = client.Get("/index.html", {{"Range", "bytes=0-5"}});
+  ASSERT_TRUE(one);
+  EXPECT_EQ(one->status, 206);
+  EXPECT_EQ(one->body, "<html>");
   server_.reset();
   fs::remove_all(dir);
 }
