@@ -36,8 +36,8 @@ using Clock = std::chrono::steady_clock;
 constexpr auto kLinger = std::chrono::seconds(1);
 constexpr size_t kLingerBytes = 1 << 20;
 
-Clock::time_point After(double seconds) {
-  return Clock::now() +
+Clock::time_point After(double seconds, Clock::time_point from = Clock::now()) {
+  return from +
          std::chrono::duration_cast<Clock::duration>(
              std::chrono::duration<double>(std::clamp(seconds, 0.0, 1e7)));
 }
@@ -50,6 +50,8 @@ struct ConnectionState {
 
 // The connection the calling worker serves.
 thread_local ConnectionState* current_connection = nullptr;
+// When the socket the calling worker serves was accepted (queued).
+thread_local Clock::time_point current_accepted_at;
 
 // httplib's task queue, which also tells how many accepted connections
 // wait for a worker.
@@ -65,7 +67,7 @@ class WorkerPool final : public httplib::TaskQueue {
   void enqueue(std::function<void()> job) override {
     {
       std::lock_guard<std::mutex> lock(mu_);
-      jobs_.push_back(std::move(job));
+      jobs_.push_back({Clock::now(), std::move(job)});
       waiting_.store(jobs_.size(), std::memory_order_relaxed);
     }
     wake_.notify_one();
@@ -88,7 +90,7 @@ class WorkerPool final : public httplib::TaskQueue {
  private:
   void Work() {
     for (;;) {
-      std::function<void()> job;
+      Job job;
       {
         std::unique_lock<std::mutex> lock(mu_);
         wake_.wait(lock, [this] { return stopping_ || !jobs_.empty(); });
@@ -97,13 +99,18 @@ class WorkerPool final : public httplib::TaskQueue {
         jobs_.pop_front();
         waiting_.store(jobs_.size(), std::memory_order_relaxed);
       }
-      job();
+      current_accepted_at = job.queued;
+      job.run();
     }
   }
 
   std::mutex mu_;
   std::condition_variable wake_;
-  std::deque<std::function<void()>> jobs_;
+  struct Job {
+    Clock::time_point queued;
+    std::function<void()> run;  // httplib's process_and_close_socket
+  };
+  std::deque<Job> jobs_;
   bool stopping_ = false;
   std::atomic<size_t> waiting_{0};
   std::vector<std::thread> workers_;
@@ -293,10 +300,20 @@ void Serve(int fd, Transport& transport, const HttpConnectionOptions& options,
       break;
     }
   }
-  if (state.linger || state.trouble != ReadTrouble::kNone) {
+  // A client that took too long is not waited for again; one that sent too
+  // much may still be sending, and should read its answer.
+  if (state.linger || state.trouble == ReadTrouble::kHeaderTooLarge ||
+      state.trouble == ReadTrouble::kBodyTooLarge) {
     Linger(fd, transport, stopping);
   }
   current_connection = nullptr;
+}
+
+// The first request's deadline counts from the accept, its time in the
+// queue included: no accepted connection waits for a worker longer than
+// about --http-header-timeout behind slow clients.
+Clock::time_point HeadDeadline(const HttpConnectionOptions& options) {
+  return After(options.header_timeout_s, current_accepted_at);
 }
 
 // Non-blocking (every wait has a deadline), and no Nagle delay.
@@ -322,7 +339,7 @@ class PlainServer final : public httplib::Server {
 
  private:
   bool process_and_close_socket(socket_t sock) override {
-    const Clock::time_point head_deadline = After(options_.header_timeout_s);
+    const Clock::time_point head_deadline = HeadDeadline(options_);
     Prepare(sock);
     PlainTransport transport(sock);
     Serve(
@@ -357,7 +374,7 @@ class TlsServer final : public httplib::SSLServer {
 
  private:
   bool process_and_close_socket(socket_t sock) override {
-    const Clock::time_point head_deadline = After(options_.header_timeout_s);
+    const Clock::time_point head_deadline = HeadDeadline(options_);
     const std::function<bool()> stopping = [this] {
       return svr_sock_ == INVALID_SOCKET;
     };

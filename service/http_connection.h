@@ -5,6 +5,9 @@
 // grows without limit, the number of headers is not counted):
 //   - the request line and headers must arrive within
 //     header_timeout_s and max_header_bytes (else 408 / 431, then close);
+//     a new connection's deadline counts from its accept, so that time
+//     queued for a worker counts too and no connection waits behind slow
+//     ones for much longer than header_timeout_s;
 //   - a body must arrive within body_timeout_s, and its bytes on the wire
 //     (chunk framing included) are cut at max_body_wire_bytes;
 //   - a kept-alive connection waits keepalive_timeout_s for its next
@@ -33,8 +36,8 @@ namespace wentwrong::service {
 
 struct HttpConnectionOptions {
   // The request line and headers must arrive within this many seconds of
-  // the accept (of their first byte, on a kept-alive connection)
-  // (--http-header-timeout).
+  // the accept, time queued for a worker included (of their first byte, on
+  // a kept-alive connection) (--http-header-timeout).
   double header_timeout_s = 10;
   // Request line and headers together, bytes (--http-max-header-bytes);
   // this bounds the number of headers too.
