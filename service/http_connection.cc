@@ -324,17 +324,24 @@ void Prepare(int fd) {
   ::setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &on, sizeof on);
 }
 
+// httplib's task queue factory (called by its listen loop): a WorkerPool
+// of `threads`, kept in `pool` for the connections to look at.
+std::function<httplib::TaskQueue*()> PoolFactory(
+    size_t threads, std::atomic<WorkerPool*>* pool) {
+  return [threads, pool] {
+    WorkerPool* const made = new WorkerPool(threads);
+    pool->store(made);
+    return made;
+  };
+}
+
 // The two servers: httplib's, with process_and_close_socket (which httplib
 // calls on a worker for each accepted socket) replaced by Serve.
 class PlainServer final : public httplib::Server {
  public:
   PlainServer(const HttpConnectionOptions& options, size_t threads)
       : options_(options) {
-    new_task_queue = [this, threads] {
-      WorkerPool* const pool = new WorkerPool(threads);
-      pool_.store(pool);
-      return pool;
-    };
+    new_task_queue = PoolFactory(threads, &pool_);
   }
 
  private:
@@ -365,11 +372,7 @@ class TlsServer final : public httplib::SSLServer {
       : httplib::SSLServer(cert.c_str(), key.c_str(),
                            client_ca.empty() ? nullptr : client_ca.c_str()),
         options_(options) {
-    new_task_queue = [this, threads] {
-      WorkerPool* const pool = new WorkerPool(threads);
-      pool_.store(pool);
-      return pool;
-    };
+    new_task_queue = PoolFactory(threads, &pool_);
   }
 
  private:

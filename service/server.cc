@@ -184,15 +184,9 @@ absl::Status Server::StartHttp(Ports* ports) {
   }
   const bool own_metrics = !options_.metrics_address.empty();
   if (!options_.health_address.empty()) {
-    HttpServerOptions health = http;
-    health.address = options_.health_address;
-    health.address_flag = "health-address";
-    health.serve_api = false;
-    health.serve_metrics = false;
-    health.threads = 2;
-    health.dashboard_dir.clear();
-    health_http_ = std::make_unique<HttpServer>(&core_, health);
-    absl::StatusOr<int> port = health_http_->Start();
+    absl::StatusOr<int> port =
+        StartSideServer(http, options_.health_address, "health-address",
+                        /*metrics=*/false, &health_http_);
     if (!port.ok()) return port.status();
     ports->health = *port;
   }
@@ -206,19 +200,27 @@ absl::Status Server::StartHttp(Ports* ports) {
     ports->http = *port;
   }
   if (own_metrics) {
-    HttpServerOptions metrics = http;
-    metrics.address = options_.metrics_address;
-    metrics.address_flag = "metrics-address";
-    metrics.serve_api = false;
-    metrics.serve_probes = false;
-    metrics.threads = 2;
-    metrics.dashboard_dir.clear();
-    metrics_http_ = std::make_unique<HttpServer>(&core_, metrics);
-    absl::StatusOr<int> port = metrics_http_->Start();
+    absl::StatusOr<int> port =
+        StartSideServer(http, options_.metrics_address, "metrics-address",
+                        /*metrics=*/true, &metrics_http_);
     if (!port.ok()) return port.status();
     ports->metrics = *port;
   }
   return absl::OkStatus();
+}
+
+absl::StatusOr<int> Server::StartSideServer(
+    HttpServerOptions options, const std::string& address, const char* flag,
+    bool metrics, std::unique_ptr<HttpServer>* server) {
+  options.address = address;
+  options.address_flag = flag;
+  options.serve_api = false;
+  options.serve_probes = !metrics;
+  options.serve_metrics = metrics;
+  options.threads = 2;
+  options.dashboard_dir.clear();
+  *server = std::make_unique<HttpServer>(&core_, options);
+  return (*server)->Start();
 }
 
 std::shared_ptr<grpc::ServerCredentials> Server::GrpcCredentials() const {

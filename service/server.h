@@ -83,6 +83,12 @@ class Server {
   [[nodiscard]] absl::Status StartSecurity();
   [[nodiscard]] absl::Status StartGrpc(Ports* ports);
   [[nodiscard]] absl::Status StartHttp(Ports* ports);
+  // A two-worker HTTP server of `options` on `address` (`flag` names it)
+  // serving /metrics alone (`metrics`) or the probes alone, into `server`;
+  // the port bound.
+  [[nodiscard]] absl::StatusOr<int> StartSideServer(
+      HttpServerOptions options, const std::string& address, const char* flag,
+      bool metrics, std::unique_ptr<HttpServer>* server);
   std::shared_ptr<grpc::ServerCredentials> GrpcCredentials() const;
   void ReloadLoop();
 

@@ -38,11 +38,10 @@ std::string ChunkedIdentifyHead(const std::string& extra_headers = "") {
 class HttpBodiesTest : public ::testing::Test {
  protected:
   void Start(service::ServerOptions options) {
-    options.http_address = "127.0.0.1:0";
-    server_ = std::make_unique<service::Server>(options);
-    absl::StatusOr<service::Server::Ports> ports = server_->Start();
-    ASSERT_TRUE(ports.ok()) << ports.status();
-    port_ = ports->http;
+    server_.reset();
+    TcpServer started = StartHttpServer(std::move(options));
+    server_ = std::move(started.server);
+    port_ = started.ports.http;
   }
   std::string IdentifyJson() {
     std::string json;

@@ -74,11 +74,9 @@ httplib::Result Probe(int port, const std::string& path) {
 class HttpStarvationTest : public ::testing::Test {
  protected:
   void Start(service::ServerOptions options) {
-    options.http_address = "127.0.0.1:0";
-    server_ = std::make_unique<service::Server>(options);
-    absl::StatusOr<service::Server::Ports> ports = server_->Start();
-    ASSERT_TRUE(ports.ok()) << ports.status();
-    ports_ = *ports;
+    TcpServer started = StartHttpServer(std::move(options));
+    server_ = std::move(started.server);
+    ports_ = started.ports;
   }
   // Two HTTP workers: --threads 1 and one dashboard watcher.
   static service::ServerOptions FewWorkers() {

@@ -28,20 +28,38 @@ std::unique_ptr<service::Server> StartServer(
   return server;
 }
 
+namespace {
+
+// `options` started, with its ports; the server null when it did not start.
+TcpServer StartOnPorts(const service::ServerOptions& options) {
+  TcpServer started;
+  started.server = std::make_unique<service::Server>(options);
+  absl::StatusOr<service::Server::Ports> ports = started.server->Start();
+  EXPECT_TRUE(ports.ok()) << ports.status();
+  if (ports.ok()) {
+    started.ports = *ports;
+  } else {
+    started.server = nullptr;
+  }
+  return started;
+}
+
+}  // namespace
+
 TcpServer StartTcpServer(service::ServerOptions options) {
   options.grpc_address = "127.0.0.1:0";
-  TcpServer tcp;
-  tcp.server = std::make_unique<service::Server>(options);
-  absl::StatusOr<service::Server::Ports> ports = tcp.server->Start();
-  EXPECT_TRUE(ports.ok()) << ports.status();
-  if (!ports.ok()) {
-    tcp.server = nullptr;
-    return tcp;
+  TcpServer tcp = StartOnPorts(options);
+  if (tcp.server != nullptr) {
+    tcp.channel =
+        grpc::CreateChannel("127.0.0.1:" + std::to_string(tcp.ports.grpc),
+                            grpc::InsecureChannelCredentials());
   }
-  tcp.ports = *ports;
-  tcp.channel = grpc::CreateChannel("127.0.0.1:" + std::to_string(ports->grpc),
-                                    grpc::InsecureChannelCredentials());
   return tcp;
+}
+
+TcpServer StartHttpServer(service::ServerOptions options) {
+  options.http_address = "127.0.0.1:0";
+  return StartOnPorts(options);
 }
 
 std::vector<v1::EpisodeRequest> EpisodeStream(const Episode& episode) {

@@ -33,6 +33,11 @@ struct TcpServer {
 };
 TcpServer StartTcpServer(service::ServerOptions options);
 
+// A server with HTTP on a free loopback port (options.http_address is
+// replaced; no channel); fails the test (server null) when it does not
+// start.
+TcpServer StartHttpServer(service::ServerOptions options);
+
 // Start (seq 1), one observation per step (seq 2, 3, ...), End.
 std::vector<v1::EpisodeRequest> EpisodeStream(const Episode& episode);
 
