@@ -32,15 +32,19 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 find_package(nlohmann_json 3 REQUIRED)
 # OpenSSL: the HTTPS connections' own non-blocking reads and writes
-# (http_connection.cc), on httplib's SSL_CTX.
+# (http_transport.cc), on httplib's SSL_CTX.
 find_package(OpenSSL REQUIRED)
+# The HTTP connections (deadlines, byte limits, keep-alive) under httplib,
+# without the service: tests/service/http_connection_test.cc.
+add_library(wentwrong_http_connection http_connection.cc http_transport.cc)
+target_link_libraries(wentwrong_http_connection
+  PUBLIC PkgConfig::HTTPLIB
+  PRIVATE OpenSSL::SSL Threads::Threads)
 add_library(wentwrong_server
   episode_feed.cc
   grpc_service.cc
-  http_connection.cc
   http_request_checks.cc
   http_server.cc
-  http_transport.cc
   metrics.cc
   server.cc
   service_core.cc
@@ -50,7 +54,8 @@ target_link_libraries(wentwrong_server
   PUBLIC wentwrong_session wentwrong_service_proto wentwrong_security
          gRPC::grpc++ prometheus-cpp::core PkgConfig::HTTPLIB
   PRIVATE gRPC::grpc++_reflection absl::strings absl::str_format
-          nlohmann_json::nlohmann_json Threads::Threads OpenSSL::SSL)
+          nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(wentwrong_server PUBLIC wentwrong_http_connection)
 target_link_libraries(wentwrong_server PUBLIC wentwrong_limits)
 
 add_executable(wentwrongd main.cc)

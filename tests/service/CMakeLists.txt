@@ -54,6 +54,8 @@ target_link_libraries(connection_age_test PRIVATE wentwrong_client)
 # HTTP over raw sockets: bounded bodies, deadlines, probes under abuse.
 add_library(wentwrong_raw_http raw_http.cc)
 target_link_libraries(wentwrong_raw_http PRIVATE absl::strings absl::str_format)
+ww_test(http_connection_test http_connection_test.cc LIBS
+        wentwrong_http_connection wentwrong_raw_http)
 foreach(name http_bodies http_starvation)
   ww_test(${name}_test ${name}_test.cc LIBS wentwrong_server_test_util
           wentwrong_raw_http)
