@@ -24,8 +24,9 @@
 // body is read, and a refused body closes the connection. A request to
 // another endpoint that carries (or, for POST, PUT, PATCH, DELETE, could
 // carry) a body is refused before it is read, and so is a path with a
-// control character (400; %00 decodes to one). Headers, bodies and idle
-// connections have deadlines and byte limits (http_connection.h).
+// control character (400; %00 decodes to one), and so are several byte
+// ranges (416: httplib would copy the answer once per range). Headers, bodies
+// and idle connections have deadlines and byte limits (http_connection.h).
 //
 // The probes /healthz and /readyz can also have a listener of their own
 // (serve_probes alone), whose workers the API's clients cannot occupy.
@@ -132,7 +133,8 @@ class HttpServer {
   void RouteIdentify();
   void RouteDashboard();
   // Refuses, before its body is read, a request no handler reads a body
-  // of and a path with a control character; true when it answered.
+  // of, a path with a control character and several byte ranges (416);
+  // true when it answered.
   bool PreRoute(const httplib::Request& req, httplib::Response& res) const;
   // The checks of POST /v1/identify before its body is read: the token,
   // the media type and the framing. False when `res` holds the refusal.
