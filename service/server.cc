@@ -132,10 +132,11 @@ absl::StatusOr<Server::Ports> Server::Start() {
     reloader_ = std::thread([this] { ReloadLoop(); });
   }
   Log(absl::StrFormat(
-      "listening: gRPC port %d, HTTP port %d%s (%s, %s)", ports.grpc,
+      "listening: gRPC port %d, HTTP port %d%s%s (%s, %s)", ports.grpc,
       ports.http,
       ports.metrics > 0 ? absl::StrFormat(", metrics port %d", ports.metrics)
                         : "",
+      ports.health > 0 ? absl::StrFormat(", health port %d", ports.health) : "",
       !tls_.has_value()                ? "plaintext"
       : options_.tls_client_ca.empty() ? "TLS"
                                        : "mutual TLS",
@@ -184,6 +185,7 @@ absl::Status Server::StartHttp(Ports* ports) {
                       : std::max(2u, std::thread::hardware_concurrency())) +
                  options_.dashboard.max_watchers;
   http.max_body_bytes = options_.max_message_bytes;
+  http.connection = options_.http_connection;
   http.dashboard_dir = options_.dashboard_dir;
   http.gate = &gate_;
   http.limits = &limits_;
@@ -193,6 +195,13 @@ absl::Status Server::StartHttp(Ports* ports) {
     http.tls_client_ca = tls_->client_ca_path;
   }
   const bool own_metrics = !options_.metrics_address.empty();
+  if (!options_.health_address.empty()) {
+    absl::StatusOr<int> port =
+        StartSideServer(http, options_.health_address, "health-address",
+                        /*metrics=*/false, &health_http_);
+    if (!port.ok()) return port.status();
+    ports->health = *port;
+  }
   if (!options_.http_address.empty()) {
     HttpServerOptions main = http;
     main.address = options_.http_address;
@@ -203,18 +212,27 @@ absl::Status Server::StartHttp(Ports* ports) {
     ports->http = *port;
   }
   if (own_metrics) {
-    HttpServerOptions metrics = http;
-    metrics.address = options_.metrics_address;
-    metrics.address_flag = "metrics-address";
-    metrics.serve_api = false;
-    metrics.threads = 2;
-    metrics.dashboard_dir.clear();
-    metrics_http_ = std::make_unique<HttpServer>(&core_, metrics);
-    absl::StatusOr<int> port = metrics_http_->Start();
+    absl::StatusOr<int> port =
+        StartSideServer(http, options_.metrics_address, "metrics-address",
+                        /*metrics=*/true, &metrics_http_);
     if (!port.ok()) return port.status();
     ports->metrics = *port;
   }
   return absl::OkStatus();
+}
+
+absl::StatusOr<int> Server::StartSideServer(
+    HttpServerOptions options, const std::string& address, const char* flag,
+    bool metrics, std::unique_ptr<HttpServer>* server) {
+  options.address = address;
+  options.address_flag = flag;
+  options.serve_api = false;
+  options.serve_probes = !metrics;
+  options.serve_metrics = metrics;
+  options.threads = 2;
+  options.dashboard_dir.clear();
+  *server = std::make_unique<HttpServer>(&core_, options);
+  return (*server)->Start();
 }
 
 std::shared_ptr<grpc::ServerCredentials> Server::GrpcCredentials() const {
@@ -348,6 +366,7 @@ void Server::Shutdown() {
   feed_.Shutdown();  // ends the event streams, which hold HTTP workers
   if (http_ != nullptr) http_->Stop();
   if (metrics_http_ != nullptr) metrics_http_->Stop();
+  if (health_http_ != nullptr) health_http_->Stop();
   if (recorder_ != nullptr) {
     // Every stream has ended and handed its recording over.
     recorder_->Stop(options_.store_flush_timeout_s);

@@ -34,6 +34,7 @@ class Server {
     int grpc = 0;     // 0: no network port (in-process only)
     int http = 0;     // 0: no HTTP server
     int metrics = 0;  // 0: no metrics server of its own (--metrics-address)
+    int health = 0;   // 0: no probe server of its own (--health-address)
   };
 
   explicit Server(ServerOptions options);
@@ -49,6 +50,7 @@ class Server {
   // HTTP and the metrics port. Returns the ports bound (the chosen ones for
   // port 0). A model load failure is logged and counted, and does not stop
   // the server (/readyz answers 503 until a reload loads the default set).
+  // The probe port (--health-address) is bound first.
   // Unavailable when an address cannot be bound; FailedPrecondition when
   // called twice.
   [[nodiscard]] absl::StatusOr<Ports> Start();
@@ -87,6 +89,12 @@ class Server {
   [[nodiscard]] absl::Status StartSecurity();
   [[nodiscard]] absl::Status StartGrpc(Ports* ports);
   [[nodiscard]] absl::Status StartHttp(Ports* ports);
+  // A two-worker HTTP server of `options` on `address` (`flag` names it)
+  // serving /metrics alone (`metrics`) or the probes alone, into `server`;
+  // the port bound.
+  [[nodiscard]] absl::StatusOr<int> StartSideServer(
+      HttpServerOptions options, const std::string& address, const char* flag,
+      bool metrics, std::unique_ptr<HttpServer>* server);
   std::shared_ptr<grpc::ServerCredentials> GrpcCredentials() const;
   void ReloadLoop();
 
@@ -104,6 +112,7 @@ class Server {
   std::unique_ptr<grpc::Server> grpc_;
   std::unique_ptr<HttpServer> http_;
   std::unique_ptr<HttpServer> metrics_http_;  // --metrics-address
+  std::unique_ptr<HttpServer> health_http_;   // --health-address
 
   std::mutex mu_;
   std::condition_variable stop_reloads_;
