@@ -11,7 +11,7 @@ SOURCES := $(shell git ls-files '*.cc' '*.h' 2>/dev/null)
 export CCACHE_BASEDIR := $(CURDIR)
 export CCACHE_NOHASHDIR := 1
 
-.PHONY: all deps configure build test asan-build test-asan test-tsan fuzz demo eval-demo models format check-format bench clean
+.PHONY: all deps configure build test test-fresh asan-build test-asan test-tsan fuzz demo eval-demo models format check-format bench clean
 
 all: build
 
@@ -29,6 +29,18 @@ build: configure
 test: build check-format
 	@echo "== running the tests"
 	@ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
+
+# `make test` and then `make demo` on a fresh Debian bookworm root
+# (debootstrap, cached in ~/.cache/wentwrong/), in a clone of HEAD, as root
+# in a chroot, with this machine's compile cache; prints what it installed
+# and each step's time (scripts/test_fresh.sh). FRESH_SCOPE=ci is CI's
+# lighter scope: the install, its --check, the build, the format check, the
+# tests that use the packages installed for the tests (ctest -R) and the
+# demo (docs/reliability.md, "CI"). Run the full scope before any change
+# to scripts/install-deps.sh.
+FRESH_SCOPE ?= full
+test-fresh:
+	@scripts/test_fresh.sh --scope $(FRESH_SCOPE)
 
 # The sanitizer builds (docs/reliability.md, "Sanitizers"): clang 14, -O1,
 # line tables only, the benchmarks left out. build-asan/ is one build for

@@ -50,6 +50,9 @@ packages=(
   # the Python client (clients/python): gRPC and Protobuf for Debian's
   # python3; its stubs come from grpc_python_plugin (protobuf-compiler-grpc)
   python3 python3-grpcio python3-protobuf python3-setuptools python3-venv
+  # PythonClient.install pip-installs the client offline into a venv
+  # (python3 -m pip; python3-pip brings python3-wheel for the build)
+  python3-pip
   # its TLS tests make their certificates with the openssl command
   openssl
   # deploy/ checks (tests/deploy): nginx in front of two servers, envsubst
@@ -58,6 +61,10 @@ packages=(
   # the dashboard's browser test drives Debian's chromium headless
   chromium
 )
+# The tests check the runtime list too (tests/deploy/container_test.py runs
+# `--runtime --check`, and its health check test runs curl), so the build
+# machine has every runtime package as well.
+packages+=("${runtime_packages[@]}")
 # The dashboard's build runs npm ci: Debian's nodejs and npm, unless a node
 # with its npm is on PATH already (the two would conflict).
 command -v node >/dev/null && command -v npm >/dev/null || packages+=(nodejs npm)
@@ -94,8 +101,11 @@ if [[ $(id -u) -ne 0 ]]; then
   command -v sudo >/dev/null || { echo "install-deps: not root and no sudo; install them by hand" >&2; exit 1; }
   sudo=sudo
 fi
+installed() { dpkg-query -W -f='${db:Status-Abbrev}\n' | grep -c '^ii'; }
+before=$(installed)
 export DEBIAN_FRONTEND=noninteractive
 $sudo apt-get update -q
 $sudo apt-get install -y -q --no-install-recommends "${missing[@]}"
 if $runtime; then $sudo apt-get clean; $sudo rm -rf /var/lib/apt/lists/*; fi
-echo "install-deps: done"
+echo "install-deps: done: the ${#missing[@]} packages and $(($(installed) - before - ${#missing[@]}))" \
+  "more they depend on"
