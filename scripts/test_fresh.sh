@@ -181,7 +181,7 @@ cleanup() {
   fi
   scripts/ci_step.sh "$times" --summary | sed 's/^== CI steps/== test-fresh steps/'
   [[ ! -s $logs/installed.txt ]] ||
-    echo "== apt installed $(wc -l <"$logs/installed.txt") packages (list: $logs/installed.txt)"
+    echo "== apt installed or upgraded $(wc -l <"$logs/installed.txt") packages (list: $logs/installed.txt)"
   # The root goes only when nothing is mounted under it any more: a bind
   # mount of a folder of this disk (the compile cache) is the same file
   # system to rm --one-file-system.
@@ -270,7 +270,7 @@ step install in_root "scripts/install-deps.sh >/root/install.log 2>&1 || { tail 
 in_root "$dpkg_list >/root/packages-after"
 comm -13 "$root/root/packages-before" "$root/root/packages-after" >"$logs/installed.txt"
 cp "$root/root/install.log" "$logs/install.log"
-echo "== apt installed $(wc -l <"$logs/installed.txt") packages in all, the root now takes" \
+echo "== apt installed or upgraded $(wc -l <"$logs/installed.txt") packages, the root now takes" \
   "$(du -sm --one-file-system "$root" | cut -f1) MB"
 step check in_root "scripts/install-deps.sh --check"
 [[ $scope != install ]] || exit 0
@@ -280,6 +280,7 @@ else
   step build in_root "make configure && cmake --build build -j \$(nproc) --target $CI_TARGETS"
 fi
 if [[ -n $ccache_dir ]]; then
+  echo "== the build's compile cache lookups:"
   in_root "ccache --show-log-stats 2>/dev/null | grep -E 'Hits|Misses' | head -n 2" || true
 fi
 if [[ $scope == full ]]; then
