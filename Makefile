@@ -22,9 +22,13 @@ configure: deps
 	@echo "== configuring $(BUILD)/ (Ninja, ccache)"
 	@cmake -S . -B $(BUILD) -G Ninja -DCMAKE_CXX_COMPILER_LAUNCHER=ccache $(CMAKE_FLAGS) >/dev/null
 
+# TARGETS: only these (default: all). Through make rather than a bare
+# `cmake --build`, so that the compiles get CCACHE_BASEDIR above and share
+# the cache with every other checkout's.
+TARGETS ?=
 build: configure
 	@echo "== building into $(BUILD)/ (binaries in $(BUILD)/bin/)"
-	@cmake --build $(BUILD) -j $(JOBS)
+	@cmake --build $(BUILD) -j $(JOBS) $(if $(TARGETS),--target $(TARGETS))
 
 test: build check-format
 	@echo "== running the tests"

@@ -7,8 +7,8 @@
 # and as root in a chroot there:
 #   install  scripts/install-deps.sh (its output: LOGS/install.log)
 #   check    scripts/install-deps.sh --check: nothing it lists is missing
-#   build    scope full: make build; scope ci: make configure and the
-#            targets the tests below need (CI_TARGETS); with this
+#   build    scope full: make build; scope ci: the targets the tests
+#            below need (make build TARGETS=CI_TARGETS); with this
 #            machine's compile cache (below)
 #   test     scope full: make test (every test and the format check);
 #            scope ci:   make check-format and the tests that use the
@@ -277,7 +277,7 @@ step check in_root "scripts/install-deps.sh --check"
 if [[ $scope == full ]]; then
   step build in_root "make build"
 else
-  step build in_root "make configure && cmake --build build -j \$(nproc) --target $CI_TARGETS"
+  step build in_root "make build TARGETS='$CI_TARGETS'"
 fi
 if [[ -n $ccache_dir ]]; then
   echo "== the build's compile cache lookups:"
