@@ -31,8 +31,8 @@
 # before with the same compiler and headers: by an earlier run, or by this
 # machine when its packages are those the mirror serves now (a machine that
 # lags behind the mirror's updates has other glibc or library headers, and
-# the root's build is then cold). The root's /tmp is its own folder on disk, as on a Debian
-# install. The whole script runs in a mount namespace of its own (unshare),
+# the root's build is then cold). The root's /tmp is its own folder on
+# disk, as on a Debian install. The whole script runs in a mount namespace of its own (unshare),
 # so nothing it mounted outlives it even if it is killed; the trap unmounts
 # all of it itself too, and the root is removed only when nothing is
 # mounted under it.
@@ -159,6 +159,9 @@ cleanup() {
   local status=$?
   trap - EXIT INT TERM HUP
   [[ -z $current ]] || finish_step "$status"
+  if [[ -n $root && -f $root/root/install.log && ! -f $logs/install.log ]]; then
+    cp "$root/root/install.log" "$logs/install.log"
+  fi
   if [[ -n $child ]]; then kill -TERM -- "-$child" 2>/dev/null || true; fi
   if [[ -n $root ]]; then
     local pids tries
@@ -269,7 +272,6 @@ step install in_root "scripts/install-deps.sh >/root/install.log 2>&1 || { tail 
   grep '^install-deps:' /root/install.log"
 in_root "$dpkg_list >/root/packages-after"
 comm -13 "$root/root/packages-before" "$root/root/packages-after" >"$logs/installed.txt"
-cp "$root/root/install.log" "$logs/install.log"
 echo "== apt installed or upgraded $(wc -l <"$logs/installed.txt") packages, the root now takes" \
   "$(du -sm --one-file-system "$root" | cut -f1) MB"
 step check in_root "scripts/install-deps.sh --check"
