@@ -37,11 +37,12 @@ test: build check-format
 # `make test` and then `make demo` on a fresh Debian bookworm root
 # (debootstrap, cached in ~/.cache/wentwrong/), in a clone of HEAD, as root
 # in a chroot, with this machine's compile cache; prints what it installed
-# and each step's time (scripts/test_fresh.sh). FRESH_SCOPE=ci is CI's
-# lighter scope: the install, its --check, the build, the format check, the
-# tests that use the packages installed for the tests (ctest -R) and the
-# demo (docs/reliability.md, "CI"). Run the full scope before any change
-# to scripts/install-deps.sh.
+# and each step's time (scripts/test_fresh.sh). FRESH_SCOPE=ci is the
+# lighter scope: the install, its --check, the build of what the tests of
+# the installed tools run, the format check, those tests (ctest -R) and the
+# demo; FRESH_SCOPE=install the install and its check. Run the full scope
+# before any change to scripts/install-deps.sh (docs/reliability.md, "A
+# fresh machine", also says why CI runs neither).
 FRESH_SCOPE ?= full
 test-fresh:
 	@scripts/test_fresh.sh --scope $(FRESH_SCOPE)
