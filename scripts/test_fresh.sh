@@ -13,7 +13,7 @@
 #   test     scope full: make test (every test and the format check);
 #            scope ci:   make check-format and the tests that use the
 #                        packages installed for the tests (CI_TESTS)
-#   demo     make demo
+#   demo     make demo (scope ci: scripts/demo.sh on the targets built)
 # (scope install: the install and the check only).
 # Prints each step's wall time, what apt installed (the full list with
 # versions in LOGS/installed.txt) and the compile cache's hits and misses.
@@ -290,4 +290,10 @@ if [[ $scope == full ]]; then
 else
   step test in_root "make check-format && ctest --test-dir build --output-on-failure -j \$(nproc) -R '$CI_TESTS'"
 fi
-step demo in_root "make demo"
+# make demo builds every target first; the ci scope runs its script on
+# the targets built.
+if [[ $scope == full ]]; then
+  step demo in_root "make demo"
+else
+  step demo in_root "scripts/demo.sh build"
+fi
