@@ -11,7 +11,7 @@ SOURCES := $(shell git ls-files '*.cc' '*.h' 2>/dev/null)
 export CCACHE_BASEDIR := $(CURDIR)
 export CCACHE_NOHASHDIR := 1
 
-.PHONY: all deps configure build test asan-build test-asan test-tsan fuzz demo eval-demo models format check-format bench clean
+.PHONY: all deps configure build test test-fresh asan-build test-asan test-tsan fuzz demo eval-demo models format check-format bench clean
 
 all: build
 
@@ -22,13 +22,30 @@ configure: deps
 	@echo "== configuring $(BUILD)/ (Ninja, ccache)"
 	@cmake -S . -B $(BUILD) -G Ninja -DCMAKE_CXX_COMPILER_LAUNCHER=ccache $(CMAKE_FLAGS) >/dev/null
 
+# TARGETS: only these (default: all). Through make rather than a bare
+# `cmake --build`, so that the compiles get CCACHE_BASEDIR above and share
+# the cache with every other checkout's.
+TARGETS ?=
 build: configure
 	@echo "== building into $(BUILD)/ (binaries in $(BUILD)/bin/)"
-	@cmake --build $(BUILD) -j $(JOBS)
+	@cmake --build $(BUILD) -j $(JOBS) $(if $(TARGETS),--target $(TARGETS))
 
 test: build check-format
 	@echo "== running the tests"
 	@ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
+
+# `make test` and then `make demo` on a fresh Debian bookworm root
+# (debootstrap, cached in ~/.cache/wentwrong/), in a clone of HEAD, as root
+# in a chroot, with this machine's compile cache; prints what it installed
+# and each step's time (scripts/test_fresh.sh). FRESH_SCOPE=ci is the
+# lighter scope: the install, its --check, the build of what the tests of
+# the installed tools run, the format check, those tests (ctest -R) and the
+# demo; FRESH_SCOPE=install the install and its check. Run the full scope
+# before any change to scripts/install-deps.sh (docs/reliability.md, "A
+# fresh machine", also says why CI runs neither).
+FRESH_SCOPE ?= full
+test-fresh:
+	@scripts/test_fresh.sh --scope $(FRESH_SCOPE)
 
 # The sanitizer builds (docs/reliability.md, "Sanitizers"): clang 14, -O1,
 # line tables only, the benchmarks left out. build-asan/ is one build for
