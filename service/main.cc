@@ -305,8 +305,8 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   options->session.max_plan_events = static_cast<uint32_t>(f.max_plan_events);
   options->session.max_batch_samples =
       static_cast<uint32_t>(f.max_batch_samples);
-  options->session.unknown_confidence = f.unknown_confidence;
-  options->session.require_detection = f.require_detection;
+  options->session.verdict.unknown_confidence = f.unknown_confidence;
+  options->session.verdict.require_detection = f.require_detection;
   options->session.raw.max_wait_seconds = f.raw_max_wait;
   options->session.raw.max_audio_chunk_bytes =
       static_cast<uint32_t>(f.max_audio_chunk_bytes);
@@ -378,9 +378,9 @@ int main(int argc, char** argv) {
           defaults.drain_timeout_s,
           defaults.drain_tell_timeout_s,
           defaults.reload_every_s,
-          defaults.session.unknown_confidence,
+          defaults.session.verdict.unknown_confidence,
           defaults.threads,
-          defaults.session.require_detection,
+          defaults.session.verdict.require_detection,
           DefaultDashboardDir(),
           defaults.dashboard.max_watchers,
           defaults.dashboard.queue_length,

@@ -64,10 +64,9 @@ absl::Status CheckStart(const v1::Start& start, const ServingModelSet& models,
       }
     }
   }
-  if (!(options.unknown_confidence >= 0 && options.unknown_confidence <= 1)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("unknown_confidence ", options.unknown_confidence,
-                     " must be in [0, 1] (--unknown-confidence)"));
+  if (const std::string bad = CheckVerdictOptions(options.verdict);
+      !bad.empty()) {
+    return absl::InvalidArgumentError(bad);
   }
   if (options.max_steps < 1) {
     return absl::InvalidArgumentError("max_steps must be >= 1 (--max-steps)");

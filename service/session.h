@@ -27,14 +27,11 @@
 #include "engine/detect/expectations.h"
 #include "engine/evidence/evidence.h"
 #include "engine/fusion/raw_fusion.h"
-#include "engine/identify/vote.h"
+#include "engine/identify/verdict.h"
 #include "service/serving_models.h"
 #include "wentwrong/v1/service.pb.h"
 
 namespace wentwrong::service {
-
-// The cause name for a detected anomaly no engine is confident about.
-inline constexpr char kUnknownCause[] = "UNKNOWN";
 
 // Limits and thresholds; each is a wentwrongd flag (docs/service.md).
 struct SessionOptions {
@@ -51,18 +48,12 @@ struct SessionOptions {
   // camera at their rates several times over. A larger batch is refused
   // whole with RESOURCE_EXHAUSTED; the session goes on.
   uint32_t max_batch_samples = 256;
-  // A detected anomaly is UNKNOWN when no engine's confidence in its
-  // (known) cause reaches this (--unknown-confidence).
-  double unknown_confidence = 0.5;
-  // With a nominal detector in the model set, an episode in which nothing
-  // was detected (no detector, rule or robot flag fired) is safe: as in the
-  // paper, identification follows detection. Each engine's verdict is
-  // still reported as it voted (--require-detection; false: the consensus
-  // of the verdicts whether or not anything was detected).
-  bool require_detection = true;
+  // How the engines' verdicts and the detection make the episode's answer
+  // (engine/identify/verdict.h): the vote, --unknown-confidence (0.5),
+  // --require-detection (true), the consensus rule (the majority).
+  VerdictOptions verdict;
   detect::ExpectationOptions expectations;
   evidence::EvidenceOptions evidence;
-  VoteOptions vote;
   // The fusion of raw samples: --raw-max-wait, --max-audio-chunk-bytes,
   // --max-detections, --raw-max-time-jump (engine/fusion/raw_fusion.h).
   fusion::RawFusionOptions raw;

@@ -2,11 +2,9 @@
 
 #include <algorithm>
 #include <chrono>
-#include <climits>
 #include <cstring>
-#include <map>
 
-#include "engine/identify/vote.h"
+#include "engine/identify/verdict.h"
 
 namespace wentwrong::service::session_internal {
 namespace {
@@ -16,136 +14,36 @@ bool SameAction(const v1::ActionState& a, const v1::ActionState& b) {
          a.target() == b.target() && a.support() == b.support();
 }
 
-// Mean of posteriors(t, c) over steps [from, rows).
-double MeanPosterior(const FeatureMatrix& posteriors, int from, int c) {
-  const int rows = static_cast<int>(posteriors.rows());
-  if (from >= rows || c >= posteriors.cols()) return 0;
-  double sum = 0;
-  for (int t = from; t < rows; ++t) sum += posteriors(t, c);
-  return sum / (rows - from);
-}
-
-// The verdict of one engine on `history`; the zero-step episode is safe.
-v1::EngineVerdict Verdict(const Engine& engine, const FeatureMatrix* x,
-                          const HistoryView& history,
-                          const IdentifyContext& context) {
+// The verdict of one engine on `history` (`x` null: no steps), and its
+// message.
+EngineVerdict Verdict(const Engine& engine, const FeatureMatrix* x,
+                      const HistoryView& history,
+                      const IdentifyContext& context, v1::EngineVerdict* out) {
   const std::vector<std::string>& classes = *context.classes;
   const int num_classes = static_cast<int>(classes.size());
-  v1::EngineVerdict v;
-  v.set_engine(engine.name());
-  v.set_cause(classes[kSafeClass]);
   absl::StatusOr<Labelling> labelling =
       x != nullptr ? engine.Label(*x)
                    : absl::StatusOr<Labelling>(
                          absl::FailedPreconditionError("no steps"));
-  if (!labelling.ok()) {
-    // No steps (or an engine that cannot label them): nothing is known to
-    // have gone wrong, and nothing supports it.
-    for (int c = 0; c < num_classes; ++c) v.add_votes(0);
-    return v;
+  // No steps (or an engine that cannot label them): nothing is known to have
+  // gone wrong, and nothing supports it.
+  const EngineVerdict v =
+      labelling.ok() ? VerdictOf(engine.name(), *labelling, num_classes,
+                                 context.options->verdict.vote)
+                     : NoVerdict(engine.name(), num_classes);
+  out->set_engine(engine.name());
+  out->set_cause(classes[v.cause]);
+  for (int votes : v.votes) out->add_votes(votes);
+  if (v.onset_step >= 0) {
+    out->set_onset_step(static_cast<uint32_t>(v.onset_step));
+    out->set_onset_t(history.times[v.onset_step]);
+    *out->mutable_onset_action() = history.actions->At(v.onset_step);
   }
-  const Vote vote =
-      MajorityVote(labelling->labels, num_classes, context.options->vote);
-  for (int c = 0; c < num_classes; ++c) {
-    v.add_votes(c < static_cast<int>(vote.votes.size()) ? vote.votes[c] : 0);
-  }
-  v.set_cause(classes[vote.cause]);
-  if (vote.cause != kSafeClass && vote.onset_step >= 0) {
-    v.set_onset_step(static_cast<uint32_t>(vote.onset_step));
-    v.set_onset_t(history.times[vote.onset_step]);
-    *v.mutable_onset_action() = history.actions->At(vote.onset_step);
-    v.set_confidence(
-        MeanPosterior(labelling->posteriors, vote.onset_step, vote.cause));
-  } else {
-    v.set_confidence(MeanPosterior(labelling->posteriors, 0, kSafeClass));
-  }
-  if (context.include_labels) {
-    for (int label : labelling->labels) v.add_labels(label);
+  out->set_confidence(v.confidence);
+  if (context.include_labels && labelling.ok()) {
+    for (int label : labelling->labels) out->add_labels(label);
   }
   return v;
-}
-
-struct Tally {
-  int count = 0;
-  int64_t earliest_onset = INT64_MAX;  // the safe cause has none
-  int first_engine = INT_MAX;
-  // The onset of the engine most confident of the cause: its confidence
-  // covers the steps from its onset on, so an onset far off lowers it.
-  double best_confidence = -1;
-  int confident_onset = -1;
-};
-
-// The cause most of `verdicts` give, with the onset of the engine most
-// confident of it (-1: none). Ties: the earliest onset, then the engine
-// order. Only verdicts `use`
-// accepts count; the safe class when none does.
-template <typename Use>
-std::pair<std::string, int> Consensus(
-    const google::protobuf::RepeatedPtrField<v1::EngineVerdict>& verdicts,
-    const std::string& safe, Use use) {
-  std::map<std::string, Tally> tallies;
-  for (int i = 0; i < verdicts.size(); ++i) {
-    const v1::EngineVerdict& v = verdicts[i];
-    if (!use(v)) continue;
-    Tally& t = tallies[v.cause()];
-    ++t.count;
-    if (v.has_onset_step()) {
-      t.earliest_onset = std::min<int64_t>(t.earliest_onset, v.onset_step());
-    }
-    t.first_engine = std::min(t.first_engine, i);
-    if (v.has_onset_step() && v.confidence() > t.best_confidence) {
-      t.best_confidence = v.confidence();
-      t.confident_onset = static_cast<int>(v.onset_step());
-    }
-  }
-  const std::string* best = nullptr;
-  const Tally* best_tally = nullptr;
-  for (const auto& [cause, t] : tallies) {
-    const bool better = best == nullptr || t.count > best_tally->count ||
-                        (t.count == best_tally->count &&
-                         (t.earliest_onset < best_tally->earliest_onset ||
-                          (t.earliest_onset == best_tally->earliest_onset &&
-                           t.first_engine < best_tally->first_engine)));
-    if (better) {
-      best = &cause;
-      best_tally = &t;
-    }
-  }
-  if (best == nullptr) return {safe, -1};
-  return {*best, best_tally->confident_onset};
-}
-
-// The identification's cause and the onset its evidence is explained at:
-// without a detection, safe when a nominal detector watched the session
-// and options.require_detection, else the consensus of the verdicts; after
-// a detection, that consensus, or that of the engines confident of an
-// anomaly cause when it is safe, or UNKNOWN at the detection's step when no
-// engine is confident of one.
-std::pair<std::string, int> Decide(const v1::Identification& id,
-                                   const IdentifyContext& context) {
-  const std::string& safe = (*context.classes)[kSafeClass];
-  auto consensus = Consensus(id.verdicts(), safe,
-                             [](const v1::EngineVerdict&) { return true; });
-  const std::optional<v1::Detection>& detection = *context.detection;
-  if (!detection.has_value()) {
-    if (context.nominal_detector && context.options->require_detection) {
-      return {safe, -1};
-    }
-    return consensus;
-  }
-  // Something went wrong: only an engine confident of a known anomaly cause
-  // may name it.
-  const double threshold = context.options->unknown_confidence;
-  auto confident = [&](const v1::EngineVerdict& v) {
-    return v.cause() != safe && v.confidence() >= threshold;
-  };
-  bool any = false;
-  for (const v1::EngineVerdict& v : id.verdicts()) any = any || confident(v);
-  if (!any) return {kUnknownCause, static_cast<int>(detection->step())};
-  if (consensus.first == safe) {
-    return Consensus(id.verdicts(), safe, confident);
-  }
-  return consensus;
 }
 
 }  // namespace
@@ -186,20 +84,30 @@ v1::Identification Identify(v1::Identification::Trigger trigger,
                 sizeof(float) * history.steps * history.width);
   }
   seconds->assign(context.engines->size(), 0.0);
+  std::vector<EngineVerdict> verdicts;
   for (size_t i = 0; i < context.engines->size(); ++i) {
     const auto start = std::chrono::steady_clock::now();
-    *id.add_verdicts() =
-        Verdict(*(*context.engines)[i], history.steps > 0 ? &x : nullptr,
-                history, context);
+    verdicts.push_back(Verdict(*(*context.engines)[i],
+                               history.steps > 0 ? &x : nullptr, history,
+                               context, id.add_verdicts()));
     (*seconds)[i] =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
             .count();
   }
-  auto [cause, onset] = Decide(id, context);
-  if (cause == kUnknownCause) id.set_unknown(true);
-  if (context.detection->has_value()) {
-    *id.mutable_detection() = **context.detection;
+  const std::optional<v1::Detection>& detection = *context.detection;
+  std::optional<int> detection_step;
+  if (detection.has_value()) {
+    detection_step = static_cast<int>(detection->step());
+    *id.mutable_detection() = *detection;
   }
+  const EpisodeAnswer answer =
+      DecideAnswer(verdicts, detection_step, context.nominal_detector,
+                   context.options->verdict);
+  const std::string cause = answer.cause == kUnknownClass
+                                ? std::string(kUnknownCause)
+                                : (*context.classes)[answer.cause];
+  if (answer.cause == kUnknownClass) id.set_unknown(true);
+  const int onset = answer.onset_step;
   id.set_cause(cause);
   for (v1::Evidence& e : context.recorder->Explain(cause, onset)) {
     *id.add_evidence() = std::move(e);

@@ -2,9 +2,11 @@
 // detection figures of the anomaly detector; prints the table and writes
 // report.md, results.json and heatmaps.
 #include <cstdio>
+#include <filesystem>
 #include <map>
 #include <string>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "clients/cli/commands.h"
 #include "clients/cli/detector_flags.h"
@@ -16,6 +18,8 @@
 #include "engine/eval/protocol.h"
 #include "engine/eval/report.h"
 #include "engine/identify/registry.h"
+#include "engine/identify/verdict.h"
+#include "engine/model/model_set.h"
 #include "engine/train/params.h"
 
 namespace wentwrong::cli {
@@ -50,6 +54,9 @@ struct EvalFlags {
   bool detection = true;
   DetectorFlags detector_flags;
   int64_t rule_persistence = detect::ExpectationOptions{}.persistence;
+  double unknown_confidence = VerdictOptions{}.unknown_confidence;
+  bool require_detection = VerdictOptions{}.require_detection;
+  std::string keep_models;
 };
 
 void AddFlags(FlagSet& flags, EvalFlags* f) {
@@ -79,6 +86,17 @@ void AddFlags(FlagSet& flags, EvalFlags* f) {
   flags.AddInt("rule-persistence", &f->rule_persistence,
                "consecutive violating steps before an expectation rule "
                "fires");
+  flags.AddDouble("unknown-confidence", &f->unknown_confidence,
+                  "the verdict: a detected anomaly is UNKNOWN when no "
+                  "engine's confidence in its cause reaches this (as "
+                  "wentwrongd's flag)");
+  flags.AddBool("require-detection", &f->require_detection,
+                "the verdict: an episode in which nothing was detected is "
+                "safe (as wentwrongd's flag)");
+  flags.AddString("keep-models", &f->keep_models,
+                  "also write each split's trained engines and detector as "
+                  "model set eval-split-N in this folder, to serve what was "
+                  "measured (empty: none)");
   flags.AddBool("quiet", &f->quiet, "no progress lines on stderr");
   flags.Require("data");
   flags.Require("out");
@@ -94,12 +112,44 @@ absl::StatusOr<eval::EvalOptions> MakeOptions(const EvalFlags& f) {
   options.split.seed = static_cast<uint64_t>(f.seed);
   options.split.stratify = f.stratify;
   options.threads = static_cast<int>(f.threads);
-  options.vote.min_anomaly_steps = static_cast<int>(f.min_steps);
+  options.verdict.vote.min_anomaly_steps = static_cast<int>(f.min_steps);
+  options.verdict.unknown_confidence = f.unknown_confidence;
+  options.verdict.require_detection = f.require_detection;
+  options.keep_bundles = !f.keep_models.empty();
   options.detection.enabled = f.detection;
   f.detector_flags.ApplyTo(&options.detection.detector);
   options.detection.rules.persistence = static_cast<int>(f.rule_persistence);
   if (!f.quiet) options.progress = PrintProgress;
   return options;
+}
+
+// Writes split s's bundles as model set eval-split-<s+1> under `root`.
+absl::Status KeepModels(const eval::EvalReport& report,
+                        const std::filesystem::path& root) {
+  for (int s = 0; s < report.splits; ++s) {
+    WW_ASSIGN_OR_RETURN(
+        model::VersionWriter writer,
+        model::VersionWriter::Begin(root, absl::StrCat("eval-split-", s + 1)));
+    absl::Status added = absl::OkStatus();
+    for (const eval::EngineSummary& e : report.engines) {
+      if (added.ok() && e.splits[s].bundle.has_value()) {
+        added = writer.Add(*e.splits[s].bundle);
+      }
+    }
+    if (added.ok() && s < static_cast<int>(report.detector_bundles.size())) {
+      added = writer.Add(report.detector_bundles[s]);
+    }
+    if (added.ok()) added = writer.Commit();
+    if (!added.ok()) {
+      std::error_code ec;
+      std::filesystem::remove_all(writer.dir(), ec);
+      return absl::Status(added.code(), absl::StrCat("--keep-models: ",
+                                                     added.message()));
+    }
+    std::printf("split %d's models: %s\n", s + 1,
+                writer.dir().string().c_str());
+  }
+  return absl::OkStatus();
 }
 
 absl::Status Evaluate(const EvalFlags& f) {
@@ -109,6 +159,7 @@ absl::Status Evaluate(const EvalFlags& f) {
                       eval::RunEvaluation(dataset, options));
   std::printf("%s", eval::FormatTable(report).c_str());
   WW_RETURN_IF_ERROR(eval::WriteReport(report, f.out));
+  if (!f.keep_models.empty()) WW_RETURN_IF_ERROR(KeepModels(report, f.keep_models));
   std::printf("\n%d splits in %.1f s; report in %s/report.md\n", report.splits,
               report.wall_seconds, f.out.c_str());
   return absl::OkStatus();

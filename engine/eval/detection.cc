@@ -20,10 +20,10 @@ void Record(double t, const std::optional<double>& onset_t,
   }
 }
 
-// The labelled onset of an anomalous episode: the manifest's onset_t, else
-// the time of its first step not labelled `safe` (of its first step when
-// there is none); nothing for a safe episode.
-std::optional<double> OnsetTime(const Episode& e, const std::string& safe) {
+}  // namespace
+
+std::optional<double> LabelledOnsetTime(const Episode& e,
+                                        const std::string& safe) {
   if (e.info.cause() == safe) return std::nullopt;
   if (e.info.has_onset_t()) return e.info.onset_t();
   for (const v1::EpisodeStep& s : e.steps) {
@@ -31,8 +31,6 @@ std::optional<double> OnsetTime(const Episode& e, const std::string& safe) {
   }
   return e.steps.empty() ? 0.0 : e.steps[0].observation().t();
 }
-
-}  // namespace
 
 absl::StatusOr<std::vector<EpisodeDetection>> DetectOnTest(
     const v1::ModelBundle& bundle, const Dataset& dataset,
@@ -57,7 +55,7 @@ absl::StatusOr<std::vector<EpisodeDetection>> DetectOnTest(
     EpisodeDetection& d = out.emplace_back();
     d.id = e.info.id();
     d.cause = e.info.cause();
-    d.onset_t = OnsetTime(e, safe);
+    d.onset_t = LabelledOnsetTime(e, safe);
     std::unique_ptr<detect::DetectorState> state = detector->NewState();
     detect::ExpectationMonitor rules(options.rules);
     for (size_t t = 0; t < e.steps.size(); ++t) {
@@ -73,6 +71,7 @@ absl::StatusOr<std::vector<EpisodeDetection>> DetectOnTest(
       if (rule) Record(obs.t(), d.onset_t, &d.methods[int(M::kRules)]);
       if (nominal || rule) {
         Record(obs.t(), d.onset_t, &d.methods[int(M::kCombined)]);
+        if (!d.first_step.has_value()) d.first_step = static_cast<int>(t);
       }
     }
   }
@@ -82,7 +81,8 @@ absl::StatusOr<std::vector<EpisodeDetection>> DetectOnTest(
 absl::StatusOr<std::vector<EpisodeDetection>> DetectOnSplit(
     const Dataset& dataset, const std::vector<int>& train,
     const std::vector<int>& test, uint64_t seed,
-    const DetectionOptions& options, double* train_seconds) {
+    const DetectionOptions& options, double* train_seconds,
+    v1::ModelBundle* bundle_out) {
   detect::DetectorTrainOptions train_options = options.detector;
   train_options.seed = seed;
   const auto start = std::chrono::steady_clock::now();
@@ -93,7 +93,10 @@ absl::StatusOr<std::vector<EpisodeDetection>> DetectOnSplit(
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
             .count();
   }
-  return DetectOnTest(bundle, dataset, test, options);
+  absl::StatusOr<std::vector<EpisodeDetection>> detections =
+      DetectOnTest(bundle, dataset, test, options);
+  if (bundle_out != nullptr) *bundle_out = std::move(bundle);
+  return detections;
 }
 
 DetectionSummary SummariseDetection(

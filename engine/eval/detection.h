@@ -3,6 +3,8 @@
 // over every test episode as a session would run it, step by step.
 #pragma once
 
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -26,6 +28,12 @@ struct DetectionOptions {
   double early_tolerance_s = 1.0;
 };
 
+// The labelled onset of an anomalous episode: the manifest's onset_t, else
+// the time of its first step not labelled `safe` (of its first step when
+// there is none); nothing for a safe episode.
+std::optional<double> LabelledOnsetTime(const Episode& episode,
+                                        const std::string& safe);
+
 // What the trained detector (from `bundle`) and the rules do on the `test`
 // episodes. InvalidArgument naming the episode for one that does not
 // encode.
@@ -34,11 +42,13 @@ struct DetectionOptions {
     const std::vector<int>& test, const DetectionOptions& options);
 
 // Trains the detector on `train` (with `seed`) and runs DetectOnTest;
-// `train_seconds` receives the training time.
+// `train_seconds` receives the training time and `bundle` (if not null) the
+// trained detector.
 [[nodiscard]] absl::StatusOr<std::vector<EpisodeDetection>> DetectOnSplit(
     const Dataset& dataset, const std::vector<int>& train,
     const std::vector<int>& test, uint64_t seed,
-    const DetectionOptions& options, double* train_seconds);
+    const DetectionOptions& options, double* train_seconds,
+    v1::ModelBundle* bundle = nullptr);
 
 // The figures of every method over the splits' detections.
 DetectionSummary SummariseDetection(

@@ -7,6 +7,8 @@
 #include <utility>
 #include <vector>
 
+#include "engine/eval/metrics.h"
+
 namespace wentwrong::eval {
 
 const char* DetectionMethodName(DetectionMethod method) {
@@ -22,18 +24,6 @@ const char* DetectionMethodName(DetectionMethod method) {
 }
 
 namespace {
-
-// Mean and median of `values` (0 and 0 when empty).
-std::pair<double, double> MeanMedian(std::vector<double> values) {
-  if (values.empty()) return {0, 0};
-  double sum = 0;
-  for (double v : values) sum += v;
-  std::sort(values.begin(), values.end());
-  const size_t n = values.size();
-  const double median =
-      n % 2 == 1 ? values[n / 2] : (values[n / 2 - 1] + values[n / 2]) / 2;
-  return {sum / static_cast<double>(n), median};
-}
 
 double Rate(int n, int d) { return d > 0 ? static_cast<double>(n) / d : 0.0; }
 

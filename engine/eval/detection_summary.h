@@ -32,6 +32,9 @@ struct EpisodeDetection {
   // the first step not labelled safe.
   std::optional<double> onset_t;
   std::array<MethodDetection, kNumDetectionMethods> methods;
+  // The step of the first detection of any method: where a session's
+  // detection (and its identification at detection) comes.
+  std::optional<int> first_step;
 };
 
 // One detector on the anomalous episodes of one cause.

@@ -1,5 +1,6 @@
 #include "engine/eval/metrics.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
@@ -126,6 +127,17 @@ MeanStd Summarise(const std::vector<double>& values) {
   for (double v : values) squares += (v - out.mean) * (v - out.mean);
   out.std = std::sqrt(squares / (out.n - 1));
   return out;
+}
+
+std::pair<double, double> MeanMedian(std::vector<double> values) {
+  if (values.empty()) return {0, 0};
+  double sum = 0;
+  for (double v : values) sum += v;
+  std::sort(values.begin(), values.end());
+  const size_t n = values.size();
+  const double median =
+      n % 2 == 1 ? values[n / 2] : (values[n / 2 - 1] + values[n / 2]) / 2;
+  return {sum / static_cast<double>(n), median};
 }
 
 }  // namespace wentwrong::eval

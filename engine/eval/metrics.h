@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -70,5 +71,8 @@ struct MeanStd {
   int n = 0;
 };
 MeanStd Summarise(const std::vector<double>& values);
+
+// Mean and median of `values` (0 and 0 when empty).
+std::pair<double, double> MeanMedian(std::vector<double> values);
 
 }  // namespace wentwrong::eval

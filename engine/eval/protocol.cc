@@ -15,23 +15,19 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-// The gold cause of an episode: its manifest cause, or, when that is not a
-// class, the majority of its gold step labels.
-int GoldCause(const Dataset& dataset, const Episode& episode,
-              const Labels& gold, int num_classes) {
-  const int cause = ClassIndex(dataset.info, episode.info.cause());
-  if (cause >= 0) return cause;
-  return MajorityVote(gold, num_classes, {1, 1}).cause;
-}
-
 struct Job {
   int split;
   int engine;
 };
 
+// The first detection step of every test episode of each split (empty
+// without detection).
+using DetectionSteps = std::vector<std::vector<std::optional<int>>>;
+
 absl::StatusOr<SplitOutcome> RunJob(const Dataset& dataset, const Split& split,
                                     int split_index, const std::string& engine,
-                                    const EvalOptions& options) {
+                                    const EvalOptions& options,
+                                    const DetectionSteps& steps) {
   TrainOptions train_options;
   train_options.seed = options.split.seed + static_cast<uint64_t>(split_index);
   train_options.threads = 1;
@@ -47,14 +43,20 @@ absl::StatusOr<SplitOutcome> RunJob(const Dataset& dataset, const Split& split,
       train::EncodeEpisodes(trained.bundle, dataset, split.test));
   WW_ASSIGN_OR_RETURN(
       SplitOutcome outcome,
-      ScoreOnTest(*model, dataset, split.test, test, options.vote));
+      ScoreOnTest(*model, dataset, split.test, test, options.verdict.vote,
+                  steps.empty() ? nullptr : &steps[split_index]));
   outcome.train_seconds = trained.bundle.provenance().train_seconds();
+  if (options.keep_bundles) outcome.bundle = std::move(trained.bundle);
   return outcome;
 }
 
 absl::Status CheckOptions(const EvalOptions& options) {
   if (options.engines.empty()) {
     return absl::InvalidArgumentError("no engine to evaluate");
+  }
+  if (const std::string bad = CheckVerdictOptions(options.verdict);
+      !bad.empty()) {
+    return absl::InvalidArgumentError(bad);
   }
   if (options.threads < 1) {
     return absl::InvalidArgumentError(
@@ -119,7 +121,8 @@ using JobResults = std::vector<std::optional<absl::StatusOr<SplitOutcome>>>;
 // Runs the jobs on min(threads, jobs) threads, taking them in order; after a
 // failure no new job starts (those not run stay empty).
 JobResults RunJobs(const Dataset& dataset, const std::vector<Split>& splits,
-                   const std::vector<Job>& jobs, const EvalOptions& options) {
+                   const std::vector<Job>& jobs, const EvalOptions& options,
+                   const DetectionSteps& steps) {
   const int workers =
       std::min<int>(options.threads, static_cast<int>(jobs.size()));
   JobResults results(jobs.size());
@@ -135,7 +138,7 @@ JobResults RunJobs(const Dataset& dataset, const std::vector<Split>& splits,
       const std::string& engine = options.engines[job.engine];
       const auto job_start = Clock::now();
       absl::StatusOr<SplitOutcome> r =
-          RunJob(dataset, splits[job.split], job.split, engine, options);
+          RunJob(dataset, splits[job.split], job.split, engine, options, steps);
       if (!r.ok()) failed = true;
       const auto now = Clock::now();
       std::lock_guard<std::mutex> lock(mu);
@@ -155,20 +158,26 @@ JobResults RunJobs(const Dataset& dataset, const std::vector<Split>& splits,
 }
 
 // Detection on every split, on up to options.threads threads; the first
-// error in split order, prefixed with the split.
-absl::StatusOr<DetectionSummary> RunDetection(const Dataset& dataset,
-                                              const std::vector<Split>& splits,
-                                              const EvalOptions& options) {
+// error in split order, prefixed with the split. The detections of each
+// split go to `detections`.
+absl::StatusOr<DetectionSummary> RunDetection(
+    const Dataset& dataset, const std::vector<Split>& splits,
+    const EvalOptions& options,
+    std::vector<std::vector<EpisodeDetection>>* detections,
+    std::vector<v1::ModelBundle>* bundles) {
   const int n = static_cast<int>(splits.size());
   std::vector<std::optional<absl::StatusOr<std::vector<EpisodeDetection>>>>
       results(n);
   std::vector<double> seconds(n, 0.0);
+  bundles->assign(options.keep_bundles ? n : 0, v1::ModelBundle());
   std::atomic<int> next{0};
   auto worker = [&] {
     for (int s = next++; s < n; s = next++) {
       results[s] = DetectOnSplit(dataset, splits[s].train, splits[s].test,
                                  options.split.seed + static_cast<uint64_t>(s),
-                                 options.detection, &seconds[s]);
+                                 options.detection, &seconds[s],
+                                 options.keep_bundles ? &(*bundles)[s]
+                                                      : nullptr);
     }
   };
   std::vector<std::thread> threads;
@@ -177,7 +186,7 @@ absl::StatusOr<DetectionSummary> RunDetection(const Dataset& dataset,
   }
   worker();
   for (std::thread& t : threads) t.join();
-  std::vector<std::vector<EpisodeDetection>> detections;
+  detections->clear();
   double total_seconds = 0;
   for (int s = 0; s < n; ++s) {
     if (!results[s]->ok()) {
@@ -186,23 +195,36 @@ absl::StatusOr<DetectionSummary> RunDetection(const Dataset& dataset,
           st.code(),
           absl::StrCat("split ", s + 1, ", detector: ", st.message()));
     }
-    detections.push_back(std::move(**results[s]));
+    detections->push_back(std::move(**results[s]));
     total_seconds += seconds[s];
   }
-  return SummariseDetection(detections, options.detection, total_seconds / n);
+  return SummariseDetection(*detections, options.detection, total_seconds / n);
 }
 
 }  // namespace
 
+int GoldCause(const Dataset& dataset, const Episode& episode,
+              const Labels& gold, int num_classes) {
+  const int cause = ClassIndex(dataset.info, episode.info.cause());
+  if (cause >= 0) return cause;
+  return MajorityVote(gold, num_classes, {1, 1}).cause;
+}
+
 absl::StatusOr<SplitOutcome> ScoreOnTest(
     const Engine& engine, const Dataset& dataset, const std::vector<int>& test,
-    const std::vector<LabelledSequence>& sequences, const VoteOptions& vote) {
+    const std::vector<LabelledSequence>& sequences, const VoteOptions& vote,
+    const std::vector<std::optional<int>>* detection_steps) {
   const int n = engine.num_classes();
   if (test.size() != sequences.size()) {
     return absl::InvalidArgumentError("test episodes and sequences differ");
   }
-  SplitOutcome out{ConfusionMatrix(n), ConfusionMatrix(n), ConfusionMatrix(n),
-                   0.0};
+  if (detection_steps != nullptr && detection_steps->size() != test.size()) {
+    return absl::InvalidArgumentError("test episodes and detections differ");
+  }
+  SplitOutcome out;
+  out.steps = ConfusionMatrix(n);
+  out.cases = ConfusionMatrix(n);
+  out.cases_all = ConfusionMatrix(n);
   for (size_t i = 0; i < test.size(); ++i) {
     const LabelledSequence& seq = sequences[i];
     absl::StatusOr<Labelling> labelled = engine.Label(seq.x);
@@ -213,9 +235,26 @@ absl::StatusOr<SplitOutcome> ScoreOnTest(
     }
     WW_RETURN_IF_ERROR(out.steps.AddLabels(seq.y, labelled->labels));
     const int gold = GoldCause(dataset, dataset.episodes[test[i]], seq.y, n);
-    const int voted = MajorityVote(labelled->labels, n, vote).cause;
+    EpisodeVerdicts& verdicts = out.verdicts.emplace_back();
+    verdicts.at_end = VerdictOf(engine.name(), *labelled, n, vote);
+    const int voted = verdicts.at_end.cause;
     WW_RETURN_IF_ERROR(out.cases_all.Add(gold, voted));
     if (gold != kSafeClass) WW_RETURN_IF_ERROR(out.cases.Add(gold, voted));
+    const std::optional<int> detected =
+        detection_steps != nullptr ? (*detection_steps)[i] : std::nullopt;
+    if (!detected.has_value() || *detected < 0 ||
+        *detected >= static_cast<int>(seq.x.rows())) {
+      continue;
+    }
+    // What a session labels at its first detection: the steps so far.
+    const FeatureMatrix prefix = seq.x.topRows(*detected + 1);
+    absl::StatusOr<Labelling> early = engine.Label(prefix);
+    if (!early.ok()) {
+      return absl::Status(
+          early.status().code(),
+          absl::StrCat("episode ", seq.id, ": ", early.status().message()));
+    }
+    verdicts.at_detection = VerdictOf(engine.name(), *early, n, vote);
   }
   return out;
 }
@@ -234,7 +273,22 @@ absl::StatusOr<EvalReport> RunEvaluation(const Dataset& dataset,
       jobs.push_back({s, e});
     }
   }
-  JobResults results = RunJobs(dataset, splits, jobs, options);
+  // Detection first: the engines' verdicts at the first detection need its
+  // step.
+  std::vector<std::vector<EpisodeDetection>> detections;
+  std::optional<DetectionSummary> detection;
+  DetectionSteps steps;
+  std::vector<v1::ModelBundle> detector_bundles;
+  if (options.detection.enabled) {
+    WW_ASSIGN_OR_RETURN(detection,
+                        RunDetection(dataset, splits, options, &detections,
+                                     &detector_bundles));
+    for (const auto& split : detections) {
+      std::vector<std::optional<int>>& s = steps.emplace_back();
+      for (const EpisodeDetection& d : split) s.push_back(d.first_step);
+    }
+  }
+  JobResults results = RunJobs(dataset, splits, jobs, options, steps);
   for (size_t j = 0; j < jobs.size(); ++j) {
     if (results[j].has_value() && !results[j]->ok()) {
       const absl::Status& s = results[j]->status();
@@ -271,10 +325,11 @@ absl::StatusOr<EvalReport> RunEvaluation(const Dataset& dataset,
                                         std::move(outcomes)));
     report.engines.push_back(std::move(summary));
   }
-  if (options.detection.enabled) {
-    WW_ASSIGN_OR_RETURN(report.detection,
-                        RunDetection(dataset, splits, options));
-  }
+  report.detection = std::move(detection);
+  report.detector_bundles = std::move(detector_bundles);
+  WW_ASSIGN_OR_RETURN(report.verdict,
+                      SummariseVerdict(dataset, splits, report.engines,
+                                       detections, options.verdict));
   report.wall_seconds =
       std::chrono::duration<double>(Clock::now() - start).count();
   return report;

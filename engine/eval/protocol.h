@@ -6,6 +6,7 @@
 
 #include <functional>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -15,7 +16,7 @@
 #include "engine/eval/split.h"
 #include "engine/eval/summary.h"
 #include "engine/identify/registry.h"
-#include "engine/identify/vote.h"
+#include "engine/identify/verdict.h"
 
 namespace wentwrong::eval {
 
@@ -42,13 +43,20 @@ struct EvalOptions {
   // trains with one thread and a seed that depends only on the split
   // (split.seed + split index), so the results do not depend on `threads`.
   int threads = 2;
-  // How a labelled test episode becomes a case verdict (default: the
-  // vote's defaults).
-  VoteOptions vote;
+  // How a labelled test episode becomes an engine's case verdict
+  // (verdict.vote), and how the engines' verdicts and the detection become
+  // the episode's end-to-end answer, as wentwrongd makes it (default:
+  // wentwrongd's defaults).
+  VerdictOptions verdict;
   // Detection: on every split the nominal detector is trained on the
   // training episodes (seed split.seed + split index) and scored with the
   // expectation rules on the test episodes (default: on, default options).
   DetectionOptions detection;
+  // Keep every split's trained bundles in the report (the engines' in
+  // EngineSummary::splits[s].bundle, the detector's in
+  // EvalReport::detector_bundles), so that the models the figures were
+  // measured on can be served (default false).
+  bool keep_bundles = false;
   // Called after every job, one call at a time; may be empty.
   std::function<void(const EvalProgress&)> progress;
 };
@@ -61,9 +69,27 @@ struct EvalOptions {
 
 // What `engine` does on the `test` episodes, given the encoded test
 // sequences: step confusion, case confusion over the anomalous episodes
-// (gold cause from the manifest) and over every episode. Exposed for tests.
+// (gold cause from the manifest) and over every episode, and per episode its
+// verdict at End and, where detection_steps (one per test episode, or null)
+// has a step d, its verdict on steps 0 … d. Exposed for tests.
 [[nodiscard]] absl::StatusOr<SplitOutcome> ScoreOnTest(
     const Engine& engine, const Dataset& dataset, const std::vector<int>& test,
-    const std::vector<LabelledSequence>& sequences, const VoteOptions& vote);
+    const std::vector<LabelledSequence>& sequences, const VoteOptions& vote,
+    const std::vector<std::optional<int>>* detection_steps = nullptr);
+
+// The gold cause of an episode: its manifest cause, or, when that is not a
+// class, the majority of `gold`, its step labels.
+int GoldCause(const Dataset& dataset, const Episode& episode,
+              const Labels& gold, int num_classes);
+
+// The end-to-end answers of the test episodes of every split: the engines'
+// verdicts (engines[e].splits[s].verdicts) and the detection steps
+// (detections[s][i].first_step; empty `detections`: no detector) made into
+// the episode's answer by DecideAnswer with `options`.
+[[nodiscard]] absl::StatusOr<VerdictSummary> SummariseVerdict(
+    const Dataset& dataset, const std::vector<Split>& splits,
+    const std::vector<EngineSummary>& engines,
+    const std::vector<std::vector<EpisodeDetection>>& detections,
+    const VerdictOptions& options);
 
 }  // namespace wentwrong::eval

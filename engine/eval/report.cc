@@ -8,6 +8,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "engine/core/status_macros.h"
+#include "engine/eval/verdict_report.h"
 #include "nlohmann/json.hpp"
 
 namespace wentwrong::eval {
@@ -286,6 +287,9 @@ std::string FormatTable(const EvalReport& report) {
                       absl::StrFormat("%.2f\n", f.early_false_alarm_rate));
     }
   }
+  if (report.verdict.has_value()) {
+    report_internal::AppendVerdictRows(*report.verdict, &out);
+  }
   return out;
 }
 
@@ -308,6 +312,10 @@ std::string ResultsJson(const EvalReport& report) {
   if (report.detection.has_value()) {
     j["detection"] = DetectionJson(*report.detection);
   }
+  if (report.verdict.has_value()) {
+    j["verdict"] =
+        report_internal::VerdictJson(*report.verdict, report.classes);
+  }
   j["test_ids"] = report.test_ids;
   return j.dump(2, ' ', false, Json::error_handler_t::replace) + "\n";
 }
@@ -327,6 +335,10 @@ std::string ReportMarkdown(const EvalReport& report) {
   AppendCaseTable(report, &out);
   if (report.detection.has_value()) {
     AppendDetectionTable(*report.detection, &out);
+  }
+  if (report.verdict.has_value()) {
+    report_internal::AppendVerdictMarkdown(*report.verdict, report.classes,
+                                           &out);
   }
   for (const EngineSummary& e : report.engines) {
     AppendEngineMatrices(report, e, &out);

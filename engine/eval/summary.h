@@ -10,6 +10,8 @@
 #include "absl/status/statusor.h"
 #include "engine/eval/detection_summary.h"
 #include "engine/eval/metrics.h"
+#include "engine/eval/verdict_summary.h"
+#include "wentwrong/v1/model.pb.h"
 
 namespace wentwrong::eval {
 
@@ -19,6 +21,11 @@ struct SplitOutcome {
   ConfusionMatrix cases;      // anomalous test episodes: cause vs voted cause
   ConfusionMatrix cases_all;  // every test episode, safe ones included
   double train_seconds = 0;
+  // Per test episode (the split's test order), the engine's verdicts at End
+  // and at the first detection, for the end-to-end verdict.
+  std::vector<EpisodeVerdicts> verdicts;
+  // The trained bundle, when EvalOptions::keep_bundles.
+  std::optional<v1::ModelBundle> bundle;
 };
 
 struct MetricSummary {
@@ -71,6 +78,10 @@ struct EvalReport {
   std::vector<EngineSummary> engines;
   // Detection figures, when the evaluation scored detection.
   std::optional<DetectionSummary> detection;
+  // The end-to-end verdict: what the service answers (always made).
+  std::optional<VerdictSummary> verdict;
+  // With EvalOptions::keep_bundles and detection, each split's detector.
+  std::vector<v1::ModelBundle> detector_bundles;
   double wall_seconds = 0;
 };
 

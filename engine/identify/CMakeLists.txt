@@ -1,6 +1,8 @@
-# The Engine interface and the vote, shared by every engine.
-add_library(wentwrong_identify_base vote.cc)
-target_link_libraries(wentwrong_identify_base PUBLIC wentwrong_core wentwrong_proto absl::status absl::statusor)
+# The Engine interface, the vote and the episode's verdict, shared by every
+# engine, the service and the evaluation.
+add_library(wentwrong_identify_base vote.cc verdict.cc)
+target_link_libraries(wentwrong_identify_base PUBLIC wentwrong_core wentwrong_proto absl::status absl::statusor
+  PRIVATE absl::strings)
 
 add_subdirectory(lstm)
 add_subdirectory(hmm)

@@ -170,7 +170,7 @@ TEST(IdentifyTest, UnknownThresholdDecides) {
   flag->set_kind(v1::PlanEvent::KIND_ANOMALY_DETECTED);
   flag->set_t(e.steps[60].observation().t());
   SessionOptions lax;
-  lax.unknown_confidence = 0;
+  lax.verdict.unknown_confidence = 0;
   const v1::Identification id = Final(request, lax);
   bool any_anomaly = false;
   for (const auto& v : id.verdicts()) any_anomaly |= v.cause() != "SAFE";
@@ -180,7 +180,7 @@ TEST(IdentifyTest, UnknownThresholdDecides) {
   EXPECT_NE(id.cause(), kUnknownCause);
 
   SessionOptions strict;
-  strict.unknown_confidence = 1.0;
+  strict.verdict.unknown_confidence = 1.0;
   const v1::Identification strict_id = Final(request, strict);
   bool all_below = true;
   for (const auto& v : strict_id.verdicts()) {

@@ -68,7 +68,7 @@ TEST(SessionIdentifyTest, NothingDetectedUnderANominalDetectorIsSafe) {
 TEST(SessionIdentifyTest, WithoutRequireDetectionTheConsensusStands) {
   const Episode& episode = FindEpisode("ep007-dis-push");
   SessionOptions options;
-  options.require_detection = false;
+  options.verdict.require_detection = false;
   EXPECT_EQ(IdentifyEpisode(episode, options, true, {}).cause(), "DIS");
   // Nor is detection required from a set without a nominal detector.
   EXPECT_EQ(IdentifyEpisode(episode, SessionOptions{}, false, {}).cause(),

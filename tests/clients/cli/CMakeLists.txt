@@ -8,3 +8,9 @@ if(TARGET wentwrong)
   add_dependencies(train_command_test wentwrong)
   add_dependencies(eval_command_test wentwrong)
 endif()
+# eval's verdict against a real wentwrongd serving the same models.
+ww_test(eval_verdict_test eval_verdict_test.cc
+  LIBS nlohmann_json::nlohmann_json absl::strings)
+if(TARGET wentwrong AND TARGET wentwrongd)
+  add_dependencies(eval_verdict_test wentwrong wentwrongd)
+endif()

@@ -95,8 +95,11 @@ TEST(SummariseTest, MeanAndSampleStd) {
 
 SplitOutcome Outcome(const Labels& gold, const Labels& predicted,
                      double seconds) {
-  SplitOutcome s{ConfusionMatrix(3), ConfusionMatrix(3), ConfusionMatrix(3),
-                 seconds};
+  SplitOutcome s;
+  s.steps = ConfusionMatrix(3);
+  s.cases = ConfusionMatrix(3);
+  s.cases_all = ConfusionMatrix(3);
+  s.train_seconds = seconds;
   EXPECT_TRUE(s.steps.AddLabels(gold, predicted).ok());
   return s;
 }

@@ -16,8 +16,11 @@ using ::testing::HasSubstr;
 using ::testing::Not;
 
 SplitOutcome Outcome(const Labels& gold, const Labels& predicted) {
-  SplitOutcome s{ConfusionMatrix(3), ConfusionMatrix(3), ConfusionMatrix(3),
-                 1.5};
+  SplitOutcome s;
+  s.steps = ConfusionMatrix(3);
+  s.cases = ConfusionMatrix(3);
+  s.cases_all = ConfusionMatrix(3);
+  s.train_seconds = 1.5;
   EXPECT_TRUE(s.steps.AddLabels(gold, predicted).ok());
   EXPECT_TRUE(s.cases.Add(1, 1).ok());
   EXPECT_TRUE(s.cases.Add(2, 1).ok());
