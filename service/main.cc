@@ -46,6 +46,7 @@ struct Flags {
   double unknown_confidence;
   int64_t threads;
   bool require_detection;
+  bool engines_detect;
   std::string dashboard_dir;
   int64_t dashboard_max_watchers;
   int64_t dashboard_queue;
@@ -124,6 +125,10 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
   set.AddBool("require-detection", &f.require_detection,
               "with a nominal detector, an episode nothing was detected in "
               "is safe whatever the engines voted");
+  set.AddBool("engines-detect", &f.engines_detect,
+              "with --require-detection, an episode also counts as detected "
+              "when more than half of the engines are confident of an "
+              "anomaly cause (docs/detection.md)");
   set.AddString("dashboard-dir", &f.dashboard_dir,
                 "the dashboard page's folder, served at / (default: "
                 "<bin>/../dashboard when it exists; empty: no page)");
@@ -307,6 +312,7 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
       static_cast<uint32_t>(f.max_batch_samples);
   options->session.verdict.unknown_confidence = f.unknown_confidence;
   options->session.verdict.require_detection = f.require_detection;
+  options->session.verdict.engines_detect = f.engines_detect;
   options->session.raw.max_wait_seconds = f.raw_max_wait;
   options->session.raw.max_audio_chunk_bytes =
       static_cast<uint32_t>(f.max_audio_chunk_bytes);
@@ -381,6 +387,7 @@ int main(int argc, char** argv) {
           defaults.session.verdict.unknown_confidence,
           defaults.threads,
           defaults.session.verdict.require_detection,
+          defaults.session.verdict.engines_detect,
           DefaultDashboardDir(),
           defaults.dashboard.max_watchers,
           defaults.dashboard.queue_length,

@@ -56,6 +56,7 @@ struct EvalFlags {
   int64_t rule_persistence = detect::ExpectationOptions{}.persistence;
   double unknown_confidence = VerdictOptions{}.unknown_confidence;
   bool require_detection = VerdictOptions{}.require_detection;
+  bool engines_detect = VerdictOptions{}.engines_detect;
   std::string keep_models;
 };
 
@@ -93,6 +94,10 @@ void AddFlags(FlagSet& flags, EvalFlags* f) {
   flags.AddBool("require-detection", &f->require_detection,
                 "the verdict: an episode in which nothing was detected is "
                 "safe (as wentwrongd's flag)");
+  flags.AddBool("engines-detect", &f->engines_detect,
+                "the verdict: with --require-detection, more than half of "
+                "the engines confident of an anomaly also detect (as "
+                "wentwrongd's flag)");
   flags.AddString("keep-models", &f->keep_models,
                   "also write each split's trained engines and detector as "
                   "model set eval-split-N in this folder, to serve what was "
@@ -115,6 +120,7 @@ absl::StatusOr<eval::EvalOptions> MakeOptions(const EvalFlags& f) {
   options.verdict.vote.min_anomaly_steps = static_cast<int>(f.min_steps);
   options.verdict.unknown_confidence = f.unknown_confidence;
   options.verdict.require_detection = f.require_detection;
+  options.verdict.engines_detect = f.engines_detect;
   options.keep_bundles = !f.keep_models.empty();
   options.detection.enabled = f.detection;
   f.detector_flags.ApplyTo(&options.detection.detector);

@@ -16,6 +16,21 @@ std::optional<double> StepTime(const Episode& e, int step) {
   return e.steps[step].observation().t();
 }
 
+// The gates at_end_by_gate compares: name and options.
+std::vector<std::pair<std::string, VerdictOptions>> Gates(
+    const VerdictOptions& options) {
+  std::vector<std::pair<std::string, VerdictOptions>> gates(3, {"", options});
+  gates[0].first = "detector";
+  gates[0].second.require_detection = true;
+  gates[0].second.engines_detect = false;
+  gates[1].first = "detector or engines";
+  gates[1].second.require_detection = true;
+  gates[1].second.engines_detect = true;
+  gates[2].first = "none";
+  gates[2].second.require_detection = false;
+  return gates;
+}
+
 }  // namespace
 
 absl::StatusOr<VerdictSummary> SummariseVerdict(
@@ -39,6 +54,8 @@ absl::StatusOr<VerdictSummary> SummariseVerdict(
   if (summary.nominal_detector && detections.size() != splits.size()) {
     return absl::InvalidArgumentError("detections and splits differ");
   }
+  const auto gates = Gates(options);
+  std::vector<std::vector<EpisodeAnswerRecord>> by_gate(gates.size());
   for (size_t s = 0; s < splits.size(); ++s) {
     const std::vector<int>& test = splits[s].test;
     for (size_t i = 0; i < test.size(); ++i) {
@@ -80,6 +97,12 @@ absl::StatusOr<VerdictSummary> SummariseVerdict(
       r.at_end = DecideAnswer(at_end, r.detection_step,
                               summary.nominal_detector, options);
       r.at_end_onset_t = StepTime(episode, r.at_end.onset_step);
+      for (size_t g = 0; g < gates.size(); ++g) {
+        EpisodeAnswerRecord& gated = by_gate[g].emplace_back(r);
+        gated.at_end = DecideAnswer(at_end, r.detection_step,
+                                    summary.nominal_detector, gates[g].second);
+        gated.at_end_onset_t = StepTime(episode, gated.at_end.onset_step);
+      }
       if (r.detection_step.has_value() &&
           at_detection.size() == engines.size()) {
         r.at_detection =
@@ -91,6 +114,12 @@ absl::StatusOr<VerdictSummary> SummariseVerdict(
   }
   summary.at_end = SummariseAnswers(summary.episodes, num_classes, false);
   summary.at_detection = SummariseAnswers(summary.episodes, num_classes, true);
+  if (summary.nominal_detector) {
+    for (size_t g = 0; g < gates.size(); ++g) {
+      summary.at_end_by_gate.emplace_back(
+          gates[g].first, SummariseAnswers(by_gate[g], num_classes, false));
+    }
+  }
   return summary;
 }
 

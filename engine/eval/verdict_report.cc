@@ -68,15 +68,21 @@ Json VerdictJson(const VerdictSummary& v,
   }
   Json weights = Json::object();
   for (const auto& [engine, w] : v.options.weights) weights[engine] = w;
+  Json gates = Json::object();
+  for (const auto& [name, f] : v.at_end_by_gate) {
+    gates[name] = FiguresJson(f, classes);
+  }
   return Json{{"engines", v.engines},
               {"nominal_detector", v.nominal_detector},
               {"require_detection", v.options.require_detection},
+              {"engines_detect", v.options.engines_detect},
               {"unknown_confidence", v.options.unknown_confidence},
               {"rule", ConsensusRuleName(v.options.rule)},
               {"weights", weights},
               {"detected", v.detected},
               {"at_end", FiguresJson(v.at_end, classes)},
               {"at_detection", FiguresJson(v.at_detection, classes)},
+              {"at_end_by_gate", gates},
               {"episodes", episodes}};
 }
 
@@ -88,12 +94,13 @@ void AppendVerdictRows(const VerdictSummary& v, std::string* out) {
           "%.2f)\n",
           ConsensusRuleName(v.options.rule), absl::StrJoin(v.engines, ","),
           !v.nominal_detector ? "no detector"
-          : v.options.require_detection ? "safe unless detected"
-                                        : "not gated by detection",
+          : !v.options.require_detection ? "not gated by detection"
+          : v.options.engines_detect ? "safe unless detected or engines detect"
+                                     : "safe unless detected",
           v.options.unknown_confidence));
   const auto row = [&](const char* name, const AnswerFigures& f) {
     absl::StrAppend(
-        out, absl::StrFormat("%-11s anomalous %s  every episode %s  safe %s  "
+        out, absl::StrFormat("%-28s anomalous %s  every episode %s  safe %s  "
                              "onset error median %.2f s\n",
                              name,
                              Fraction(f.anomalous_accuracy, f.anomalous_right,
@@ -104,6 +111,9 @@ void AppendVerdictRows(const VerdictSummary& v, std::string* out) {
   };
   row("at End", v.at_end);
   if (v.nominal_detector) row("at detect.", v.at_detection);
+  for (const auto& [name, f] : v.at_end_by_gate) {
+    row(absl::StrCat("gate: ", name).c_str(), f);
+  }
 }
 
 void AppendVerdictMarkdown(const VerdictSummary& v,
@@ -121,9 +131,11 @@ void AppendVerdictMarkdown(const VerdictSummary& v,
           "was detected counts as answered safe).\n\n",
           ConsensusRuleName(v.options.rule), absl::StrJoin(v.engines, ", "),
           !v.nominal_detector ? "no detector was trained"
-          : v.options.require_detection
-              ? "an episode in which nothing was detected is safe"
-              : "the answer is not gated by detection",
+          : !v.options.require_detection ? "the answer is not gated by detection"
+          : v.options.engines_detect
+              ? "an episode in which nothing was detected, by the detector "
+                "or by most engines, is safe"
+              : "an episode in which nothing was detected is safe",
           v.options.unknown_confidence),
       "| answer | anomalous episodes | every episode | safe episodes | "
       "onset error mean s | median s |\n|---|---|---|---|---|---|\n");
@@ -138,6 +150,9 @@ void AppendVerdictMarkdown(const VerdictSummary& v,
   };
   row("at End", v.at_end);
   if (v.nominal_detector) row("at first detection", v.at_detection);
+  for (const auto& [name, f] : v.at_end_by_gate) {
+    row(absl::StrCat("at End, gate: ", name).c_str(), f);
+  }
   const std::vector<std::string> labels = AnswerLabels(classes);
   absl::StrAppend(out, "\nAt End, gold (rows) against the answer:\n\n",
                   "| gold \\ answer | ", absl::StrJoin(labels, " | "),

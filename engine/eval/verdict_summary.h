@@ -7,6 +7,7 @@
 
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "engine/eval/metrics.h"
@@ -70,6 +71,11 @@ struct VerdictSummary {
   // detected counts as answered safe (nothing was said).
   AnswerFigures at_detection;
   int detected = 0;  // episodes with a detection
+  // The answer at End under each gate, the options otherwise the same:
+  // "detector" (require_detection, not engines_detect), "detector or
+  // engines" (both), "none" (not require_detection), so that one run shows
+  // what each gate would answer.
+  std::vector<std::pair<std::string, AnswerFigures>> at_end_by_gate;
   std::vector<EpisodeAnswerRecord> episodes;  // split, then test order
 };
 

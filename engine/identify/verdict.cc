@@ -107,15 +107,24 @@ EpisodeAnswer DecideAnswer(const std::vector<EngineVerdict>& verdicts,
                            const VerdictOptions& options) {
   const EpisodeAnswer consensus =
       Consensus(verdicts, options, [](const EngineVerdict&) { return true; });
-  if (!detection_step.has_value()) {
-    if (nominal_detector && options.require_detection) return {kSafeClass, -1};
-    return consensus;
-  }
-  // Something went wrong: only an engine confident of a known anomaly cause
-  // may name it.
+  // Only an engine confident of a known anomaly cause may name one that
+  // was detected.
   auto confident = [&](const EngineVerdict& v) {
     return v.cause != kSafeClass && v.confidence >= options.unknown_confidence;
   };
+  if (!detection_step.has_value()) {
+    if (!nominal_detector || !options.require_detection) return consensus;
+    if (options.engines_detect) {
+      double all = 0, anomalous = 0;
+      for (const EngineVerdict& v : verdicts) {
+        const double w = WeightOf(v, options);
+        all += w;
+        if (confident(v)) anomalous += w;
+      }
+      if (anomalous > all / 2) return Consensus(verdicts, options, confident);
+    }
+    return {kSafeClass, -1};
+  }
   if (std::none_of(verdicts.begin(), verdicts.end(), confident)) {
     return {kUnknownClass, *detection_step};
   }

@@ -43,6 +43,11 @@ struct VerdictOptions {
   // the paper (wentwrongd --require-detection). Each engine's verdict is
   // still reported as it voted.
   bool require_detection = true;
+  // With require_detection, the engines may also detect: when more than
+  // half of the verdicts' weight names an anomaly cause with confidence >=
+  // unknown_confidence, the episode counts as detected by its engines
+  // (wentwrongd --engines-detect; docs/detection.md says why).
+  bool engines_detect = false;
   // The consensus rule (default: the plain majority).
   ConsensusRule rule = ConsensusRule::kMajority;
   // Per engine name, the weight of its verdict under kWeighted (>= 0).
@@ -87,8 +92,11 @@ struct EpisodeAnswer {
 // step, if anything was detected; `nominal_detector` says a nominal
 // detector watched the episode.
 //
-// - Nothing detected: safe when nominal_detector and
-//   options.require_detection; else the consensus of the verdicts.
+// - Nothing detected: with nominal_detector and options.require_detection,
+//   safe, unless options.engines_detect and the engines detect (more than
+//   half of the verdicts' weight is on confident anomaly verdicts): then
+//   the consensus of the confident anomaly verdicts; without
+//   nominal_detector or require_detection, the consensus of the verdicts.
 // - Detected: the consensus of the verdicts if it is an anomaly cause; if
 //   the consensus is safe, the consensus of the verdicts of an anomaly cause
 //   with confidence >= unknown_confidence; UNKNOWN (onset: the detection's

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
@@ -89,14 +90,14 @@ std::map<std::string, Answers> ReadAnswers(const fs::path& file) {
 
 void ExpectSameAnswers(const fs::path& data, const fs::path& scratch,
                        const std::string& engines,
-                       const std::string& verdict_flags) {
+                       const std::vector<std::string>& verdict_flags) {
   const fs::path report = scratch / "report";
   const fs::path models = scratch / "models";
   testing::CommandResult r = RunWentwrong(
       absl::StrCat("eval --data '", data.string(), "' --out '",
                    report.string(), "' --engines ", engines,
                    " --splits 1 --quiet --keep-models '", models.string(),
-                   "' ", verdict_flags),
+                   "' ", absl::StrJoin(verdict_flags, " ")),
       scratch);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json results =
@@ -105,7 +106,7 @@ void ExpectSameAnswers(const fs::path& data, const fs::path& scratch,
   ASSERT_TRUE(verdict["episodes"].is_array());
   ASSERT_FALSE(verdict["episodes"].empty());
 
-  Daemon daemon(models, "eval-split-1", scratch, {verdict_flags});
+  Daemon daemon(models, "eval-split-1", scratch, verdict_flags);
   ASSERT_GT(daemon.port(), 0) << "wentwrongd did not get ready";
   const fs::path answers_file = scratch / "answers.jsonl";
   r = RunWentwrong(absl::StrCat("replay --server 127.0.0.1:", daemon.port(),
@@ -141,12 +142,18 @@ class EvalVerdictTest : public ::testing::Test {
 
 TEST_F(EvalVerdictTest, EqualsWhatWentwrongdAnswersOnReplay) {
   ExpectSameAnswers(testing::SampleData(scratch_), scratch_, "hmm,crf-arow",
-                    "--require-detection=true");
+                    {"--require-detection=true"});
 }
 
 TEST_F(EvalVerdictTest, EqualsWentwrongdWithoutTheGateToo) {
   ExpectSameAnswers(testing::SampleData(scratch_), scratch_, "hmm,crf-arow",
-                    "--require-detection=false");
+                    {"--require-detection=false"});
+}
+
+TEST_F(EvalVerdictTest, EqualsWentwrongdWhenTheEnginesMayDetect) {
+  ExpectSameAnswers(testing::SampleData(scratch_), scratch_, "hmm,crf-arow",
+                    {"--require-detection=true", "--engines-detect=true",
+                     "--unknown-confidence=0.4"});
 }
 
 }  // namespace

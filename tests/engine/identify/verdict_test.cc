@@ -70,6 +70,29 @@ TEST(DecideAnswerTest, NothingDetectedUnderADetectorIsSafe) {
   EXPECT_EQ(DecideAnswer(verdicts, std::nullopt, true, lax).cause, 1);
 }
 
+TEST(DecideAnswerTest, EnginesDetectWhenMostAreConfidentOfAnAnomaly) {
+  VerdictOptions options;
+  options.engines_detect = true;
+  // Three of four confident of an anomaly: detected by the engines; the
+  // cause is the consensus of those three.
+  const std::vector<EngineVerdict> most = {
+      V("a", 2, 40, 0.9), V("b", 1, 30, 0.8), V("c", 2, 35, 0.7),
+      V("d", kSafeClass, -1, 0.9)};
+  EXPECT_EQ(DecideAnswer(most, std::nullopt, true, options).cause, 2);
+  EXPECT_EQ(DecideAnswer(most, std::nullopt, true, options).onset_step, 40);
+  // Off: the gate holds.
+  EXPECT_EQ(DecideAnswer(most, std::nullopt, true, {}).cause, kSafeClass);
+  // Half is not more than half; an unconfident verdict does not count.
+  const std::vector<EngineVerdict> half = {
+      V("a", 2, 40, 0.9), V("b", 2, 30, 0.4), V("c", kSafeClass, -1, 0.9),
+      V("d", 1, 20, 0.8)};
+  EXPECT_EQ(DecideAnswer(half, std::nullopt, true, options).cause, kSafeClass);
+  // Weighted: the weights decide what "most" is.
+  options.rule = ConsensusRule::kWeighted;
+  options.weights = {{"a", 3.0}};
+  EXPECT_EQ(DecideAnswer(half, std::nullopt, true, options).cause, 2);
+}
+
 TEST(DecideAnswerTest, DetectedButSafeConsensusTakesTheConfidentAnomalies) {
   const std::vector<EngineVerdict> verdicts = {
       V("a", kSafeClass, -1, 0.9), V("b", kSafeClass, -1, 0.9),
