@@ -128,7 +128,7 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
   set.AddBool("engines-detect", &f.engines_detect,
               "with --require-detection, an episode also counts as detected "
               "when more than half of the engines are confident of an "
-              "anomaly cause (docs/detection.md)");
+              "anomaly cause (false: the paper's gate; docs/detection.md)");
   set.AddString("dashboard-dir", &f.dashboard_dir,
                 "the dashboard page's folder, served at / (default: "
                 "<bin>/../dashboard when it exists; empty: no page)");

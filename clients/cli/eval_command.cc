@@ -149,8 +149,8 @@ absl::Status KeepModels(const eval::EvalReport& report,
     if (!added.ok()) {
       std::error_code ec;
       std::filesystem::remove_all(writer.dir(), ec);
-      return absl::Status(added.code(), absl::StrCat("--keep-models: ",
-                                                     added.message()));
+      return absl::Status(added.code(),
+                          absl::StrCat("--keep-models: ", added.message()));
     }
     std::printf("split %d's models: %s\n", s + 1,
                 writer.dir().string().c_str());
@@ -165,7 +165,8 @@ absl::Status Evaluate(const EvalFlags& f) {
                       eval::RunEvaluation(dataset, options));
   std::printf("%s", eval::FormatTable(report).c_str());
   WW_RETURN_IF_ERROR(eval::WriteReport(report, f.out));
-  if (!f.keep_models.empty()) WW_RETURN_IF_ERROR(KeepModels(report, f.keep_models));
+  if (!f.keep_models.empty())
+    WW_RETURN_IF_ERROR(KeepModels(report, f.keep_models));
   std::printf("\n%d splits in %.1f s; report in %s/report.md\n", report.splits,
               report.wall_seconds, f.out.c_str());
   return absl::OkStatus();

@@ -173,11 +173,10 @@ absl::StatusOr<DetectionSummary> RunDetection(
   std::atomic<int> next{0};
   auto worker = [&] {
     for (int s = next++; s < n; s = next++) {
-      results[s] = DetectOnSplit(dataset, splits[s].train, splits[s].test,
-                                 options.split.seed + static_cast<uint64_t>(s),
-                                 options.detection, &seconds[s],
-                                 options.keep_bundles ? &(*bundles)[s]
-                                                      : nullptr);
+      results[s] = DetectOnSplit(
+          dataset, splits[s].train, splits[s].test,
+          options.split.seed + static_cast<uint64_t>(s), options.detection,
+          &seconds[s], options.keep_bundles ? &(*bundles)[s] : nullptr);
     }
   };
   std::vector<std::thread> threads;
@@ -280,9 +279,9 @@ absl::StatusOr<EvalReport> RunEvaluation(const Dataset& dataset,
   DetectionSteps steps;
   std::vector<v1::ModelBundle> detector_bundles;
   if (options.detection.enabled) {
-    WW_ASSIGN_OR_RETURN(detection,
-                        RunDetection(dataset, splits, options, &detections,
-                                     &detector_bundles));
+    WW_ASSIGN_OR_RETURN(
+        detection,
+        RunDetection(dataset, splits, options, &detections, &detector_bundles));
     for (const auto& split : detections) {
       std::vector<std::optional<int>>& s = steps.emplace_back();
       for (const EpisodeDetection& d : split) s.push_back(d.first_step);

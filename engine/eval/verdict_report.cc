@@ -93,21 +93,21 @@ void AppendVerdictRows(const VerdictSummary& v, std::string* out) {
           "\nverdict (what wentwrongd answers: %s of %s, %s, UNKNOWN below "
           "%.2f)\n",
           ConsensusRuleName(v.options.rule), absl::StrJoin(v.engines, ","),
-          !v.nominal_detector ? "no detector"
+          !v.nominal_detector            ? "no detector"
           : !v.options.require_detection ? "not gated by detection"
           : v.options.engines_detect ? "safe unless detected or engines detect"
                                      : "safe unless detected",
           v.options.unknown_confidence));
   const auto row = [&](const char* name, const AnswerFigures& f) {
     absl::StrAppend(
-        out, absl::StrFormat("%-28s anomalous %s  every episode %s  safe %s  "
-                             "onset error median %.2f s\n",
-                             name,
-                             Fraction(f.anomalous_accuracy, f.anomalous_right,
-                                      f.anomalous),
-                             Fraction(f.accuracy, f.right, f.episodes),
-                             Fraction(f.safe_accuracy, f.safe_right, f.safe),
-                             f.onset_error_median_s));
+        out, absl::StrFormat(
+                 "%-28s anomalous %s  every episode %s  safe %s  "
+                 "onset error median %.2f s\n",
+                 name,
+                 Fraction(f.anomalous_accuracy, f.anomalous_right, f.anomalous),
+                 Fraction(f.accuracy, f.right, f.episodes),
+                 Fraction(f.safe_accuracy, f.safe_right, f.safe),
+                 f.onset_error_median_s));
   };
   row("at End", v.at_end);
   if (v.nominal_detector) row("at detect.", v.at_detection);
@@ -131,7 +131,8 @@ void AppendVerdictMarkdown(const VerdictSummary& v,
           "was detected counts as answered safe).\n\n",
           ConsensusRuleName(v.options.rule), absl::StrJoin(v.engines, ", "),
           !v.nominal_detector ? "no detector was trained"
-          : !v.options.require_detection ? "the answer is not gated by detection"
+          : !v.options.require_detection
+              ? "the answer is not gated by detection"
           : v.options.engines_detect
               ? "an episode in which nothing was detected, by the detector "
                 "or by most engines, is safe"
@@ -163,7 +164,8 @@ void AppendVerdictMarkdown(const VerdictSummary& v,
   for (int g = 0; g < m.size(); ++g) {
     if (m.RowTotal(g) == 0) continue;
     absl::StrAppend(out, "| ", labels[g], " |");
-    for (int p = 0; p < m.size(); ++p) absl::StrAppend(out, " ", m.at(g, p), " |");
+    for (int p = 0; p < m.size(); ++p)
+      absl::StrAppend(out, " ", m.at(g, p), " |");
     out->append("\n");
   }
 }

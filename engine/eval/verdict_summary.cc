@@ -34,8 +34,8 @@ AnswerFigures SummariseAnswers(const std::vector<EpisodeAnswerRecord>& records,
       answer = r.at_detection.value_or(EpisodeAnswer{kSafeClass, -1});
       onset_t = r.at_detection_onset_t;
     }
-    const int column = answer.cause == kUnknownClass ? num_classes
-                                                     : answer.cause;
+    const int column =
+        answer.cause == kUnknownClass ? num_classes : answer.cause;
     if (r.gold >= 0 && r.gold < num_classes && column >= 0 &&
         column <= num_classes) {
       (void)f.confusion.Add(r.gold, column);

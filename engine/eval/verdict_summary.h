@@ -27,8 +27,8 @@ struct EpisodeVerdicts {
 struct EpisodeAnswerRecord {
   int split = 0;  // 0-based
   std::string id;
-  int gold = kSafeClass;           // the gold cause
-  std::optional<double> onset_t;   // the labelled onset (anomalous only)
+  int gold = kSafeClass;              // the gold cause
+  std::optional<double> onset_t;      // the labelled onset (anomalous only)
   std::optional<int> detection_step;  // the session's first detection
   std::optional<double> detection_t;
   EpisodeAnswer at_end;

@@ -57,12 +57,12 @@ EpisodeAnswer Consensus(const std::vector<EngineVerdict>& verdicts,
   const Tally* best_tally = nullptr;
   int best = kSafeClass;
   for (const auto& [cause, t] : tallies) {
-    const bool better =
-        best_tally == nullptr || t.weight > best_tally->weight ||
-        (t.weight == best_tally->weight &&
-         (t.earliest_onset < best_tally->earliest_onset ||
-          (t.earliest_onset == best_tally->earliest_onset &&
-           t.first_engine < best_tally->first_engine)));
+    const bool better = best_tally == nullptr ||
+                        t.weight > best_tally->weight ||
+                        (t.weight == best_tally->weight &&
+                         (t.earliest_onset < best_tally->earliest_onset ||
+                          (t.earliest_onset == best_tally->earliest_onset &&
+                           t.first_engine < best_tally->first_engine)));
     if (better) {
       best = cause;
       best_tally = &t;

@@ -46,8 +46,11 @@ struct VerdictOptions {
   // With require_detection, the engines may also detect: when more than
   // half of the verdicts' weight names an anomaly cause with confidence >=
   // unknown_confidence, the episode counts as detected by its engines
-  // (wentwrongd --engines-detect; docs/detection.md says why).
-  bool engines_detect = false;
+  // (wentwrongd --engines-detect). On by default: on real robot runs the
+  // nominal detector misses most anomalies the engines name, and on the
+  // simulated sets it answered no safe episode anomalous
+  // (docs/detection.md, section The verdict's gate).
+  bool engines_detect = true;
   // The consensus rule (default: the plain majority).
   ConsensusRule rule = ConsensusRule::kMajority;
   // Per engine name, the weight of its verdict under kWeighted (>= 0).

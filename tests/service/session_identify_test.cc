@@ -54,6 +54,7 @@ v1::Identification IdentifyEpisode(
 TEST(SessionIdentifyTest, NothingDetectedUnderANominalDetectorIsSafe) {
   const Episode& episode = FindEpisode("ep007-dis-push");
   SessionOptions options;
+  options.verdict.engines_detect = false;  // the paper's gate
   const v1::Identification id =
       IdentifyEpisode(episode, options, /*nominal_detector=*/true, {});
   // The engines still say what they voted ...
@@ -63,6 +64,22 @@ TEST(SessionIdentifyTest, NothingDetectedUnderANominalDetectorIsSafe) {
   // ... but with nothing detected the episode's cause is safe.
   EXPECT_EQ(id.cause(), testing::TestModels()->set.classes[kSafeClass]);
   EXPECT_FALSE(id.unknown());
+}
+
+TEST(SessionIdentifyTest, MostEnginesConfidentOfAnAnomalyDetectIt) {
+  // The default gate: nothing detected, but most engines are confident of
+  // DIS, so the episode is not answered safe.
+  const Episode& episode = FindEpisode("ep007-dis-push");
+  const v1::Identification id =
+      IdentifyEpisode(episode, SessionOptions{}, /*nominal_detector=*/true, {});
+  int confident = 0;
+  for (const v1::EngineVerdict& v : id.verdicts()) {
+    confident += v.cause() == "DIS" && v.confidence() >= 0.5;
+  }
+  ASSERT_GT(2 * confident, id.verdicts_size());
+  EXPECT_EQ(id.cause(), "DIS");
+  EXPECT_FALSE(id.unknown());
+  EXPECT_FALSE(id.has_detection());
 }
 
 TEST(SessionIdentifyTest, WithoutRequireDetectionTheConsensusStands) {

@@ -33,12 +33,13 @@ class Daemon {
   Daemon(const fs::path& models, const std::string& model_set,
          const fs::path& scratch, const std::vector<std::string>& extra) {
     const fs::path ready = scratch / "ready.json";
-    std::vector<std::string> args = {(testing::BinDir() / "wentwrongd").string(),
-                                     "--models=" + models.string(),
-                                     "--model-set=" + model_set,
-                                     "--grpc-address=127.0.0.1:0",
-                                     "--http-address=",
-                                     "--ready-file=" + ready.string()};
+    std::vector<std::string> args = {
+        (testing::BinDir() / "wentwrongd").string(),
+        "--models=" + models.string(),
+        "--model-set=" + model_set,
+        "--grpc-address=127.0.0.1:0",
+        "--http-address=",
+        "--ready-file=" + ready.string()};
     args.insert(args.end(), extra.begin(), extra.end());
     pid_ = fork();
     if (pid_ == 0) {
@@ -94,10 +95,10 @@ void ExpectSameAnswers(const fs::path& data, const fs::path& scratch,
   const fs::path report = scratch / "report";
   const fs::path models = scratch / "models";
   testing::CommandResult r = RunWentwrong(
-      absl::StrCat("eval --data '", data.string(), "' --out '",
-                   report.string(), "' --engines ", engines,
-                   " --splits 1 --quiet --keep-models '", models.string(),
-                   "' ", absl::StrJoin(verdict_flags, " ")),
+      absl::StrCat("eval --data '", data.string(), "' --out '", report.string(),
+                   "' --engines ", engines,
+                   " --splits 1 --quiet --keep-models '", models.string(), "' ",
+                   absl::StrJoin(verdict_flags, " ")),
       scratch);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json results =
@@ -142,7 +143,7 @@ class EvalVerdictTest : public ::testing::Test {
 
 TEST_F(EvalVerdictTest, EqualsWhatWentwrongdAnswersOnReplay) {
   ExpectSameAnswers(testing::SampleData(scratch_), scratch_, "hmm,crf-arow",
-                    {"--require-detection=true"});
+                    {"--require-detection=true", "--engines-detect=false"});
 }
 
 TEST_F(EvalVerdictTest, EqualsWentwrongdWithoutTheGateToo) {

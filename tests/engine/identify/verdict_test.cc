@@ -50,29 +50,39 @@ TEST(DecideAnswerTest, MajorityWithTheMostConfidentOnset) {
 }
 
 TEST(DecideAnswerTest, TiesGoToTheEarliestOnsetThenEngineOrder) {
-  EXPECT_EQ(DecideAnswer({V("a", 1, 40, 0.9), V("b", 2, 30, 0.9)}, 0, true, {})
-                .cause,
-            2);
-  EXPECT_EQ(DecideAnswer({V("a", 1, 30, 0.9), V("b", 2, 30, 0.9)}, 0, true, {})
-                .cause,
-            1);
+  EXPECT_EQ(
+      DecideAnswer({V("a", 1, 40, 0.9), V("b", 2, 30, 0.9)}, 0, true, {}).cause,
+      2);
+  EXPECT_EQ(
+      DecideAnswer({V("a", 1, 30, 0.9), V("b", 2, 30, 0.9)}, 0, true, {}).cause,
+      1);
+}
+
+// The paper's gate: engines_detect off.
+VerdictOptions PaperGate() {
+  VerdictOptions options;
+  options.engines_detect = false;
+  return options;
 }
 
 TEST(DecideAnswerTest, NothingDetectedUnderADetectorIsSafe) {
   const std::vector<EngineVerdict> verdicts = {V("a", 1, 40, 0.9),
                                                V("b", 1, 30, 0.9)};
-  EXPECT_EQ(DecideAnswer(verdicts, std::nullopt, true, {}).cause, kSafeClass);
-  EXPECT_EQ(DecideAnswer(verdicts, std::nullopt, true, {}).onset_step, -1);
+  EXPECT_EQ(DecideAnswer(verdicts, std::nullopt, true, PaperGate()).cause,
+            kSafeClass);
+  EXPECT_EQ(DecideAnswer(verdicts, std::nullopt, true, PaperGate()).onset_step,
+            -1);
   // Without a detector, or without require_detection, the consensus stands.
   EXPECT_EQ(DecideAnswer(verdicts, std::nullopt, false, {}).cause, 1);
-  VerdictOptions lax;
+  VerdictOptions lax = PaperGate();
   lax.require_detection = false;
   EXPECT_EQ(DecideAnswer(verdicts, std::nullopt, true, lax).cause, 1);
+  // The default gate lets most confident engines detect.
+  EXPECT_EQ(DecideAnswer(verdicts, std::nullopt, true, {}).cause, 1);
 }
 
 TEST(DecideAnswerTest, EnginesDetectWhenMostAreConfidentOfAnAnomaly) {
-  VerdictOptions options;
-  options.engines_detect = true;
+  VerdictOptions options;  // engines_detect: the default
   // Three of four confident of an anomaly: detected by the engines; the
   // cause is the consensus of those three.
   const std::vector<EngineVerdict> most = {
@@ -81,7 +91,8 @@ TEST(DecideAnswerTest, EnginesDetectWhenMostAreConfidentOfAnAnomaly) {
   EXPECT_EQ(DecideAnswer(most, std::nullopt, true, options).cause, 2);
   EXPECT_EQ(DecideAnswer(most, std::nullopt, true, options).onset_step, 40);
   // Off: the gate holds.
-  EXPECT_EQ(DecideAnswer(most, std::nullopt, true, {}).cause, kSafeClass);
+  EXPECT_EQ(DecideAnswer(most, std::nullopt, true, PaperGate()).cause,
+            kSafeClass);
   // Half is not more than half; an unconfident verdict does not count.
   const std::vector<EngineVerdict> half = {
       V("a", 2, 40, 0.9), V("b", 2, 30, 0.4), V("c", kSafeClass, -1, 0.9),
