@@ -51,6 +51,7 @@ struct Flags {
   int64_t threads;
   bool require_detection;
   bool weighted_consensus;
+  bool engines_detect;
   std::string dashboard_dir;
   int64_t dashboard_max_watchers;
   int64_t dashboard_queue;
@@ -149,6 +150,10 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
               "weigh each engine's verdict by the consensus weight its "
               "bundle carries (wentwrong train --tune); false: the plain "
               "majority");
+  set.AddBool("engines-detect", &f.engines_detect,
+              "with --require-detection, an episode also counts as detected "
+              "when more than half of the engines are confident of an "
+              "anomaly cause (false: the paper's gate; docs/detection.md)");
   set.AddString("dashboard-dir", &f.dashboard_dir,
                 "the dashboard page's folder, served at / (default: "
                 "<bin>/../dashboard when it exists; empty: no page)");
@@ -494,9 +499,10 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   options->session.max_plan_events = static_cast<uint32_t>(f.max_plan_events);
   options->session.max_batch_samples =
       static_cast<uint32_t>(f.max_batch_samples);
-  options->session.unknown_confidence = f.unknown_confidence;
-  options->session.require_detection = f.require_detection;
-  options->session.consensus.weighted = f.weighted_consensus;
+  options->session.verdict.unknown_confidence = f.unknown_confidence;
+  options->session.verdict.require_detection = f.require_detection;
+  options->session.verdict.engines_detect = f.engines_detect;
+  options->session.weighted_consensus = f.weighted_consensus;
   options->session.raw.max_wait_seconds = f.raw_max_wait;
   options->session.raw.max_audio_chunk_bytes =
       static_cast<uint32_t>(f.max_audio_chunk_bytes);
@@ -568,10 +574,11 @@ int main(int argc, char** argv) {
           defaults.drain_timeout_s,
           defaults.drain_tell_timeout_s,
           defaults.reload_every_s,
-          defaults.session.unknown_confidence,
+          defaults.session.verdict.unknown_confidence,
           defaults.threads,
-          defaults.session.require_detection,
-          defaults.session.consensus.weighted,
+          defaults.session.verdict.require_detection,
+          defaults.session.weighted_consensus,
+          defaults.session.verdict.engines_detect,
           DefaultDashboardDir(),
           defaults.dashboard.max_watchers,
           defaults.dashboard.queue_length,

@@ -27,15 +27,11 @@
 #include "engine/detect/expectations.h"
 #include "engine/evidence/evidence.h"
 #include "engine/fusion/raw_fusion.h"
-#include "engine/identify/consensus.h"
-#include "engine/identify/vote.h"
+#include "engine/identify/verdict.h"
 #include "service/serving_models.h"
 #include "wentwrong/v1/service.pb.h"
 
 namespace wentwrong::service {
-
-// The cause name for a detected anomaly no engine is confident about.
-inline constexpr char kUnknownCause[] = "UNKNOWN";
 
 // The largest answer (one EpisodeResponse, or an IdentifyResponse) the
 // server makes: gRPC's default receive limit for a client (4 MiB). A
@@ -98,22 +94,16 @@ struct SessionOptions {
   // camera at their rates several times over. A larger batch is refused
   // whole with RESOURCE_EXHAUSTED; the session goes on.
   uint32_t max_batch_samples = 256;
-  // A detected anomaly is UNKNOWN when no engine's confidence in its
-  // (known) cause reaches this (--unknown-confidence).
-  double unknown_confidence = 0.5;
-  // With a nominal detector in the model set, an episode in which nothing
-  // was detected (no detector, rule or robot flag fired) is safe: as in the
-  // paper, identification follows detection. Each engine's verdict is
-  // still reported as it voted (--require-detection; false: the consensus
-  // of the verdicts whether or not anything was detected).
-  bool require_detection = true;
+  // How the engines' verdicts and the detection make the episode's answer
+  // (engine/identify/verdict.h): the vote, --unknown-confidence (0.5),
+  // --require-detection (true), the consensus rule (the majority).
+  VerdictOptions verdict;
   detect::ExpectationOptions expectations;
   evidence::EvidenceOptions evidence;
-  VoteOptions vote;
-  // How the engines' verdicts make the cause (--weighted-consensus):
-  // weighted by the model set's consensus weights (default; each 1 when the set
-  // has none, the plain majority) or the plain majority.
-  ConsensusOptions consensus;
+  // Each engine's verdict weighed by the model set's consensus weights
+  // (wentwrong train --tune stores them; a set without any: the plain
+  // majority) (--weighted-consensus; false: always the plain majority).
+  bool weighted_consensus = true;
   // The fusion of raw samples: --raw-max-wait, --max-audio-chunk-bytes,
   // --max-detections, --raw-max-time-jump (engine/fusion/raw_fusion.h).
   fusion::RawFusionOptions raw;

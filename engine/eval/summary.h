@@ -11,6 +11,8 @@
 #include "engine/core/types.h"
 #include "engine/eval/detection_summary.h"
 #include "engine/eval/metrics.h"
+#include "engine/eval/verdict_summary.h"
+#include "wentwrong/v1/model.pb.h"
 
 namespace wentwrong::eval {
 
@@ -22,6 +24,11 @@ struct SplitOutcome {
   double train_seconds = 0;
   // Per test episode, the engine's step labels (for the consensus).
   std::vector<Labels> test_labels;
+  // Per test episode (the split's test order), the engine's verdicts at End
+  // and at the first detection, for the end-to-end verdict.
+  std::vector<EpisodeVerdicts> verdicts;
+  // The trained bundle, when EvalOptions::keep_bundles.
+  std::optional<v1::ModelBundle> bundle;
 };
 
 struct MetricSummary {
@@ -95,6 +102,10 @@ struct EvalReport {
   std::vector<TuningSummary> tuning;
   // Detection figures, when the evaluation scored detection.
   std::optional<DetectionSummary> detection;
+  // The end-to-end verdict: what the service answers (always made).
+  std::optional<VerdictSummary> verdict;
+  // With EvalOptions::keep_bundles and detection, each split's detector.
+  std::vector<v1::ModelBundle> detector_bundles;
   double wall_seconds = 0;
 };
 
