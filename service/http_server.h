@@ -62,6 +62,7 @@
 #include "service/service_core.h"
 
 namespace httplib {
+class ContentReader;
 class Server;
 struct Request;
 struct Response;
