@@ -46,11 +46,10 @@ absl::StatusOr<std::vector<EngineSummary>> RunAllBaselines(
           absl::StrCat("split ", s + 1, ", baselines: ", r.status().message()));
     }
     for (size_t b = 0; b < r->size(); ++b) {
-      outcomes[b].push_back({ConfusionMatrix(n),
-                             std::move((*r)[b].cases),
-                             std::move((*r)[b].cases_all),
-                             0.0,
-                             {}});
+      SplitOutcome& o = outcomes[b].emplace_back();
+      o.steps = ConfusionMatrix(n);
+      o.cases = std::move((*r)[b].cases);
+      o.cases_all = std::move((*r)[b].cases_all);
     }
   }
   std::vector<EngineSummary> out;
@@ -306,8 +305,10 @@ absl::StatusOr<EngineSummary> ScoreConsensus(
                                    static_cast<int>(chosen[s][e].total), n);
       report->consensus_weights[e].push_back(weights[e]);
     }
-    SplitOutcome out{
-        ConfusionMatrix(n), ConfusionMatrix(n), ConfusionMatrix(n), 0.0, {}};
+    SplitOutcome out;
+    out.steps = ConfusionMatrix(n);
+    out.cases = ConfusionMatrix(n);
+    out.cases_all = ConfusionMatrix(n);
     for (size_t i = 0; i < splits[s].test.size(); ++i) {
       const Episode& episode = dataset.episodes[splits[s].test[i]];
       Labels gold;

@@ -40,7 +40,7 @@ TEST_F(TrainCommandTest, TrainsEveryEngineIntoANewCompleteVersion) {
   absl::StatusOr<model::ModelSetVersion> set =
       model::FindNewestComplete(scratch_ / "models", "default");
   ASSERT_TRUE(set.ok()) << set.status();
-  ASSERT_EQ(set->bundles.size(), 4u);
+  ASSERT_EQ(set->bundles.size(), 5u);  // lstm, hmm, crf-lbfgs, crf-arow, forest
   EXPECT_EQ(set->bundles[0].engine(), "lstm");
   EXPECT_EQ(set->bundles[0].provenance().epochs(), 3u);
   EXPECT_EQ(set->bundles[0].hyperparameters().at("hidden"), 8);

@@ -103,9 +103,12 @@ TEST_F(PlantedTest, BundleIsADetectorWithTheDataSetsClassesAndSchema) {
   EXPECT_EQ(bundle_.engine(), kDetectorBundleName);
   ASSERT_EQ(bundle_.classes_size(), 2);
   EXPECT_EQ(bundle_.classes(0), "SAFE");
-  EXPECT_EQ(bundle_.schema().features_size(), 2);
+  // generic/v2 of two columns: per column its value, first difference and
+  // five statistics over each of the two default windows; then the time.
+  EXPECT_EQ(bundle_.schema().encoder(), "generic/v2");
+  EXPECT_EQ(bundle_.schema().features_size(), 2 * (2 + 5 * 2) + 1);
   EXPECT_TRUE(model::ValidateBundle(bundle_).ok());
-  EXPECT_EQ(detector_->num_features(), 2);
+  EXPECT_EQ(detector_->num_features(), 2 * (2 + 5 * 2) + 1);
   EXPECT_EQ(detector_->window(), options_.window);
   EXPECT_EQ(bundle_.provenance().train_episodes(), 20u);
 }
