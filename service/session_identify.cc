@@ -59,8 +59,8 @@ VerdictOptions AnswerOptions(const IdentifyContext& context) {
   for (double w : *context.weights) any = any || w > 0;
   if (!any) return options;
   options.rule = ConsensusRule::kWeighted;
-  for (size_t i = 0;
-       i < context.engines->size() && i < context.weights->size(); ++i) {
+  for (size_t i = 0; i < context.engines->size() && i < context.weights->size();
+       ++i) {
     options.weights[(*context.engines)[i]->name()] = (*context.weights)[i];
   }
   return options;
