@@ -20,10 +20,16 @@ services:
       WENTWRONG_DRAIN_TIMEOUT: "30"
       WENTWRONG_IDLE_TIMEOUT: "60"
       WENTWRONG_MAX_SESSIONS: "1000"
+      # The episode store's default SQLite file (docs/store.md), one per
+      # replica on its tmpfs below; replicas that should share one store
+      # set WENTWRONG_STORE=postgresql://... instead.
+      WENTWRONG_STATE_DIR: /var/lib/wentwrong
     # Longer than the drain, so that running streams finish on a stop.
     stop_grace_period: 40s
-    # wentwrongd writes no file (no --ready-file here).
+    # wentwrongd writes only its state folder.
     read_only: true
+    tmpfs:
+      - /var/lib/wentwrong:uid=65532,gid=65532,mode=0700
     restart: unless-stopped
     expose:
       - "50051"

@@ -57,6 +57,11 @@ spec:
             # clients use the workers of the http port.
             - name: WENTWRONG_HEALTH_ADDRESS
               value: "0.0.0.0:8081"
+            # The episode store (docs/store.md): the default SQLite file
+            # on the pod's own volume below, lost with the pod; a fleet's
+            # replicas share one with WENTWRONG_STORE=postgresql://...
+            - name: WENTWRONG_STATE_DIR
+              value: "/var/lib/wentwrong"
           ports:
             - name: grpc
               containerPort: 50051
@@ -103,7 +108,14 @@ spec:
               memory: 1Gi
           securityContext:
             allowPrivilegeEscalation: false
-            # wentwrongd writes no file (no --ready-file here).
+            # wentwrongd writes only its state folder (the volume below).
             readOnlyRootFilesystem: true
             capabilities:
               drop: ["ALL"]
+          volumeMounts:
+            - name: state
+              mountPath: /var/lib/wentwrong
+      volumes:
+        - name: state
+          emptyDir:
+            sizeLimit: 1Gi
