@@ -47,7 +47,7 @@ class StreamTest(unittest.TestCase):
         self.assertEqual(list(model_set.classes),
                          ["SAFE", "LOC", "DIS", "UNB"])
         self.assertEqual([e.engine for e in model_set.engines],
-                         ["lstm", "hmm", "crf-lbfgs", "crf-arow"])
+                         ["lstm", "hmm", "crf-lbfgs", "crf-arow", "forest"])
 
     def test_the_nine_sample_episodes(self):
         self.assertEqual(len(SAMPLE.episodes), 9)
