@@ -5,6 +5,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "engine/identify/param_keys.h"
 
 namespace wentwrong::forest {
 namespace {
@@ -43,17 +44,9 @@ int Get(const ForestParams& p, const Key& k) {
 absl::StatusOr<ForestParams> ParseForestParams(const ParamMap& params) {
   ForestParams out;
   for (const auto& [name, text] : params) {
-    const Key* key = nullptr;
-    for (const Key& k : Keys()) {
-      if (name == k.name) key = &k;
-    }
-    if (key == nullptr) {
-      std::vector<std::string> names;
-      for (const Key& k : Keys()) names.push_back(k.name);
-      return absl::InvalidArgumentError(
-          absl::StrCat("unknown forest parameter \"", name,
-                       "\"; known: ", absl::StrJoin(names, ", ")));
-    }
+    absl::StatusOr<const Key*> found = FindParamKey(Keys(), name, "forest");
+    if (!found.ok()) return found.status();
+    const Key* key = *found;
     int value = 0;
     if (!absl::SimpleAtoi(text, &value) || value < key->min ||
         value > key->max) {

@@ -6,6 +6,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "engine/identify/param_keys.h"
 
 namespace wentwrong::hmm {
 namespace {
@@ -68,17 +69,9 @@ const std::vector<Key>& Keys() {
 absl::StatusOr<HmmParams> ParseHmmParams(const ParamMap& params) {
   HmmParams out;
   for (const auto& [name, text] : params) {
-    const Key* key = nullptr;
-    for (const Key& k : Keys()) {
-      if (name == k.name) key = &k;
-    }
-    if (key == nullptr) {
-      std::vector<std::string> names;
-      for (const Key& k : Keys()) names.push_back(k.name);
-      return absl::InvalidArgumentError(
-          absl::StrCat("unknown hmm parameter \"", name,
-                       "\"; known: ", absl::StrJoin(names, ", ")));
-    }
+    absl::StatusOr<const Key*> found = FindParamKey(Keys(), name, "hmm");
+    if (!found.ok()) return found.status();
+    const Key* key = *found;
     double value = 0;
     if (!absl::SimpleAtod(text, &value) || !std::isfinite(value) ||
         (key->integral && value != std::floor(value))) {
