@@ -284,7 +284,10 @@ void Serve(int fd, Transport& transport, const HttpConnectionOptions& options,
     state = ConnectionState{};
     stream.Begin(head_deadline, options.max_header_bytes,
                  ReadTrouble::kHeaderTimeout, ReadTrouble::kHeaderTooLarge);
-    const bool last = served + 1 == most;
+    // With connections waiting for a worker this one is given up after
+    // its answer, and the answer says so (`Connection: close`): a client
+    // told is not caught sending its next request into a closing socket.
+    const bool last = served + 1 == most || worker_wanted();
     bool closed = false;
     const bool answered =
         process(stream, last, closed, [&](httplib::Request& req) {

@@ -79,9 +79,12 @@ const CUT_AFTER_STEPS = 10;
 async function startProxy(targetPort) {
   const proxy = { streams: 0, cuts: 0 };
   proxy.server = http.createServer((req, res) => {
+    // A connection of its own for every request, as nginx's proxy_pass
+    // does by default: Node's keep-alive agent would send a request into a
+    // connection the server is closing and fail it, where a browser retries.
     const up = http.request({
       host: '127.0.0.1', port: targetPort, path: req.url, method: req.method,
-      headers: req.headers,
+      headers: req.headers, agent: false,
     }, (answer) => {
       res.writeHead(answer.statusCode, answer.headers);
       const stream = answer.statusCode === 200 && /\/events$/.test(req.url.split('?')[0]);
@@ -153,7 +156,10 @@ async function checkPageLoaded(page) {
   if (!title.includes('wentwrong')) throw new Error('unexpected page title ' + title);
   // The page's own script and uPlot's ran: they need no token.
   await page.waitForFunction(() => typeof uPlot === 'function' &&
-    typeof WentwrongSse === 'object', null, { timeout: 10000 });
+    typeof WentwrongSse === 'object', null, { timeout: 10000 }).catch((error) => {
+    throw new Error(error.message + '\nthe page\'s scripts did not run; its errors:\n' +
+      (page.problems.join('\n') || 'none'));
+  });
 }
 
 // Waits for the token prompt to show `message` (the server's).

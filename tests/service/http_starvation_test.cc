@@ -112,6 +112,37 @@ TEST_F(HttpStarvationTest, SlowHeadersAreCutAndTheProbesAnswer) {
   EXPECT_THAT(res->body, HasSubstr("--http-header-timeout"));
 }
 
+// Defect: with connections waiting for a worker, an idle keep-alive
+// connection was closed under its client, which could be sending its next
+// request into it (a proxy without retries then failed a page's script).
+// Now the answer given while others wait says `Connection: close`, and a
+// request pipelined behind it is not taken.
+TEST_F(HttpStarvationTest, AnAnswerGivenWhileOthersWaitClosesItsConnection) {
+  Start(FewWorkers());
+  // Both workers taken: one by headers that trickle in, one by a
+  // connection that has sent nothing yet.
+  SlowHeaders slow(ports_.http, 1);
+  slow.WaitTrickling(1);
+  RawHttp kept(ports_.http);
+  ASSERT_TRUE(kept.connected());
+  // The one that waits (connected and queued; the pause lets the listener
+  // accept it behind the two).
+  RawHttp waiting(ports_.http);
+  ASSERT_TRUE(waiting.Send("GET /healthz HTTP/1.1\r\nHost: test\r\n\r\n"));
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  const std::string request = "GET /healthz HTTP/1.1\r\nHost: test\r\n\r\n";
+  ASSERT_TRUE(kept.Send(request + request));
+  std::optional<RawResponse> first = kept.Read();
+  ASSERT_TRUE(first.has_value());
+  EXPECT_EQ(first->status, 200);
+  EXPECT_EQ(first->headers["connection"], "close");
+  EXPECT_TRUE(kept.ClosedByServer());
+  // The worker went to the one waiting.
+  std::optional<RawResponse> served = waiting.Read();
+  ASSERT_TRUE(served.has_value());
+  EXPECT_EQ(served->status, 200);
+}
+
 // With --health-address the probes have workers of their own: they answer
 // while every worker of --http-address is held (a long header deadline).
 TEST_F(HttpStarvationTest, TheHealthPortAnswersWhileTheApiPortIsHeld) {
