@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "google/protobuf/util/message_differencer.h"
+#include "prometheus/metric_family.h"
 #include "service/metrics.h"
 #include "service/serving_models.h"
 #include "service/session.h"
@@ -27,6 +28,20 @@ using testing::SampleEpisodes;
 using testing::TestModels;
 
 constexpr int kThreads = 4;
+
+// The value of the unlabelled counter `name` in `metrics`' registry; -1
+// when it is not registered.
+double CounterValue(const Metrics& metrics, const std::string& name) {
+  for (const prometheus::MetricFamily& family : metrics.registry()->Collect()) {
+    if (family.name != name) continue;
+    double sum = 0;
+    for (const prometheus::ClientMetric& metric : family.metric) {
+      sum += metric.counter.value;
+    }
+    return sum;
+  }
+  return -1;
+}
 
 std::vector<v1::IdentifyRequest> SampleRequests() {
   std::vector<v1::IdentifyRequest> requests;
@@ -66,14 +81,21 @@ TEST(ConcurrencyTest, ParallelSessionsOnOneModelSetAnswerAsSerialOnes) {
   }
   // A scrape while the sessions run.
   std::thread scraper([&] {
-    while (!done.load()) EXPECT_FALSE(metrics.Serialize().empty());
+    while (!done.load()) {
+      EXPECT_NE(metrics.Serialize().find("wentwrong_observations_total"),
+                std::string::npos);
+    }
   });
   for (std::thread& t : threads) t.join();
   done.store(true);
   scraper.join();
   EXPECT_EQ(mismatches.load(), 0);
-  EXPECT_NE(metrics.Serialize().find("wentwrong_observations_total"),
-            std::string::npos);
+  // Every step of every thread's sessions counted once, none lost to a
+  // race between the threads' observers.
+  size_t steps = 0;
+  for (const Episode& e : SampleEpisodes().episodes) steps += e.steps.size();
+  EXPECT_EQ(CounterValue(metrics, "wentwrong_observations_total"),
+            static_cast<double>(kThreads * steps));
 }
 
 TEST(ConcurrencyTest, ReloadsDoNotDisturbSessionsStartingAndRunning) {

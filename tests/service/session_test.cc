@@ -8,6 +8,8 @@
 #include <vector>
 
 #include "engine/data/dataset.h"
+#include "engine/detect/detector.h"
+#include "engine/features/encoder.h"
 #include "gmock/gmock.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "gtest/gtest.h"
@@ -166,9 +168,21 @@ TEST(SessionTest, OneStepResultPerObservationInOrder) {
   start.mutable_options()->set_identify_at_end_only(true);
   auto s = NewSession(start);
   ASSERT_NE(s, nullptr);
+  // The detector's score of each step, computed beside the session from
+  // the same encoder and detector: the session reports it unchanged.
+  const auto models = TestModels();
+  ASSERT_NE(models->detector, nullptr);
+  std::unique_ptr<EncoderState> encoder = models->encoder->NewState();
+  std::unique_ptr<detect::DetectorState> detector =
+      models->detector->NewState();
+  std::vector<float> x(static_cast<size_t>(models->encoder->size()));
   uint64_t seq = 2;
   for (size_t i = 0; i < e.steps.size(); ++i) {
-    const auto out = Handle(*s, Obs(seq, e.steps[i].observation()));
+    const v1::Observation& observation = e.steps[i].observation();
+    ASSERT_TRUE(encoder->Encode(observation, x.data()).ok()) << "step " << i;
+    const double want_score =
+        detector->Step(x.data(), observation.manipulation().action().type());
+    const auto out = Handle(*s, Obs(seq, observation));
     ASSERT_EQ(out.size(), 1u) << "step " << i;
     ASSERT_TRUE(out[0].has_step()) << out[0].DebugString();
     EXPECT_EQ(out[0].seq(), seq);
@@ -184,9 +198,7 @@ TEST(SessionTest, OneStepResultPerObservationInOrder) {
                           r.engines(k).probabilities().end(), 0.0);
       EXPECT_NEAR(sum, 1.0, 1e-4);
     }
-    if (TestModels()->detector == nullptr) {
-      EXPECT_EQ(r.detector_score(), 0.0);
-    }
+    EXPECT_EQ(r.detector_score(), want_score) << "step " << i;
     ++seq;
   }
   EXPECT_EQ(s->steps(), e.steps.size());
