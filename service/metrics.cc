@@ -6,7 +6,9 @@
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
+#include "engine/identify/verdict.h"
 #include "prometheus/text_serializer.h"
+#include "service/security/limits.h"
 #include "service/status_codes.h"
 
 namespace wentwrong::service {
@@ -269,6 +271,28 @@ Metrics::Metrics()
       &raw_samples_.Add({{"sensor", "none"}, {"outcome", "refused"}});
   raw_tick_series_[0] = &raw_ticks_.Add({{"outcome", "fused"}});
   raw_tick_series_[1] = &raw_ticks_.Add({{"outcome", "dropped"}});
+  // Refusals and stream errors by every gRPC code but OK, detections by
+  // every source, refusals by every limit: a panel or an alert on a quiet
+  // server reads 0, not "no data". The models' series come with SetModels.
+  for (int code = 1; code <= kLastGrpcCode; ++code) {
+    requests_refused_.Add({{"code", GrpcCodeName(code)}});
+    stream_errors_.Add({{"code", GrpcCodeName(code)}});
+  }
+  for (int source = v1::Detection::Source_MIN;
+       source <= v1::Detection::Source_MAX; ++source) {
+    if (!v1::Detection::Source_IsValid(source) ||
+        source == v1::Detection::SOURCE_UNSPECIFIED) {
+      continue;
+    }
+    detections_.Add(
+        {{"source", EnumLabel(v1::Detection::Source_Name(
+                                  static_cast<v1::Detection::Source>(source)),
+                              "SOURCE_")}});
+  }
+  for (int limit = 0; limit < security::kNumLimits; ++limit) {
+    limit_refusals_.Add(
+        {{"limit", security::LimitName(static_cast<security::Limit>(limit))}});
+  }
 }
 
 std::unique_ptr<SessionObserver> Metrics::NewSessionObserver() {
@@ -322,6 +346,28 @@ void Metrics::SetModels(const std::vector<v1::ModelSetSummary>& sets) {
                            {"engine", engine.engine()}});
       series.Set(1);
       model_info_series_.push_back(&series);
+    }
+    AddModelSeries(set);
+  }
+}
+
+void Metrics::AddModelSeries(const v1::ModelSetSummary& set) {
+  std::vector<std::string> causes(set.classes().begin(), set.classes().end());
+  causes.push_back(kUnknownCause);
+  std::vector<std::string> engines;
+  for (const v1::EngineSummary& engine : set.engines()) {
+    engines.push_back(engine.engine());
+    step_latency_.Add({{"engine", engine.engine()}}, LatencyBuckets());
+    identification_latency_.Add({{"engine", engine.engine()}},
+                                LatencyBuckets());
+  }
+  engines.push_back("vote");
+  for (const std::string& engine : engines) {
+    for (const std::string& cause : causes) {
+      for (const char* trigger : {"detection", "end"}) {
+        identifications_.Add(
+            {{"engine", engine}, {"cause", cause}, {"trigger", trigger}});
+      }
     }
   }
 }

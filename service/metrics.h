@@ -68,7 +68,9 @@ class Metrics {
   // "Identify" or "ListModels".
   void MalformedMessage(const std::string& method);
   // Replaces wentwrong_model_info with one series (value 1) per engine of
-  // every set in `sets`.
+  // every set in `sets`, and makes the series of their engines and causes
+  // (identifications by engine, cause and trigger; latencies by engine) at
+  // zero. Series of sets no longer served stay: they are counters.
   void SetModels(const std::vector<v1::ModelSetSummary>& sets);
 
   // Everything in the Prometheus text format, version 0.0.4.
@@ -79,6 +81,8 @@ class Metrics {
 
  private:
   class Observer;
+
+  void AddModelSeries(const v1::ModelSetSummary& set);
 
   std::shared_ptr<prometheus::Registry> registry_;
   prometheus::Counter& observations_;

@@ -18,6 +18,8 @@ grpc::Status ToGrpcStatus(const absl::Status& status);
 // The canonical name of a gRPC code value ("INVALID_ARGUMENT"), for metric
 // labels and JSON errors; "UNKNOWN" for a value out of range.
 const char* GrpcCodeName(int code);
+// The largest gRPC status code (UNAUTHENTICATED).
+inline constexpr int kLastGrpcCode = 16;
 
 // The HTTP status the JSON endpoints answer for `code` (the mapping of
 // google.rpc.Code to HTTP): 400 for INVALID_ARGUMENT, 404 NOT_FOUND, 429

@@ -91,6 +91,45 @@ class DashboardTest(unittest.TestCase):
             for target in panel["targets"]:
                 self.assertIn(target["datasource"]["uid"], uids, panel["title"])
 
+    def queries(self):
+        queries = {f"panel {title!r}": exprs for title, exprs in panel_exprs(dashboard()).items()}
+        queries.update({f"alert {name}": [expr] for name, expr in rule_exprs().items()})
+        self.assertGreater(len(queries), 8)
+        return queries
+
+    def test_every_queried_metric_is_served_before_any_traffic(self):
+        # A quiet server: every series a panel or an alert reads exists, at
+        # zero, so a panel shows 0 rather than "no data".
+        with du.Wentwrongd() as server:
+            samples = du.parse_metrics(server.metrics())
+        served = {name for name, _, _ in samples}
+        for where, exprs in self.queries().items():
+            for expr in exprs:
+                for metric in METRIC.findall(expr):
+                    self.assertIn(metric, served, f"{where}: {expr}")
+        series = {}
+        for name, labels, value in samples:
+            series.setdefault(name, []).append((labels, value))
+        codes = {l["code"]: v for l, v in series["wentwrong_requests_refused_total"]}
+        self.assertEqual(codes.get("INVALID_ARGUMENT"), 0.0)
+        self.assertEqual(codes.get("RESOURCE_EXHAUSTED"), 0.0)
+        self.assertNotIn("OK", codes)
+        errors = {l["code"] for l, _ in series["wentwrong_stream_errors_total"]}
+        self.assertIn("UNAVAILABLE", errors)
+        sources = {l["source"] for l, _ in series["wentwrong_detections_total"]}
+        self.assertEqual(sources, {"nominal_model", "expectation", "robot"})
+        # Every engine of the shipped set and the vote, by every class.
+        engines = {l["engine"] for l, _ in series["wentwrong_model_info"]}
+        self.assertGreaterEqual(len(engines), 4)
+        voted = {(l["engine"], l["cause"], l["trigger"])
+                 for l, v in series["wentwrong_identifications_total"] if v == 0}
+        for engine in engines | {"vote"}:
+            for cause in ("SAFE", "UNKNOWN"):
+                for trigger in ("detection", "end"):
+                    self.assertIn((engine, cause, trigger), voted)
+        latency = {l["engine"] for l, _ in series["wentwrong_step_latency_seconds_bucket"]}
+        self.assertEqual(latency, engines)
+
     def test_every_queried_metric_is_served(self):
         # --max-steps 360: the two longest sample episodes get refusals;
         # an unknown model set ends a stream with NOT_FOUND.
@@ -100,10 +139,7 @@ class DashboardTest(unittest.TestCase):
             unknown = du.replay(server.grpc_port, "--model-set", "no-such-set", du.SAMPLE)
             self.assertNotEqual(unknown.returncode, 0)
             served = {name for name, _, _ in du.parse_metrics(server.metrics())}
-        queries = {f"panel {title!r}": exprs for title, exprs in panel_exprs(dashboard()).items()}
-        queries.update({f"alert {name}": [expr] for name, expr in rule_exprs().items()})
-        self.assertGreater(len(queries), 8)
-        for where, exprs in queries.items():
+        for where, exprs in self.queries().items():
             for expr in exprs:
                 for metric in METRIC.findall(expr):
                     self.assertIn(metric, served, f"{where}: {expr}")
