@@ -93,6 +93,7 @@ target_compile_options(wentwrong_service_proto PRIVATE -w)
 # Every library includes from the source root: #include "engine/core/types.h".
 include_directories(${CMAKE_CURRENT_SOURCE_DIR})
 
+add_subdirectory(common)
 add_subdirectory(engine)
 add_subdirectory(sim)
 add_subdirectory(service)

@@ -61,4 +61,4 @@ target_link_libraries(wentwrong_server PUBLIC wentwrong_http_connection)
 target_link_libraries(wentwrong_server PUBLIC wentwrong_limits)
 
 add_executable(wentwrongd main.cc)
-target_link_libraries(wentwrongd PRIVATE wentwrong_server wentwrong_cli_flags)
+target_link_libraries(wentwrongd PRIVATE wentwrong_server wentwrong_flags)

@@ -88,7 +88,6 @@ class EpisodeRecording final : public SessionObserver {
   std::atomic<bool> always_{true};
   v1::EpisodeRecord record_;
   uint64_t bytes_ = 0;
-  uint64_t seq_ = 0;  // of the request being handled
   bool started_ = false;
   bool finished_ = false;
 };

@@ -13,7 +13,7 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_format.h"
-#include "clients/cli/flags.h"
+#include "common/flags.h"
 #include "service/server.h"
 #include "service/server_options.h"
 #include "service/store/episode_store.h"
@@ -91,7 +91,7 @@ struct Flags {
   int64_t http_keepalive_max_requests;
 };
 
-void Register(wentwrong::cli::FlagSet& set, Flags& f) {
+void Register(wentwrong::FlagSet& set, Flags& f) {
   set.AddString("grpc-address", &f.grpc_address,
                 "gRPC host:port (port 0 picks a free one)");
   set.AddString("http-address", &f.http_address,
@@ -262,7 +262,7 @@ TextFlags DefaultTextFlags(const SessionOptions& d) {
           static_cast<int64_t>(d.max_session_text_bytes)};
 }
 
-void RegisterText(wentwrong::cli::FlagSet& set, TextFlags& f) {
+void RegisterText(wentwrong::FlagSet& set, TextFlags& f) {
   set.AddInt("max-id-bytes", &f.max_id_bytes,
              "longest name a client sends: object ids, types and on, "
              "action targets and supports, detection ids and types, "
@@ -617,7 +617,7 @@ int main(int argc, char** argv) {
           defaults.http_connection.keepalive_timeout_s,
           defaults.http_connection.keepalive_max_requests};
   TextFlags text = DefaultTextFlags(defaults.session);
-  wentwrong::cli::FlagSet flags("wentwrongd [--flag value]...");
+  wentwrong::FlagSet flags("wentwrongd [--flag value]...");
   Register(flags, f);
   RegisterText(flags, text);
   ServerOptions options;

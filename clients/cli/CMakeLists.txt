@@ -1,5 +1,3 @@
-add_library(wentwrong_cli_flags flags.cc)
-target_link_libraries(wentwrong_cli_flags PUBLIC absl::status absl::strings absl::str_format)
 
 add_executable(wentwrong
   main.cc
@@ -17,7 +15,7 @@ add_executable(wentwrong
   export_command.cc)
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(wentwrong PRIVATE
-  wentwrong_cli_flags wentwrong_sim wentwrong_data wentwrong_features
+  wentwrong_flags wentwrong_sim wentwrong_data wentwrong_features
   wentwrong_engines wentwrong_model wentwrong_train wentwrong_eval
   wentwrong_client wentwrong_detect wentwrong_session wentwrong_sim_sound
   wentwrong_store_export nlohmann_json::nlohmann_json)

@@ -6,8 +6,8 @@
 #include <string>
 
 #include "absl/status/statusor.h"
-#include "clients/cli/flags.h"
 #include "clients/cpp/episode_client.h"
+#include "common/flags.h"
 
 namespace wentwrong::cli {
 

@@ -4,7 +4,7 @@
 
 #include <cstdint>
 
-#include "clients/cli/flags.h"
+#include "common/flags.h"
 #include "engine/detect/detector.h"
 
 namespace wentwrong::cli {

@@ -10,7 +10,7 @@
 #include "absl/strings/str_format.h"
 #include "clients/cli/commands.h"
 #include "clients/cli/detector_flags.h"
-#include "clients/cli/flags.h"
+#include "common/flags.h"
 #include "engine/core/status_macros.h"
 #include "engine/data/dataset.h"
 #include "engine/detect/detector.h"

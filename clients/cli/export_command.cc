@@ -7,7 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/time.h"
 #include "clients/cli/commands.h"
-#include "clients/cli/flags.h"
+#include "common/flags.h"
 #include "service/store/export.h"
 
 namespace wentwrong::cli {

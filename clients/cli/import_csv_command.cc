@@ -10,7 +10,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "clients/cli/commands.h"
-#include "clients/cli/flags.h"
+#include "common/flags.h"
 #include "engine/data/csv_import.h"
 #include "engine/data/dataset.h"
 

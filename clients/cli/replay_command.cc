@@ -21,12 +21,12 @@
 #include "absl/strings/str_split.h"
 #include "clients/cli/channel_flags.h"
 #include "clients/cli/commands.h"
-#include "clients/cli/flags.h"
 #include "clients/cli/raw_agreement.h"
 #include "clients/cli/replay_failover.h"
 #include "clients/cpp/episode_client.h"
 #include "clients/cpp/episode_requests.h"
 #include "clients/cpp/resilient_stream.h"
+#include "common/flags.h"
 #include "engine/data/dataset.h"
 #include "engine/data/raw_stream.h"
 

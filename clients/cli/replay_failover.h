@@ -12,8 +12,8 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "clients/cli/flags.h"
 #include "clients/cpp/resilient_stream.h"
+#include "common/flags.h"
 #include "wentwrong/v1/service.pb.h"
 
 namespace wentwrong::cli {

@@ -7,8 +7,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "clients/cli/commands.h"
-#include "clients/cli/flags.h"
 #include "clients/ros/bag/bag.h"
+#include "common/flags.h"
 #include "engine/data/dataset.h"
 
 namespace wentwrong::cli {

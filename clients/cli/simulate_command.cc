@@ -7,7 +7,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "clients/cli/commands.h"
-#include "clients/cli/flags.h"
+#include "common/flags.h"
 #include "engine/data/dataset.h"
 #include "engine/data/raw_stream.h"
 #include "sim/raw_streams.h"

@@ -7,7 +7,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
-#include "clients/cli/flags.h"
+#include "common/flags.h"
 #include "wentwrong/v1/model.pb.h"
 
 namespace wentwrong::cli {

@@ -1,4 +1,3 @@
-ww_test(flags_test flags_test.cc LIBS wentwrong_cli_flags)
 find_package(nlohmann_json 3 REQUIRED)
 ww_test(train_command_test train_command_test.cc
   LIBS wentwrong_model_files opencv_imgcodecs absl::strings)

@@ -1,4 +1,4 @@
-#include "clients/cli/flags.h"
+#include "common/flags.h"
 
 #include <cerrno>
 #include <cmath>
@@ -8,7 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 
-namespace wentwrong::cli {
+namespace wentwrong {
 namespace {
 
 absl::Status BadValue(const std::string& name, const std::string& text,
@@ -169,4 +169,4 @@ std::string FlagSet::Usage() const {
   return out;
 }
 
-}  // namespace wentwrong::cli
+}  // namespace wentwrong

@@ -1,9 +1,9 @@
-#include "clients/cli/flags.h"
+#include "common/flags.h"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-namespace wentwrong::cli {
+namespace wentwrong {
 namespace {
 
 using ::testing::HasSubstr;
@@ -98,4 +98,4 @@ TEST(FlagSetTest, HelpStopsParsingAndUsageListsDefaults) {
 }
 
 }  // namespace
-}  // namespace wentwrong::cli
+}  // namespace wentwrong

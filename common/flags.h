@@ -1,5 +1,7 @@
-// A small flag parser for the `wentwrong` subcommands: --name value or
-// --name=value, typed, with defaults and a usage text.
+// A small flag parser for wentwrongd and the `wentwrong` subcommands:
+// --name value or --name=value, typed, with defaults and a usage text.
+// Below every other library (it needs only Abseil), so that the server
+// and the clients share it without one depending on the other.
 #pragma once
 
 #include <cstdint>
@@ -9,7 +11,7 @@
 
 #include "absl/status/status.h"
 
-namespace wentwrong::cli {
+namespace wentwrong {
 
 class FlagSet {
  public:
@@ -62,4 +64,4 @@ class FlagSet {
   bool help_requested_ = false;
 };
 
-}  // namespace wentwrong::cli
+}  // namespace wentwrong
