@@ -42,6 +42,8 @@ class EpisodeRunner {
  private:
   bool ReachedPhase(int action, int phase) const;
   void MaybeStartIntervention(int step);
+  void MaybeSlip(int step);
+  void AdvanceSlip(int step);
   void MoveHand(int step);
   void HandleRelease(const ArmEvents& events, int step);
   void MaybeSettle(const std::vector<int>& stack, int step);
@@ -68,6 +70,8 @@ class EpisodeRunner {
   bool hand_done_ = false;
   std::vector<Vec3d> hand_path_;
   int hand_object_ = -1;
+  // SLIP: the object falling out of the gripper.
+  std::optional<Fall> slip_;
 
   // Tower physics.
   std::map<int, int> release_step_;  // object -> step it was last put down
@@ -97,6 +101,10 @@ bool EpisodeRunner::ReachedPhase(int action, int phase) const {
 void EpisodeRunner::MaybeStartIntervention(int step) {
   const InterventionSpec& iv = spec_.intervention;
   if (iv.kind == Cause::kSafe || hand_started_ || onset_step_ >= 0) return;
+  if (iv.kind == Cause::kSlip) {
+    MaybeSlip(step);
+    return;
+  }
   if (trigger_seen_ < 0 && ReachedPhase(iv.trigger_action, iv.trigger_phase)) {
     trigger_seen_ = step;
   }
@@ -117,6 +125,54 @@ void EpisodeRunner::MaybeStartIntervention(int step) {
   hand_path_.push_back(iv.destination);
   onset_step_ = step;
   happened_ = iv.kind;
+}
+
+// The carried object leaves the gripper: the fingers close on nothing and
+// the force drops (Executor::UpdateFingers), the object falls below.
+void EpisodeRunner::MaybeSlip(int step) {
+  const InterventionSpec& iv = spec_.intervention;
+  if (trigger_seen_ < 0 && ReachedPhase(iv.trigger_action, iv.trigger_phase)) {
+    trigger_seen_ = step;
+  }
+  const bool due = trigger_seen_ >= 0 && step - trigger_seen_ >= iv.delay_steps;
+  const bool deadline = ReachedPhase(iv.deadline_action, iv.deadline_phase);
+  const int i = world_.Find(iv.object);
+  if (i < 0 || world_.held != i || !(due || deadline)) return;
+  const InterventionOptions& h = options_.intervention;
+  ObjectState& o = world_.objects[i];
+  o.held = false;
+  o.on.clear();
+  o.falling = true;
+  world_.held = -1;
+  Fall f;
+  f.object = i;
+  f.from = o.pos;
+  f.to = {o.pos.x + rng_.Normal(0.0, h.slip_scatter_m),
+          o.pos.y + rng_.Normal(0.0, h.slip_scatter_m), o.spec.size.z / 2.0};
+  f.steps = rng_.UniformInt(h.slip_fall_min_steps, h.slip_fall_max_steps);
+  slip_ = f;
+  onset_step_ = step;
+  happened_ = Cause::kSlip;
+}
+
+void EpisodeRunner::AdvanceSlip(int step) {
+  if (!slip_.has_value() || slip_->done >= slip_->steps) return;
+  Fall& f = *slip_;
+  ObjectState& o = world_.objects[f.object];
+  ++f.done;
+  const double u = static_cast<double>(f.done) / f.steps;
+  o.pos = f.from + u * (f.to - f.from);
+  o.pos.z = f.from.z + u * u * (f.to.z - f.from.z);  // accelerating
+  if (f.done < f.steps) return;
+  o.falling = false;
+  double surface = 0.0;
+  const int below =
+      SurfaceBelow(world_, o.pos.x, o.pos.y, 1.0, f.object, &surface);
+  o.pos.z = surface + o.spec.size.z / 2.0;
+  o.on = below < 0 ? std::string() : world_.objects[below].spec.id;
+  if (!OnTable(options_.world, o.pos)) o.present = false;  // off the table
+  sound_.AddDrop(rng_.UniformInt(1, 2));
+  complete_step_ = step;
 }
 
 void EpisodeRunner::MoveHand(int step) {
@@ -366,6 +422,7 @@ absl::StatusOr<SimulatedEpisode> EpisodeRunner::Run(const std::string& id) {
     ArmEvents events;
     if (step >= idle_steps_) events = executor_.Step(world_, rng_);
     MoveHand(step);
+    AdvanceSlip(step);
     HandleRelease(events, step);
     if (step == collapse_at_) StartCollapse(step);
     if (step == settle_at_) Settle();

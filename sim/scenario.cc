@@ -168,6 +168,8 @@ const char* CauseName(Cause cause) {
       return "DIS";
     case Cause::kUnb:
       return "UNB";
+    case Cause::kSlip:
+      return "SLIP";
   }
   return "?";
 }
@@ -517,6 +519,26 @@ absl::Status AddIntervention(Cause cause, const std::vector<Target>& targets,
   return absl::OkStatus();
 }
 
+// SLIP: the object of one of the plan's pick-ups (in a tower the second or
+// the third block) slips while the arm lifts or carries it.
+void AddSlip(const std::vector<Target>& targets, const InterventionOptions& h,
+             Rng& rng, EpisodeSpec& spec) {
+  const bool tower = spec.scenario == Scenario::kTower;
+  const Target& target = targets[rng.UniformInt(0, tower ? 1 : 0)];
+  InterventionSpec& iv = spec.intervention;
+  iv.kind = Cause::kSlip;
+  iv.object = spec.world.objects[target.object].spec.id;
+  iv.trigger_action = target.deadline_action;  // the pick-up
+  iv.trigger_phase = 5;                        // lifting
+  iv.delay_steps =
+      rng.UniformInt(h.slip_min_delay_steps, h.slip_max_delay_steps);
+  iv.deadline_action = target.deadline_action + 1;
+  iv.deadline_phase = 3;
+  spec.note += absl::StrFormat(
+      "; SLIP: %s slips out of the gripper %d steps into the lift",
+      iv.object, iv.delay_steps);
+}
+
 absl::StatusOr<EpisodeSpec> TrySample(Scenario scenario, Cause cause,
                                       bool offset_tower,
                                       const WorldOptions& world,
@@ -543,6 +565,7 @@ absl::StatusOr<EpisodeSpec> TrySample(Scenario scenario, Cause cause,
     WW_RETURN_IF_ERROR(
         AddIntervention(cause, *targets, world, hand, rng, spec));
   }
+  if (cause == Cause::kSlip) AddSlip(*targets, hand, rng, spec);
   return spec;
 }
 
@@ -556,6 +579,11 @@ absl::StatusOr<EpisodeSpec> SampleEpisode(Scenario scenario, Cause cause,
   if (cause == Cause::kUnb && scenario != Scenario::kTower) {
     return absl::InvalidArgumentError(
         "simulator: UNB happens only in the tower scenario");
+  }
+  if (cause == Cause::kSlip && scenario == Scenario::kPush) {
+    return absl::InvalidArgumentError(
+        "simulator: SLIP happens only while the arm carries an object (pick "
+        "and tower scenarios)");
   }
   if (offset_tower && (scenario != Scenario::kTower || cause != Cause::kSafe)) {
     return absl::InvalidArgumentError(

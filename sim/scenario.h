@@ -14,11 +14,13 @@
 namespace wentwrong::sim {
 
 enum class Scenario { kPush, kPick, kTower };
-// Class indices of the data set: SAFE 0, LOC 1, DIS 2, UNB 3.
-enum class Cause { kSafe = 0, kLoc = 1, kDis = 2, kUnb = 3 };
+// Class indices of the data set: SAFE 0, LOC 1, DIS 2, UNB 3, and SLIP 4
+// in sets that ask for it (SimulationPlan::slip; the paper's sets do not).
+enum class Cause { kSafe = 0, kLoc = 1, kDis = 2, kUnb = 3, kSlip = 4 };
 
 const char* ScenarioName(Scenario scenario);  // "push", "pick", "tower"
-const char* CauseName(Cause cause);           // "SAFE", "LOC", "DIS", "UNB"
+// "SAFE", "LOC", "DIS", "UNB", "SLIP".
+const char* CauseName(Cause cause);
 
 // A person's interventions; every field has the documented default.
 struct InterventionOptions {
@@ -44,6 +46,16 @@ struct InterventionOptions {
   // The intervention starts this many steps (uniform 0..max) after its
   // trigger phase begins.
   int max_delay_steps = 12;
+  // SLIP (pick and tower): the carried object slips out of the gripper
+  // this many steps (uniform) after the lift (pick-up phase 5) begins, at
+  // the latest when the next action reaches its phase 3 ...
+  int slip_min_delay_steps = 2;
+  int slip_max_delay_steps = 20;
+  // ... falls to whatever lies below in this many steps (uniform) and
+  // lands this far (standard deviation per axis, m) from below the palm.
+  int slip_fall_min_steps = 2;
+  int slip_fall_max_steps = 4;
+  double slip_scatter_m = 0.02;
 };
 
 // Tower placements and collapses; every field has the documented default.
@@ -105,7 +117,9 @@ struct TowerOptions {
 
 // A person's intervention, fixed before the episode runs.
 struct InterventionSpec {
-  Cause kind = Cause::kSafe;  // kLoc or kDis; kSafe: none
+  // kLoc or kDis (a person's hand), kSlip (the gripper loses the object it
+  // carries: `object`, between the trigger and the deadline); kSafe: none.
+  Cause kind = Cause::kSafe;
   std::string object;
   // Starts delay_steps after the plan's action `trigger_action` enters its
   // phase `trigger_phase`.
@@ -138,7 +152,7 @@ struct EpisodeSpec {
 // Draws an episode of `scenario` whose anomaly is `cause` (kSafe: none).
 // `offset_tower` (tower, kSafe only) builds the tower off centre so that it
 // holds. InvalidArgument for a combination that cannot happen (UNB outside
-// a tower); Internal if no layout fits after many tries.
+// a tower, SLIP in a push); Internal if no layout fits after many tries.
 absl::StatusOr<EpisodeSpec> SampleEpisode(Scenario scenario, Cause cause,
                                           bool offset_tower,
                                           const WorldOptions& world,

@@ -46,6 +46,11 @@ std::vector<Job> Jobs(const SimulationPlan& plan) {
       jobs.push_back({s, Cause::kSafe, false});
     }
   }
+  // Last, so that a plan without SLIP shuffles and seeds as before.
+  for (int i = 0; i < plan.slip; ++i) {
+    jobs.push_back(
+        {i % 2 == 0 ? Scenario::kPick : Scenario::kTower, Cause::kSlip, false});
+  }
   return jobs;
 }
 
@@ -89,16 +94,26 @@ absl::Status ValidateOptions(const SimulatorOptions& o) {
                                o.intervention.hand_speed_max_m_per_s >=
                                    o.intervention.hand_speed_min_m_per_s,
                            "intervention.hand_speed_*"));
+  const InterventionOptions& h = o.intervention;
+  WW_RETURN_IF_ERROR(Check(h.slip_min_delay_steps >= 0 &&
+                               h.slip_max_delay_steps >= h.slip_min_delay_steps,
+                           "intervention.slip_*_delay_steps"));
+  WW_RETURN_IF_ERROR(Check(h.slip_fall_min_steps >= 1 &&
+                               h.slip_fall_max_steps >= h.slip_fall_min_steps,
+                           "intervention.slip_fall_*_steps"));
+  WW_RETURN_IF_ERROR(
+      Check(h.slip_scatter_m >= 0.0, "intervention.slip_scatter_m"));
   return absl::OkStatus();
 }
 
 v1::DatasetInfo SimulatedDatasetInfo(const std::string& name,
-                                     const std::string& source) {
+                                     const std::string& source, bool slip) {
   v1::DatasetInfo info;
   info.set_name(name);
   for (Cause c : {Cause::kSafe, Cause::kLoc, Cause::kDis, Cause::kUnb}) {
     info.add_classes(CauseName(c));
   }
+  if (slip) info.add_classes(CauseName(Cause::kSlip));
   info.set_observation_kind("manipulation");
   info.set_source(source);
   return info;
@@ -115,7 +130,7 @@ absl::StatusOr<Dataset> SimulateDataset(const SimulationPlan& plan,
                                         uint64_t seed,
                                         const EpisodeSink& sink) {
   if (plan.dis < 0 || plan.loc < 0 || plan.tower < 0 ||
-      plan.safe_per_scenario < 0) {
+      plan.safe_per_scenario < 0 || plan.slip < 0) {
     return absl::InvalidArgumentError(
         "simulation plan: episode counts must not be negative");
   }
@@ -167,7 +182,7 @@ absl::StatusOr<Dataset> SimulateDataset(const SimulationPlan& plan,
   for (std::thread& t : pool) t.join();
 
   Dataset dataset;
-  dataset.info = SimulatedDatasetInfo(plan.name, plan.source);
+  dataset.info = SimulatedDatasetInfo(plan.name, plan.source, plan.slip > 0);
   for (absl::StatusOr<SimulatedEpisode>& r : results) {
     if (!r.ok()) return r.status();
     dataset.episodes.push_back(std::move(r->episode));

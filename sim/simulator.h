@@ -64,6 +64,11 @@ struct SimulationPlan {
   // built off centre and hold (SAFE).
   int tower = 39;
   double unb_fraction = 2.0 / 3.0;
+  // SLIP episodes (the carried object slips out of the gripper), spread
+  // evenly over pick and tower. Opt-in: with 0 the set's classes are the
+  // paper's four and the set is what it was before SLIP existed; with more
+  // the classes end with SLIP.
+  int slip = 0;
   // Purely safe episodes added per scenario of safe_scenarios.
   int safe_per_scenario = 0;
   std::vector<Scenario> safe_scenarios = {Scenario::kPush, Scenario::kPick,
@@ -101,9 +106,10 @@ struct SimulatedEpisode {
     const std::string& id);
 
 // The data set info every simulated set shares: classes SAFE, LOC, DIS,
-// UNB and observation kind "manipulation".
+// UNB (and SLIP when `slip`) and observation kind "manipulation".
 v1::DatasetInfo SimulatedDatasetInfo(const std::string& name,
-                                     const std::string& source);
+                                     const std::string& source,
+                                     bool slip = false);
 
 // Simulates the episodes of `plan` (in a seeded shuffled order). Episode i
 // draws from MixSeed(seed, i + 1) only. InvalidArgument for a negative count

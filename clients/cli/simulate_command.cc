@@ -89,6 +89,11 @@ int RunSimulate(const Args& args) {
   flags.AddDouble("unb-fraction", &plan.unb_fraction,
                   "share of the tower episodes that collapse (UNB)");
   flags.AddInt("safe", &safe, "purely safe episodes added per scenario");
+  int64_t slip = plan.slip;
+  flags.AddInt("episodes-slip", &slip,
+               "SLIP episodes (the carried object slips out of the gripper), "
+               "over pick and tower; a new class the paper's sets lack, so "
+               "0 (the default) leaves the set as it was");
   std::string safe_scenarios = "push,pick,tower";
   flags.AddString("safe-scenarios", &safe_scenarios,
                   "the scenarios --safe adds episodes of (comma-separated)");
@@ -115,6 +120,7 @@ int RunSimulate(const Args& args) {
   plan.loc = static_cast<int>(loc);
   plan.tower = static_cast<int>(tower);
   plan.safe_per_scenario = static_cast<int>(safe);
+  plan.slip = static_cast<int>(slip);
   plan.source = Source(args);
   absl::StatusOr<std::vector<sim::Scenario>> scenarios =
       ParseScenarios(safe_scenarios);
