@@ -29,6 +29,7 @@
 #include "engine/train/curve.h"
 #include "engine/train/params.h"
 #include "engine/train/train.h"
+#include "nlohmann/json.hpp"
 
 namespace wentwrong::cli {
 namespace {
@@ -284,6 +285,22 @@ void PrintHelp(const FlagSet& flags) {
   }
 }
 
+// MANIFEST's "data": the folder as given (relative to where train ran), the
+// set's name, the command that made it, its episode count and the hash the
+// bundles record.
+std::string TrainingDataJson(const std::string& dir, const Dataset& dataset) {
+  std::vector<int> all(dataset.episodes.size());
+  std::iota(all.begin(), all.end(), 0);
+  nlohmann::ordered_json json;
+  json["path"] = dir;
+  json["name"] = dataset.info.name();
+  json["source"] = dataset.info.source();
+  json["episodes"] = dataset.episodes.size();
+  json["hash"] = train::HashEpisodes(dataset, all);
+  return json.dump(-1, ' ', false,
+                   nlohmann::ordered_json::error_handler_t::replace);
+}
+
 // Trains every engine into a new version; removes the version on failure.
 absl::Status TrainAll(const TrainFlags& f) {
   WW_ASSIGN_OR_RETURN(std::vector<std::string> engines,
@@ -309,6 +326,10 @@ absl::Status TrainAll(const TrainFlags& f) {
   WW_ASSIGN_OR_RETURN(Dataset dataset, ReadDataset(f.data));
   WW_ASSIGN_OR_RETURN(model::VersionWriter writer,
                       model::VersionWriter::Begin(f.out, f.name));
+  // What the version was trained on, so that `wentwrong promote` can train
+  // on it again (docs/store.md, "Promote").
+  WW_RETURN_IF_ERROR(
+      writer.SetField("data", TrainingDataJson(f.data, dataset)));
   absl::Status s = absl::OkStatus();
   v1::ModelBundle first;
   for (size_t i = 0; i < engines.size(); ++i) {

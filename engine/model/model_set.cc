@@ -72,8 +72,18 @@ absl::StatusOr<ManifestEntry> ParseEntry(const Json& b, size_t i,
   return e;
 }
 
-absl::StatusOr<std::vector<ManifestEntry>> ParseManifest(
-    const std::string& text, const std::string& where) {
+bool Reserved(const std::string& key) {
+  return key == "format" || key == "name" || key == "version" ||
+         key == "created_at" || key == "bundles";
+}
+
+struct Manifest {
+  std::vector<ManifestEntry> entries;
+  std::map<std::string, std::string> fields;  // the others, as JSON
+};
+
+absl::StatusOr<Manifest> ParseManifest(const std::string& text,
+                                       const std::string& where) {
   Json json = Json::parse(text, nullptr, /*allow_exceptions=*/false);
   if (json.is_discarded() || !json.is_object()) {
     return absl::InvalidArgumentError(absl::StrCat(where, ": not JSON"));
@@ -88,13 +98,19 @@ absl::StatusOr<std::vector<ManifestEntry>> ParseManifest(
     return absl::InvalidArgumentError(
         absl::StrCat(where, ": bundles: missing or empty"));
   }
-  std::vector<ManifestEntry> entries;
+  Manifest manifest;
   for (size_t i = 0; i < json["bundles"].size(); ++i) {
     WW_ASSIGN_OR_RETURN(ManifestEntry e,
                         ParseEntry(json["bundles"][i], i, where));
-    entries.push_back(std::move(e));
+    manifest.entries.push_back(std::move(e));
   }
-  return entries;
+  for (const auto& [key, value] : json.items()) {
+    if (!Reserved(key)) {
+      manifest.fields[key] =
+          value.dump(-1, ' ', false, Json::error_handler_t::replace);
+    }
+  }
+  return manifest;
 }
 
 absl::StatusOr<v1::ModelBundle> ReadEntry(const fs::path& dir,
@@ -178,6 +194,26 @@ absl::Status VersionWriter::Add(const v1::ModelBundle& bundle) {
   return absl::OkStatus();
 }
 
+absl::Status VersionWriter::SetField(const std::string& key,
+                                     const std::string& json) {
+  if (Reserved(key) || key.empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(kManifestFile, " field \"", key, "\" is reserved"));
+  }
+  if (!Json::accept(json)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        kManifestFile, " field \"", key, "\": the value is not JSON"));
+  }
+  for (auto& [k, v] : fields_) {
+    if (k == key) {
+      v = json;
+      return absl::OkStatus();
+    }
+  }
+  fields_.emplace_back(key, json);
+  return absl::OkStatus();
+}
+
 absl::Status VersionWriter::Commit() {
   if (committed_ || entries_.empty()) {
     return absl::FailedPreconditionError(absl::StrCat(
@@ -195,6 +231,7 @@ absl::Status VersionWriter::Commit() {
                                {"bytes", e.bytes},
                                {"crc32c", e.crc32c}});
   }
+  for (const auto& [key, value] : fields_) json[key] = Json::parse(value);
   WW_RETURN_IF_ERROR(WriteFileAtomically(
       dir_ / kManifestFile,
       json.dump(2, ' ', false, Json::error_handler_t::replace) + "\n"));
@@ -237,9 +274,10 @@ absl::StatusOr<ModelSetVersion> ReadVersion(
   }
   WW_ASSIGN_OR_RETURN(std::string text,
                       ReadFileBytes(manifest, options.max_manifest_bytes));
-  WW_ASSIGN_OR_RETURN(std::vector<ManifestEntry> entries,
-                      ParseManifest(text, manifest.string()));
+  WW_ASSIGN_OR_RETURN(Manifest parsed, ParseManifest(text, manifest.string()));
+  const std::vector<ManifestEntry>& entries = parsed.entries;
   ModelSetVersion set;
+  set.fields = std::move(parsed.fields);
   set.dir = dir;
   set.version = dir.filename().string();
   set.name = dir.parent_path().filename().string();

@@ -9,6 +9,9 @@
 //   {"format": "wentwrong.modelset.v1", "name": …, "version": …,
 //    "created_at": …, "bundles": [{"engine": "lstm", "file": "lstm.pb",
 //    "bytes": n, "crc32c": c}, …]}
+// and any further fields a writer added (SetField): "data", what the
+// version was trained on (wentwrong train), and "promotion", the figures
+// wentwrong promote compared (docs/store.md, "Promote").
 // A reader trusts a version only when MANIFEST parses, every bundle it lists
 // loads (integrity trailer included) with the size and checksum listed, and
 // all of them share the schema and the classes.
@@ -43,6 +46,9 @@ struct ModelSetVersion {
   std::string version;
   std::filesystem::path dir;
   std::vector<v1::ModelBundle> bundles;  // in MANIFEST order
+  // MANIFEST's fields other than format, name, version, created_at and
+  // bundles, each as compact JSON text, by key.
+  std::map<std::string, std::string> fields;
 };
 
 // Writes one new version. Begin creates the folder; Add writes bundles into
@@ -64,6 +70,13 @@ class VersionWriter {
   // if its engine was already added, or if its schema or classes differ from
   // the bundles added before; Internal for an I/O error.
   [[nodiscard]] absl::Status Add(const v1::ModelBundle& bundle);
+
+  // Adds the top-level MANIFEST field `key` with the value `json` (JSON
+  // text), written by Commit; a second call with the same key replaces it.
+  // InvalidArgument for a key MANIFEST already has (format, name, version,
+  // created_at, bundles) or text that is not JSON.
+  [[nodiscard]] absl::Status SetField(const std::string& key,
+                                      const std::string& json);
 
   // Writes MANIFEST. FailedPrecondition if nothing was added or the version
   // was already committed.
@@ -88,6 +101,7 @@ class VersionWriter {
   std::vector<Entry> entries_;
   std::string schema_bytes_;  // of the first bundle
   std::vector<std::string> classes_;
+  std::vector<std::pair<std::string, std::string>> fields_;  // key, JSON
   bool committed_ = false;
 };
 

@@ -70,6 +70,25 @@ TEST_F(ModelSetTest, WritesAndReadsAVersion) {
   EXPECT_EQ(set->bundles[1].engine(), "hmm");
 }
 
+TEST_F(ModelSetTest, ManifestCarriesFieldsTheWriterAdded) {
+  absl::StatusOr<VersionWriter> writer = VersionWriter::Begin(root_, "m");
+  ASSERT_TRUE(writer.ok()) << writer.status();
+  ASSERT_TRUE(writer->Add(Bundle("lstm")).ok());
+  ASSERT_TRUE(writer->SetField("data", R"({"path": "d", "episodes": 3})").ok());
+  ASSERT_TRUE(writer->SetField("promotion", R"({"a": 1})").ok());
+  ASSERT_TRUE(writer->SetField("promotion", R"({"a": 2})").ok());
+  EXPECT_THAT(writer->SetField("bundles", "[]").message(),
+              HasSubstr("reserved"));
+  EXPECT_THAT(writer->SetField("x", "{not json").message(),
+              HasSubstr("not JSON"));
+  ASSERT_TRUE(writer->Commit().ok());
+  absl::StatusOr<ModelSetVersion> set = FindNewestComplete(root_, "m");
+  ASSERT_TRUE(set.ok()) << set.status();
+  ASSERT_EQ(set->fields.size(), 2u);
+  EXPECT_EQ(set->fields.at("data"), R"({"path":"d","episodes":3})");
+  EXPECT_EQ(set->fields.at("promotion"), R"({"a":2})");
+}
+
 TEST_F(ModelSetTest, VersionNamesSortInWriteOrder) {
   const std::string a = WriteVersion({"lstm"});
   const std::string b = WriteVersion({"lstm"});
