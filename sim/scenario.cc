@@ -535,8 +535,8 @@ void AddSlip(const std::vector<Target>& targets, const InterventionOptions& h,
   iv.deadline_action = target.deadline_action + 1;
   iv.deadline_phase = 3;
   spec.note += absl::StrFormat(
-      "; SLIP: %s slips out of the gripper %d steps into the lift",
-      iv.object, iv.delay_steps);
+      "; SLIP: %s slips out of the gripper %d steps into the lift", iv.object,
+      iv.delay_steps);
 }
 
 absl::StatusOr<EpisodeSpec> TrySample(Scenario scenario, Cause cause,

@@ -70,9 +70,9 @@ TEST(SlipTest, TheGripperLosesWhatItCarries) {
       if (!e.present[last][i]) continue;  // rolled off the table
       const Vec3d g = e.gripper[last];
       const auto& belief = At(ep, last).objects(i);
-      EXPECT_GT(std::hypot(belief.position().x() - g.x,
-                           belief.position().y() - g.y),
-                0.10);
+      EXPECT_GT(
+          std::hypot(belief.position().x() - g.x, belief.position().y() - g.y),
+          0.10);
       EXPECT_LT(belief.position().z(), 0.15);
     }
   }
@@ -107,7 +107,8 @@ TEST(SlipTest, OptInAddsTheClassAndTheEpisodesLast) {
   int slips = 0;
   for (const Episode& e : with->episodes) {
     slips += e.info.cause() == "SLIP";
-    EXPECT_TRUE(ValidateEpisode(with->info, e, e.info.id()).ok()) << e.info.id();
+    EXPECT_TRUE(ValidateEpisode(with->info, e, e.info.id()).ok())
+        << e.info.id();
   }
   EXPECT_EQ(slips, 4);
   plan.slip = -1;
