@@ -6,6 +6,7 @@ add_executable(wentwrong
   simulate_command.cc
   import_csv_command.cc
   train_command.cc
+  train_steps.cc
   eval_command.cc
   detector_flags.cc
   sound_training.cc
