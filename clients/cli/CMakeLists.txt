@@ -15,7 +15,9 @@ add_executable(wentwrong
   channel_flags.cc
   raw_agreement.cc
   load_command.cc
-  export_command.cc)
+  export_command.cc
+  promote_command.cc
+  promote_eval.cc)
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(wentwrong PRIVATE
   wentwrong_cli_flags wentwrong_sim wentwrong_data wentwrong_features

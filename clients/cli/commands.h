@@ -16,6 +16,7 @@ int RunEval(const Args& args);       // eval_command.cc
 int RunReplay(const Args& args);     // replay_command.cc
 int RunLoad(const Args& args);       // load_command.cc
 int RunExport(const Args& args);     // export_command.cc
+int RunPromote(const Args& args);    // promote_command.cc
 // rosbag_commands.cc, built with ROS 1 (WENTWRONG_WITH_ROS).
 int RunExportRosbag(const Args& args);
 int RunImportRosbag(const Args& args);

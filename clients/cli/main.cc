@@ -30,6 +30,9 @@ constexpr Command kCommands[] = {
      "drive wentwrongd with many robots and measure it"},
     {"export", wentwrong::cli::RunExport,
      "write the episodes a store recorded as a data set"},
+    {"promote", wentwrong::cli::RunPromote,
+     "retrain a served model set with the store's labelled episodes and "
+     "write it as a new version if it is not worse"},
 #ifdef WENTWRONG_WITH_ROS
     {"export-rosbag", wentwrong::cli::RunExportRosbag,
      "write a data set's episodes to a ROS 1 bag"},

@@ -44,16 +44,13 @@ class StepRecorder final : public service::SessionObserver {
   std::atomic<bool> watch_{true};
 };
 
-struct FormRun {
-  std::optional<v1::Identification> identification;  // the one at End
-  std::vector<v1::Observation> observations;         // as stepped
-  std::vector<v1::EpisodeResponse> errors;
-};
+}  // namespace
 
-FormRun Run(const std::vector<v1::EpisodeRequest>& requests,
-            const std::shared_ptr<const service::ServingModelSet>& models,
-            const service::SessionOptions& options) {
-  FormRun run;
+SessionRun RunInProcess(
+    const std::vector<v1::EpisodeRequest>& requests,
+    const std::shared_ptr<const service::ServingModelSet>& models,
+    const service::SessionOptions& options) {
+  SessionRun run;
   StepRecorder recorder;
   absl::StatusOr<std::unique_ptr<service::Session>> session =
       service::Session::Create(requests[0].start(), models, options, &recorder);
@@ -79,6 +76,8 @@ FormRun Run(const std::vector<v1::EpisodeRequest>& requests,
   run.observations = std::move(recorder.observations);
   return run;
 }
+
+namespace {
 
 // The consensus onset: the earliest onset among the verdicts of the cause.
 std::string Verdict(const std::optional<v1::Identification>& id) {
@@ -184,11 +183,11 @@ int RunRawAgreement(const Dataset& dataset, const fs::path& dir,
       ++failed;
       continue;
     }
-    const FormRun fused = Run(client::EpisodeRequests(e, options.requests),
-                              *models, options.session);
-    const FormRun raw_run =
-        Run(client::RawEpisodeRequests(e, *raw, options.requests), *models,
-            options.session);
+    const SessionRun fused = RunInProcess(
+        client::EpisodeRequests(e, options.requests), *models, options.session);
+    const SessionRun raw_run =
+        RunInProcess(client::RawEpisodeRequests(e, *raw, options.requests),
+                     *models, options.session);
     tally.Add(fused.observations, raw_run.observations);
     std::string truth = e.info.cause();
     if (e.info.has_onset_t()) {

@@ -8,13 +8,30 @@
 #pragma once
 
 #include <filesystem>
+#include <memory>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include "clients/cpp/episode_requests.h"
 #include "engine/data/dataset.h"
+#include "service/serving_models.h"
 #include "service/session.h"
 
 namespace wentwrong::cli {
+
+// One episode's requests through an in-process session on `models`: its
+// identification at End (none when the session did not get that far), the
+// observations it stepped and the refusals.
+struct SessionRun {
+  std::optional<v1::Identification> identification;
+  std::vector<v1::Observation> observations;
+  std::vector<v1::EpisodeResponse> errors;
+};
+SessionRun RunInProcess(
+    const std::vector<v1::EpisodeRequest>& requests,
+    const std::shared_ptr<const service::ServingModelSet>& models,
+    const service::SessionOptions& options);
 
 struct RawAgreementOptions {
   // Folder of <name>/<version>/ model sets, and the set to load (its

@@ -53,7 +53,6 @@ class ProgressPrinter {
 
 }  // namespace
 
-
 // --epochs N goes to every engine that declares "epochs" unless --param
 // sets it already.
 absl::Status ApplyEpochs(int64_t epochs, std::map<std::string, ParamMap>* p) {
