@@ -11,7 +11,7 @@ SOURCES := $(shell git ls-files '*.cc' '*.h' 2>/dev/null)
 export CCACHE_BASEDIR := $(CURDIR)
 export CCACHE_NOHASHDIR := 1
 
-.PHONY: all deps configure build test test-fresh asan-build test-asan test-tsan fuzz demo eval-demo models format check-format bench clean
+.PHONY: all deps configure build test test-fresh asan-build test-asan test-tsan fuzz demo demo-loop eval-demo models format check-format bench clean
 
 all: build
 
@@ -104,6 +104,12 @@ fuzz: deps
 # Starts wentwrongd on models/, replays data/sample to it and stops it.
 demo: build
 	@scripts/demo.sh $(BUILD)
+
+# The learning loop: a cause the served models do not know, feedback,
+# wentwrong promote, a reload, the cause identified (docs/store.md, "The
+# loop"; about half a minute).
+demo-loop: build
+	@scripts/demo_loop.sh $(BUILD)
 
 # The offline demo: simulate, train briefly, evaluate, print the table.
 eval-demo: build

@@ -189,10 +189,10 @@ absl::StatusOr<int> Promote(const PromoteFlags& f, const fs::path& scratch) {
   absl::StatusOr<model::LoadedModelSet> loaded =
       model::LoadModelSet(f.models, f.model_set);
   if (!loaded.ok()) {
-    return absl::Status(loaded.status().code(),
-                        absl::StrCat("--model-set ", f.model_set, " in ",
-                                     f.models, ": ",
-                                     loaded.status().message()));
+    return absl::Status(
+        loaded.status().code(),
+        absl::StrCat("--model-set ", f.model_set, " in ", f.models, ": ",
+                     loaded.status().message()));
   }
   WW_ASSIGN_OR_RETURN(model::ModelSetVersion served_version,
                       model::ReadVersion(loaded->dir));
@@ -201,8 +201,7 @@ absl::StatusOr<int> Promote(const PromoteFlags& f, const fs::path& scratch) {
   std::printf("== served: %s version %s (%s)\n", f.model_set.c_str(),
               loaded->version.c_str(), absl::StrJoin(parts, ", ").c_str());
   Json data;
-  WW_ASSIGN_OR_RETURN(Dataset base,
-                      ReadTrainingData(f, served_version, &data));
+  WW_ASSIGN_OR_RETURN(Dataset base, ReadTrainingData(f, served_version, &data));
   std::printf("== its training data: %s (%zu episodes, %s)\n",
               data["path"].get<std::string>().c_str(), base.episodes.size(),
               data["hash"].get<std::string>().c_str());
@@ -260,14 +259,13 @@ absl::StatusOr<int> Promote(const PromoteFlags& f, const fs::path& scratch) {
                       model::ReadVersion(candidate_set.dir));
   WW_ASSIGN_OR_RETURN(auto served_models,
                       service::ServingModelSet::Create(*std::move(loaded)));
-  WW_ASSIGN_OR_RETURN(
-      auto candidate_models,
-      service::ServingModelSet::Create(std::move(candidate_set)));
+  WW_ASSIGN_OR_RETURN(auto candidate_models, service::ServingModelSet::Create(
+                                                 std::move(candidate_set)));
   const service::SessionOptions session;
-  const HoldoutScore served = ScoreHoldout(fleet->dataset, split.held_out,
-                                           served_models, session);
-  const HoldoutScore candidate = ScoreHoldout(fleet->dataset, split.held_out,
-                                              candidate_models, session);
+  const HoldoutScore served =
+      ScoreHoldout(fleet->dataset, split.held_out, served_models, session);
+  const HoldoutScore candidate =
+      ScoreHoldout(fleet->dataset, split.held_out, candidate_models, session);
   std::printf("== held-out episodes: truth, served, candidate\n");
   for (size_t k = 0; k < split.held_out.size(); ++k) {
     const Episode& e = fleet->dataset.episodes[split.held_out[k]];
@@ -282,14 +280,14 @@ absl::StatusOr<int> Promote(const PromoteFlags& f, const fs::path& scratch) {
               candidate.Line().c_str());
   const bool better = candidate.accuracy() >= served.accuracy();
   if (!better || f.dry_run) {
-    std::printf(
-        "== not promoted: %s; nothing written\n",
-        !better ? absl::StrFormat("the candidate (%.3f) is worse than the "
-                                  "served version (%.3f) on the held-out "
-                                  "episodes",
-                                  candidate.accuracy(), served.accuracy())
-                      .c_str()
-                : "--dry-run");
+    std::printf("== not promoted: %s; nothing written\n",
+                !better
+                    ? absl::StrFormat("the candidate (%.3f) is worse than the "
+                                      "served version (%.3f) on the held-out "
+                                      "episodes",
+                                      candidate.accuracy(), served.accuracy())
+                          .c_str()
+                    : "--dry-run");
     return better ? 0 : kNotPromoted;
   }
   Json promotion;
@@ -338,8 +336,7 @@ int RunPromote(const Args& args) {
   flags.AddBool("dry-run", &f.dry_run,
                 "train and compare, but write no version");
   flags.AddInt("seed", &f.train.seed, "training seed");
-  flags.AddInt("threads", &f.train.threads,
-               "worker threads a trainer may use");
+  flags.AddInt("threads", &f.train.threads, "worker threads a trainer may use");
   flags.AddInt("epochs", &f.train.epochs,
                "epochs for engines that have them (0: the served bundles')");
   flags.AddKeyValues("param", &f.train.params,

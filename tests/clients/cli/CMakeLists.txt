@@ -14,3 +14,12 @@ ww_test(eval_verdict_test eval_verdict_test.cc
 if(TARGET wentwrong AND TARGET wentwrongd)
   add_dependencies(eval_verdict_test wentwrong wentwrongd)
 endif()
+# promote's refusals, and the learning loop end to end (scripts/demo_loop.sh
+# against a real wentwrongd, an SQLite store and a PostgreSQL server).
+ww_test(promote_command_test promote_command_test.cc
+  LIBS nlohmann_json::nlohmann_json absl::strings)
+ww_test(loop_test loop_test.cc LIBS absl::strings absl::status absl::str_format)
+if(TARGET wentwrong AND TARGET wentwrongd)
+  add_dependencies(promote_command_test wentwrong)
+  add_dependencies(loop_test wentwrong wentwrongd)
+endif()
