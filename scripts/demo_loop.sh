@@ -13,7 +13,9 @@
 #  5. wentwrong promote: retrain on the served set's data plus the labelled
 #     episodes, compare on the held-out ones, write the new version;
 #  6. SIGHUP: wentwrongd reloads it (new sessions only);
-#  7. a replay of fresh SLIP episodes (another seed): now identified as SLIP.
+#  7. a replay of fresh SLIP episodes (another seed): now identified as SLIP;
+#  8. the gate: promote with crippled training (one epoch, iteration or
+#     tree) makes a worse candidate, which it refuses (exit 3, no version).
 # Each step prints its figures; the script exits 1 unless the fresh SLIP
 # episodes come out SLIP in at least DEMO_LOOP_MIN_AFTER percent (default
 # 60) of them, and no more than half of the first ones did.
@@ -156,6 +158,16 @@ echo "== 7. replay: 10 fresh SLIP episodes (another seed)"
   --answers-out "$work/fresh.jsonl" "$work/fresh" >"$work/fresh.txt"
 after=$(score "$work/fresh.jsonl" "$work/fresh/manifest.jsonl" SLIP)
 echo "   SLIP identified as SLIP: $after"
+
+echo "== 8. the gate: a candidate trained with one epoch, iteration or tree is worse and is not written"
+status=0
+"$bin/wentwrong" promote --store "$store" --models "$work/models" \
+  --model-set default --param lstm.epochs=1 --param crf-arow.epochs=1 \
+  --param crf-lbfgs.max_iterations=1 --param forest.trees=1 \
+  --param forest.max_depth=1 >"$work/gate.txt" 2>&1 || status=$?
+grep -E "^== (served|candidate|not promoted|promoted)" "$work/gate.txt" || true
+[[ $status -eq 3 && "$(ls "$work/models/default" | tail -1)" == "$promoted" ]] ||
+  { echo "the worse candidate was not refused (exit $status)"; exit 1; }
 
 kill -TERM "$server_pid"
 wait "$server_pid" || { server_pid=""; echo "wentwrongd did not exit 0"; exit 1; }

@@ -60,9 +60,15 @@ void ExpectTheLoopTaught(const testing::CommandResult& r) {
   EXPECT_EQ(f.before, 0) << r.out;
   EXPECT_GE(f.after, 6) << r.out;
   // 16 SLIP and 2 of each known cause: 1 in 2 of each held out.
-  EXPECT_NE(r.out.find("22 labelled episodes; 1 in 2 of each cause held out: 11 held out, 11 to train on"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("22 labelled episodes; 1 in 2 of each cause held out: "
+                       "11 held out, 11 to train on"),
+            std::string::npos)
+      << r.out;
   EXPECT_NE(r.out.find("== promoted: default version"), std::string::npos);
   EXPECT_NE(r.out.find("   serving default version"), std::string::npos);
+  // The gate: the crippled candidate is refused.
+  EXPECT_NE(r.out.find("== not promoted: the candidate"), std::string::npos)
+      << r.out;
   // The figures of both sides.
   EXPECT_NE(r.out.find("== served    "), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("== candidate "), std::string::npos) << r.out;

@@ -39,13 +39,12 @@ class PromoteCommandTest : public ::testing::Test {
 
   testing::CommandResult Promote(const std::string& flags) {
     return RunWentwrong(
-        absl::StrCat("promote --models '", (scratch_ / "models").string(),
-                     "' ", flags),
+        absl::StrCat("promote --models '", (scratch_ / "models").string(), "' ",
+                     flags),
         scratch_);
   }
   std::string Store() const {
-    return absl::StrCat("--store 'sqlite:", (scratch_ / "e.db").string(),
-                        "'");
+    return absl::StrCat("--store 'sqlite:", (scratch_ / "e.db").string(), "'");
   }
   fs::path Manifest() const {
     for (const auto& e : fs::directory_iterator(scratch_ / "models/default")) {
