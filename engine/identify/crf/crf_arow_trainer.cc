@@ -4,6 +4,8 @@
 #include <chrono>
 #include <numeric>
 
+#include "absl/strings/str_cat.h"
+#include "engine/identify/crf/crf_engine.h"
 #include "engine/identify/crf/crf_objective.h"
 
 namespace wentwrong::crf {
@@ -25,6 +27,13 @@ ArowTrainer::ArowTrainer(const AttributeSequences& data,
   ws_.Resize(std::max(1, data.max_length), shape_.num_labels);
   epoch_.confusion.assign(
       static_cast<size_t>(shape_.num_labels) * shape_.num_labels, 0);
+}
+
+ArowTrainer::ArowTrainer(const AttributeSequences& data,
+                         const ArowOptions& options,
+                         std::vector<double> weights)
+    : ArowTrainer(data, options) {
+  if (weights.size() == w_.size()) w_ = std::move(weights);
 }
 
 void ArowTrainer::Add(size_t k, double v) {
@@ -137,6 +146,39 @@ absl::StatusOr<std::vector<double>> TrainArow(
     if (progress) progress(p);
   }
   return trainer.weights();
+}
+
+absl::StatusOr<v1::ModelBundle> AdaptArowBundle(
+    const v1::ModelBundle& bundle, const LabelledSequence& sequence,
+    const ArowOptions& options, int max_passes, int* passes,
+    int64_t* remaining) {
+  if (!(options.variance > 0) || !(options.gamma > 0) || max_passes < 1) {
+    return absl::InvalidArgumentError(
+        "online adaptation: variance and gamma must be > 0, passes >= 1");
+  }
+  absl::StatusOr<CrfModel> model = ReadCrfModel(bundle);
+  if (!model.ok()) return model.status();
+  absl::StatusOr<AttributeSequences> data =
+      ExtractSequences(model->map, {sequence}, bundle.classes_size());
+  if (!data.ok()) return data.status();
+  ArowOptions once = options;
+  once.shuffle = false;
+  ArowTrainer trainer(*data, once, std::move(model->weights));
+  *passes = 0;
+  *remaining = 0;
+  while (*passes < max_passes) {
+    ++*passes;
+    *remaining = trainer.Epoch().errors;
+    if (*remaining == 0) break;
+  }
+  v1::ModelBundle adapted =
+      MakeCrfBundle(bundle.engine(),
+                    std::vector<std::string>(bundle.classes().begin(),
+                                             bundle.classes().end()),
+                    model->map, trainer.weights());
+  v1::ModelBundle out = bundle;
+  *out.mutable_parameters() = adapted.parameters();
+  return out;
 }
 
 }  // namespace wentwrong::crf

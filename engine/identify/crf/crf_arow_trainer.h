@@ -20,6 +20,7 @@
 #include "engine/identify/crf/crf_features.h"
 #include "engine/identify/crf/crf_model.h"
 #include "engine/identify/registry.h"
+#include "wentwrong/v1/model.pb.h"
 
 namespace wentwrong::crf {
 
@@ -53,6 +54,11 @@ struct ArowEpoch {
 class ArowTrainer {
  public:
   ArowTrainer(const AttributeSequences& data, const ArowOptions& options);
+  // Starts from `weights` (CrfShape layout for data's labels and
+  // attributes) instead of 0, every variance options.variance: an
+  // online update of a trained model.
+  ArowTrainer(const AttributeSequences& data, const ArowOptions& options,
+              std::vector<double> weights);
   ArowTrainer(const ArowTrainer&) = delete;
   ArowTrainer& operator=(const ArowTrainer&) = delete;
 
@@ -87,5 +93,20 @@ class ArowTrainer {
 [[nodiscard]] absl::StatusOr<std::vector<double>> TrainArow(
     const AttributeSequences& data, const ArowOptions& options,
     const ProgressFn& progress, std::vector<TrainProgress>* curve);
+
+// Online adaptation of a trained crf-arow bundle to one labelled sequence
+// (an operator's correction): AROW passes over `sequence` (encoded with the
+// bundle's schema, labels its class indices) from the bundle's weights,
+// each weight's variance options.variance, until its Viterbi labelling is
+// the gold one or after `max_passes` passes. Returns the bundle with the
+// new weights (schema, classes, hyper-parameters and provenance kept) and,
+// in *passes and *remaining, the passes run and the steps labelled wrongly
+// at the start of the last one (0: the sequence is labelled as given).
+// InvalidArgument for a bundle that is not a CRF, a sequence of the wrong width
+// or labels, or options out of range.
+[[nodiscard]] absl::StatusOr<v1::ModelBundle> AdaptArowBundle(
+    const v1::ModelBundle& bundle, const LabelledSequence& sequence,
+    const ArowOptions& options, int max_passes, int* passes,
+    int64_t* remaining);
 
 }  // namespace wentwrong::crf

@@ -230,8 +230,7 @@ v1::ModelBundle MakeCrfBundle(const std::string& name,
   return bundle;
 }
 
-absl::StatusOr<std::unique_ptr<Engine>> LoadCrfEngine(
-    const v1::ModelBundle& bundle) {
+absl::StatusOr<CrfModel> ReadCrfModel(const v1::ModelBundle& bundle) {
   const int L = bundle.classes_size();
   if (L < 1) {
     return absl::InvalidArgumentError(
@@ -255,10 +254,17 @@ absl::StatusOr<std::unique_ptr<Engine>> LoadCrfEngine(
       CheckShape(kTransitions, *trans, L, L, absl::StrCat(L, " classes")));
   std::vector<double> weights(state->values().begin(), state->values().end());
   weights.insert(weights.end(), trans->values().begin(), trans->values().end());
+  return CrfModel{std::move(map), std::move(weights)};
+}
+
+absl::StatusOr<std::unique_ptr<Engine>> LoadCrfEngine(
+    const v1::ModelBundle& bundle) {
+  WW_ASSIGN_OR_RETURN(CrfModel model, ReadCrfModel(bundle));
   std::vector<std::string> classes(bundle.classes().begin(),
                                    bundle.classes().end());
   return std::make_unique<CrfEngine>(bundle.engine(), std::move(classes),
-                                     std::move(map), std::move(weights));
+                                     std::move(model.map),
+                                     std::move(model.weights));
 }
 
 }  // namespace wentwrong::crf

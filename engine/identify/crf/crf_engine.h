@@ -32,6 +32,15 @@ v1::ModelBundle MakeCrfBundle(const std::string& name,
                               const AttributeMap& map,
                               const std::vector<double>& weights);
 
+// A CRF bundle's bins and weights (CrfShape layout), checked as
+// LoadCrfEngine checks them.
+struct CrfModel {
+  AttributeMap map;
+  std::vector<double> weights;
+};
+[[nodiscard]] absl::StatusOr<CrfModel> ReadCrfModel(
+    const v1::ModelBundle& bundle);
+
 // Builds the engine from a bundle of either CRF kind. InvalidArgument naming
 // the parameter when one is missing, has the wrong shape for the class count
 // and bins, or holds a non-finite weight; or when the schema's feature count
