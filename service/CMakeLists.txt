@@ -60,5 +60,13 @@ target_link_libraries(wentwrong_server
 target_link_libraries(wentwrong_server PUBLIC wentwrong_http_connection)
 target_link_libraries(wentwrong_server PUBLIC wentwrong_limits)
 
+# --adapt-online: feedback adapts a copy of crf-arow (online_adapter.h).
+add_library(wentwrong_online_adapter online_adapter.cc)
+target_link_libraries(wentwrong_online_adapter
+  PUBLIC wentwrong_session wentwrong_store
+  PRIVATE wentwrong_train wentwrong_crf wentwrong_model absl::strings
+          absl::str_format nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(wentwrong_server PUBLIC wentwrong_online_adapter)
+
 add_executable(wentwrongd main.cc)
 target_link_libraries(wentwrongd PRIVATE wentwrong_server wentwrong_cli_flags)

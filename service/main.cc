@@ -89,6 +89,8 @@ struct Flags {
   double http_write_timeout;
   double http_keepalive_timeout;
   int64_t http_keepalive_max_requests;
+  bool adapt_online;
+  int64_t adapt_queue;
 };
 
 void Register(wentwrong::cli::FlagSet& set, Flags& f) {
@@ -216,6 +218,11 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
                 "episode store: sqlite:PATH or postgresql://... (default: "
                 "sqlite:<state-dir>/episodes.db)");
   set.AddBool("no-store", &f.no_store, "record no episodes");
+  set.AddBool("adapt-online", &f.adapt_online,
+              "feedback on a served class updates a copy of crf-arow at "
+              "once, written as a new version and reloaded (needs the store)");
+  set.AddInt("adapt-queue", &f.adapt_queue,
+             "--adapt-online: most feedback waiting to be applied");
   set.AddInt("store-queue", &f.store_queue,
              "most episodes waiting to be written to the store");
   set.AddInt("store-queue-bytes", &f.store_queue_bytes,
@@ -357,6 +364,15 @@ absl::Status StoreOptions(const Flags& f, ServerOptions* options) {
   options->recording.max_episode_bytes =
       static_cast<uint64_t>(f.store_max_episode_bytes);
   options->store_flush_timeout_s = f.store_flush_timeout;
+  if (f.adapt_online && url.empty()) {
+    return absl::InvalidArgumentError(
+        "--adapt-online needs the episode store (not --no-store)");
+  }
+  if (f.adapt_queue < 1 || f.adapt_queue > 10000) {
+    return absl::InvalidArgumentError("--adapt-queue: want 1..10000");
+  }
+  options->adapt_online = f.adapt_online;
+  options->adapt_queue = static_cast<int>(f.adapt_queue);
   return absl::OkStatus();
 }
 
@@ -615,7 +631,9 @@ int main(int argc, char** argv) {
           defaults.http_connection.body_timeout_s,
           defaults.http_connection.write_timeout_s,
           defaults.http_connection.keepalive_timeout_s,
-          defaults.http_connection.keepalive_max_requests};
+          defaults.http_connection.keepalive_max_requests,
+          defaults.adapt_online,
+          defaults.adapt_queue};
   TextFlags text = DefaultTextFlags(defaults.session);
   wentwrong::cli::FlagSet flags("wentwrongd [--flag value]...");
   Register(flags, f);

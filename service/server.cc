@@ -124,6 +124,23 @@ absl::StatusOr<Server::Ports> Server::Start() {
     core_.SetRecorder(recorder_.get(), options_.recording);
     Log("recording episodes to " + options_.store.url);
   }
+  if (options_.adapt_online) {
+    if (recorder_ == nullptr) {
+      return absl::InvalidArgumentError(
+          "--adapt-online needs the episode store (not --no-store)");
+    }
+    OnlineAdapterOptions adapt;
+    adapt.root = options_.models;
+    adapt.max_pending = options_.adapt_queue;
+    adapter_ = std::make_unique<OnlineAdapter>(std::move(adapt), &models_,
+                                               [this] { (void)Reload(); });
+    OnlineAdapter* adapter = adapter_.get();
+    recorder_->SetFeedbackListener(
+        [adapter](const store::StoredEpisode& e, const v1::Feedback& f) {
+          adapter->Enqueue(e, f);
+        });
+    Log("--adapt-online: feedback updates crf-arow in a new version");
+  }
   (void)Reload();
   Ports ports;
   if (absl::Status status = StartGrpc(&ports); !status.ok()) return status;
@@ -367,6 +384,7 @@ void Server::Shutdown() {
   if (http_ != nullptr) http_->Stop();
   if (metrics_http_ != nullptr) metrics_http_->Stop();
   if (health_http_ != nullptr) health_http_->Stop();
+  if (adapter_ != nullptr) adapter_->Stop();
   if (recorder_ != nullptr) {
     // Every stream has ended and handed its recording over.
     recorder_->Stop(options_.store_flush_timeout_s);

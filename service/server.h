@@ -17,6 +17,7 @@
 #include "service/grpc_service.h"
 #include "service/http_server.h"
 #include "service/metrics.h"
+#include "service/online_adapter.h"
 #include "service/security/gate.h"
 #include "service/security/limits.h"
 #include "service/security/tls_files.h"
@@ -83,6 +84,7 @@ class Server {
   EpisodeFeed& feed() { return feed_; }
   security::Gate& gate() { return gate_; }
   store::Recorder* recorder() { return recorder_.get(); }  // null: none
+  OnlineAdapter* adapter() { return adapter_.get(); }      // null: none
   size_t open_streams() const { return streams_.size(); }
 
  private:
@@ -106,6 +108,7 @@ class Server {
   ModelRegistry models_;
   EpisodeFeed feed_;
   std::unique_ptr<store::Recorder> recorder_;  // set by Start with a store
+  std::unique_ptr<OnlineAdapter> adapter_;     // set by Start: --adapt-online
   ServiceCore core_;
   StreamRegistry streams_;
   AnomalyServiceImpl service_;

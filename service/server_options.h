@@ -140,6 +140,12 @@ struct ServerOptions {
   // How long a shutdown waits for the queue to be written before what is
   // left is counted as not recorded (--store-flush-timeout, seconds).
   double store_flush_timeout_s = 5;
+  // --adapt-online (default off): feedback on a served class updates a
+  // copy of the served set's crf-arow at once, written as a new version
+  // and reloaded (service/online_adapter.h; needs the store).
+  // --adapt-queue (16): feedback waiting to be applied.
+  bool adapt_online = false;
+  int adapt_queue = 16;
 };
 
 }  // namespace wentwrong::service

@@ -115,6 +115,7 @@ absl::StatusOr<v1::FeedbackResponse> AddFeedback(
       !added.ok()) {
     return added;
   }
+  if (recorder != nullptr) recorder->NotifyFeedback(*episode, feedback);
   v1::FeedbackResponse response;
   response.set_record_id(record_id);
   *response.mutable_feedback() = std::move(feedback);

@@ -332,4 +332,13 @@ void Recorder::WriteLoop() {
   }
 }
 
+void Recorder::SetFeedbackListener(FeedbackListener listener) {
+  feedback_listener_ = std::move(listener);
+}
+
+void Recorder::NotifyFeedback(const StoredEpisode& episode,
+                              const v1::Feedback& feedback) const {
+  if (feedback_listener_) feedback_listener_(episode, feedback);
+}
+
 }  // namespace wentwrong::store

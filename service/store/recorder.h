@@ -83,6 +83,16 @@ class Recorder {
   // Unavailable naming the URL and the last error.
   [[nodiscard]] absl::StatusOr<std::shared_ptr<EpisodeStore>> store() const;
 
+  // Called by AddFeedback (history.h) with the episode and the feedback
+  // just stored, on the calling thread: it must be quick (hand the work
+  // to a thread of its own) and thread-safe. Set before serving; empty:
+  // none.
+  using FeedbackListener =
+      std::function<void(const StoredEpisode&, const v1::Feedback&)>;
+  void SetFeedbackListener(FeedbackListener listener);
+  void NotifyFeedback(const StoredEpisode& episode,
+                      const v1::Feedback& feedback) const;
+
   struct Counts {
     uint64_t recorded = 0;
     uint64_t dropped = 0;
@@ -102,6 +112,7 @@ class Recorder {
   void UpdateGauges() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const RecorderOptions options_;
+  FeedbackListener feedback_listener_;  // set before serving, then read
   prometheus::Family<prometheus::Counter>& dropped_family_;
   prometheus::Counter& recorded_;
   prometheus::Counter& failures_;

@@ -50,6 +50,9 @@ foreach(name grpc_service stream_errors stream_protocol parallel_streams http se
   ww_test(${name}_test ${name}_test.cc LIBS wentwrong_server_test_util)
 endforeach()
 add_dependencies(wentwrongd_test wentwrongd)
+# --adapt-online against a real server, store and model folder.
+ww_test(adapt_online_test adapt_online_test.cc LIBS wentwrong_server_test_util
+        wentwrong_train wentwrong_model)
 target_link_libraries(server_metrics_test PRIVATE wentwrong_raw_test_util)
 target_link_libraries(resume_test PRIVATE wentwrong_model_files)
 target_link_libraries(connection_age_test PRIVATE wentwrong_client)

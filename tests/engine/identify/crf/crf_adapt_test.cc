@@ -49,8 +49,8 @@ TEST(CrfAdaptTest, ACorrectionRelabelsTheSequence) {
 
   int passes = 0;
   int64_t remaining = -1;
-  auto adapted = AdaptArowBundle(trained->bundle, corrected, ArowOptions(),
-                                 50, &passes, &remaining);
+  auto adapted = AdaptArowBundle(trained->bundle, corrected, ArowOptions(), 50,
+                                 &passes, &remaining);
   ASSERT_TRUE(adapted.ok()) << adapted.status();
   EXPECT_EQ(remaining, 0);
   EXPECT_GE(passes, 2);
@@ -75,16 +75,16 @@ TEST(CrfAdaptTest, RefusesWhatDoesNotFit) {
   wide.x.resize(10, 3);
   int passes = 0;
   int64_t remaining = 0;
-  EXPECT_FALSE(AdaptArowBundle(trained->bundle, wide, ArowOptions(), 5,
-                               &passes, &remaining)
+  EXPECT_FALSE(AdaptArowBundle(trained->bundle, wide, ArowOptions(), 5, &passes,
+                               &remaining)
                    .ok());
   LabelledSequence bad_label = set.sequences[0];
   bad_label.y[0] = 7;
   EXPECT_FALSE(AdaptArowBundle(trained->bundle, bad_label, ArowOptions(), 5,
                                &passes, &remaining)
                    .ok());
-  EXPECT_FALSE(AdaptArowBundle(trained->bundle, set.sequences[0],
-                               ArowOptions(), 0, &passes, &remaining)
+  EXPECT_FALSE(AdaptArowBundle(trained->bundle, set.sequences[0], ArowOptions(),
+                               0, &passes, &remaining)
                    .ok());
 }
 
