@@ -20,24 +20,7 @@ ready=$work/ready.json
 log=$work/wentwrongd.log
 server_pid=""
 
-# Stops the server first (before anything that may fail, such as writing
-# to a closed pipe), then says so.
-cleanup() {
-  local status=$?
-  trap - EXIT INT TERM HUP PIPE
-  if [[ -n "$server_pid" ]] && kill -0 "$server_pid" 2>/dev/null; then
-    kill -TERM "$server_pid" 2>/dev/null || true
-    wait "$server_pid" 2>/dev/null || true
-    {
-      echo "== a step failed: stopped wentwrongd (pid $server_pid); its log:"
-      cat "$log"
-    } 2>/dev/null || true
-  fi
-  rm -rf "$work"
-  exit "$status"
-}
-trap cleanup EXIT
-trap 'exit 130' INT TERM HUP PIPE
+source "$(dirname "$0")/demo_server.sh"
 
 echo "== starting wentwrongd on $models/ (ports chosen by the system)"
 "$bin/wentwrongd" --models "$models" --grpc-address 127.0.0.1:0 \
@@ -46,22 +29,7 @@ echo "== starting wentwrongd on $models/ (ports chosen by the system)"
 server_pid=$!
 
 echo "== waiting for it to be ready (it writes $ready when it serves)"
-for _ in $(seq 600); do
-  grep -q '"http_port"' "$ready" 2>/dev/null && break
-  if ! kill -0 "$server_pid" 2>/dev/null; then
-    echo "wentwrongd exited before it was ready; its log:"
-    cat "$log"
-    server_pid=""
-    exit 1
-  fi
-  sleep 0.1
-done
-if ! grep -q '"http_port"' "$ready" 2>/dev/null; then
-  echo "wentwrongd was not ready after 60 s"
-  exit 1
-fi
-grpc_port=$(sed -n 's/.*"grpc_port": *\([0-9][0-9]*\).*/\1/p' "$ready")
-http_port=$(sed -n 's/.*"http_port": *\([0-9][0-9]*\).*/\1/p' "$ready")
+demo_wait_ready
 echo "== wentwrongd (pid $server_pid) serves gRPC on 127.0.0.1:$grpc_port" \
   "and HTTP on http://127.0.0.1:$http_port (/healthz, /metrics)"
 

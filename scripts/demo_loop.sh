@@ -30,22 +30,7 @@ ready=$work/ready.json
 log=$work/wentwrongd.log
 server_pid=""
 
-cleanup() {
-  local status=$?
-  trap - EXIT INT TERM HUP PIPE
-  if [[ -n "$server_pid" ]] && kill -0 "$server_pid" 2>/dev/null; then
-    kill -TERM "$server_pid" 2>/dev/null || true
-    wait "$server_pid" 2>/dev/null || true
-    if [[ $status -ne 0 ]]; then
-      echo "== a step failed: stopped wentwrongd (pid $server_pid); its log:"
-      cat "$log" 2>/dev/null || true
-    fi
-  fi
-  rm -rf "$work"
-  exit "$status"
-}
-trap cleanup EXIT
-trap 'exit 130' INT TERM HUP PIPE
+source "$(dirname "$0")/demo_server.sh"
 
 # Training small enough for seconds on two cores; promote keeps these
 # parameters (they are in the served bundles).
@@ -94,19 +79,9 @@ echo "== 2. wentwrongd on $work/models (version $served), recording into the sto
   --http-address 127.0.0.1:0 --ready-file "$ready" \
   --state-dir "$work/state" --store "$store" >"$log" 2>&1 &
 server_pid=$!
-for _ in $(seq 600); do
-  grep -q '"http_port"' "$ready" 2>/dev/null && break
-  if ! kill -0 "$server_pid" 2>/dev/null; then
-    echo "wentwrongd exited before it was ready; its log:"
-    cat "$log"
-    server_pid=""
-    exit 1
-  fi
-  sleep 0.1
-done
-grep -q '"http_port"' "$ready" || { echo "wentwrongd was not ready after 60 s"; exit 1; }
-grpc=127.0.0.1:$(sed -n 's/.*"grpc_port": *\([0-9][0-9]*\).*/\1/p' "$ready")
-http=127.0.0.1:$(sed -n 's/.*"http_port": *\([0-9][0-9]*\).*/\1/p' "$ready")
+demo_wait_ready
+grpc=127.0.0.1:$grpc_port
+http=127.0.0.1:$http_port
 echo "   gRPC $grpc, HTTP http://$http"
 
 echo "== 3. replay: 16 SLIP episodes (unknown to the served set) and 6 of known causes"

@@ -24,7 +24,8 @@ void Log(const std::string& line) {
 crf::ArowOptions OptionsOf(const v1::ModelBundle& bundle) {
   crf::ArowOptions options;
   const auto& h = bundle.hyperparameters();
-  if (auto it = h.find("variance"); it != h.end()) options.variance = it->second;
+  if (auto it = h.find("variance"); it != h.end())
+    options.variance = it->second;
   if (auto it = h.find("gamma"); it != h.end()) options.gamma = it->second;
   if (auto it = h.find("inverse_variance_update"); it != h.end()) {
     options.inverse_variance_update = it->second != 0;
@@ -47,9 +48,8 @@ Dataset Labelled(const v1::EpisodeRecord& record, const v1::Feedback& feedback,
   for (int i = 0; i < record.steps_size(); ++i) {
     v1::EpisodeStep& step = e.steps.emplace_back();
     *step.mutable_observation() = record.steps(i).observation();
-    step.set_label(static_cast<uint32_t>(i) >= labels.onset_step
-                       ? labels.cause
-                       : classes[0]);
+    step.set_label(static_cast<uint32_t>(i) >= labels.onset_step ? labels.cause
+                                                                 : classes[0]);
   }
   return d;
 }
@@ -72,10 +72,10 @@ void OnlineAdapter::Enqueue(const store::StoredEpisode& episode,
   if (stopping_ ||
       static_cast<int>(queue_.size()) >= std::max(1, options_.max_pending)) {
     ++skipped_;
-    Log(absl::StrFormat(
-        "record #%d (%s): not applied, %s", episode.entry.record_id(),
-        episode.record.start().episode_id(),
-        stopping_ ? "stopping" : "--adapt-queue is full"));
+    Log(absl::StrFormat("record #%d (%s): not applied, %s",
+                        episode.entry.record_id(),
+                        episode.record.start().episode_id(),
+                        stopping_ ? "stopping" : "--adapt-queue is full"));
     return;
   }
   queue_.push_back({episode, feedback});
@@ -124,10 +124,9 @@ void OnlineAdapter::Loop() {
       ++adapted_;
     } else {
       ++skipped_;
-      Log(absl::StrFormat("record #%d (%s): not applied: %s",
-                          job.episode.entry.record_id(),
-                          job.episode.record.start().episode_id(),
-                          version.status().message()));
+      Log(absl::StrFormat(
+          "record #%d (%s): not applied: %s", job.episode.entry.record_id(),
+          job.episode.record.start().episode_id(), version.status().message()));
     }
   }
 }
@@ -202,8 +201,8 @@ absl::StatusOr<std::string> OnlineAdapter::Adapt(
   Log(absl::StrFormat(
       "record #%d (%s) labelled %s: %s/%s adapted in %d passes as version "
       "%s",
-      episode.entry.record_id(), record.start().episode_id(),
-      feedback.cause(), set.name, set.version, passes, writer.version()));
+      episode.entry.record_id(), record.start().episode_id(), feedback.cause(),
+      set.name, set.version, passes, writer.version()));
   if (reload_) reload_();
   return writer.version();
 }

@@ -7,6 +7,7 @@
 #include "engine/data/dataset.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "gtest/gtest.h"
+#include "tests/sim/episode_helpers.h"
 
 namespace wentwrong::sim {
 namespace {
@@ -209,26 +210,6 @@ TEST(SimulateDatasetTest, RefusesBadPlansAndOptions) {
   const absl::Status s = ValidateOptions(options);
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(s.message().find("threads"), std::string::npos);
-}
-
-SimulatedEpisode RunEpisode(Scenario scenario, Cause cause, uint64_t seed,
-                            bool offset_tower = false) {
-  const SimulatorOptions o;
-  Rng rng(seed);
-  auto spec = SampleEpisode(scenario, cause, offset_tower, o.world,
-                            o.intervention, o.tower, rng);
-  EXPECT_TRUE(spec.ok()) << spec.status();
-  auto e = SimulateEpisode(*spec, o, seed + 100, "test");
-  EXPECT_TRUE(e.ok()) << e.status();
-  return *std::move(e);
-}
-
-int ObjectIndex(const Episode& e, const std::string& id) {
-  const auto& m = e.steps.front().observation().manipulation();
-  for (int i = 0; i < m.objects_size(); ++i) {
-    if (m.objects(i).id() == id) return i;
-  }
-  return -1;
 }
 
 TEST(SimulateEpisodeTest, OcclusionGivesUnknownWhileTheArmIsOver) {

@@ -7,28 +7,10 @@
 #include "engine/data/dataset.h"
 #include "gtest/gtest.h"
 #include "sim/simulator.h"
+#include "tests/sim/episode_helpers.h"
 
 namespace wentwrong::sim {
 namespace {
-
-SimulatedEpisode RunSlip(Scenario scenario, uint64_t seed) {
-  const SimulatorOptions o;
-  Rng rng(seed);
-  auto spec = SampleEpisode(scenario, Cause::kSlip, false, o.world,
-                            o.intervention, o.tower, rng);
-  EXPECT_TRUE(spec.ok()) << spec.status();
-  auto e = SimulateEpisode(*spec, o, seed + 100, "slip");
-  EXPECT_TRUE(e.ok()) << e.status();
-  return *std::move(e);
-}
-
-int ObjectIndex(const Episode& e, const std::string& id) {
-  const auto& m = e.steps.front().observation().manipulation();
-  for (int i = 0; i < m.objects_size(); ++i) {
-    if (m.objects(i).id() == id) return i;
-  }
-  return -1;
-}
 
 const v1::ManipulationObservation& At(const Episode& e, int t) {
   return e.steps[t].observation().manipulation();
@@ -39,7 +21,8 @@ TEST(SlipTest, TheGripperLosesWhatItCarries) {
   int heard = 0;
   for (Scenario s : {Scenario::kPick, Scenario::kTower}) {
     for (uint64_t seed = 1; seed <= 6; ++seed) {
-      const SimulatedEpisode e = RunSlip(s, seed * 7 + static_cast<int>(s));
+      const SimulatedEpisode e =
+          RunEpisode(s, Cause::kSlip, seed * 7 + static_cast<int>(s));
       const Episode& ep = e.episode;
       SCOPED_TRACE(ep.info.note());
       ASSERT_EQ(ep.info.cause(), "SLIP");
