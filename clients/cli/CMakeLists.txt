@@ -4,6 +4,7 @@ add_executable(wentwrong
   simulate_command.cc
   import_csv_command.cc
   train_command.cc
+  train_steps.cc
   eval_command.cc
   detector_flags.cc
   sound_training.cc
@@ -12,7 +13,9 @@ add_executable(wentwrong
   channel_flags.cc
   raw_agreement.cc
   load_command.cc
-  export_command.cc)
+  export_command.cc
+  promote_command.cc
+  promote_eval.cc)
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(wentwrong PRIVATE
   wentwrong_flags wentwrong_sim wentwrong_data wentwrong_features
