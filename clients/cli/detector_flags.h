@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 
 #include "clients/cli/flags.h"
 #include "engine/detect/detector.h"
@@ -13,9 +14,15 @@ struct DetectorFlags {
   int64_t window = detect::DetectorTrainOptions{}.window;
   int64_t states = detect::DetectorTrainOptions{}.states;
   double false_alarm_rate = detect::DetectorTrainOptions{}.false_alarm_rate;
+  double run_false_alarm_rate =
+      detect::DetectorTrainOptions{}.run_false_alarm_rate;
+  std::string context_column = detect::DetectorTrainOptions{}.context_column;
+  int64_t threshold_bins = detect::DetectorTrainOptions{}.threshold_bins;
 
-  // Registers --detector-window, --detector-states and
-  // --detector-false-alarm-rate, with these fields' values as defaults.
+  // Registers --detector-window, --detector-states,
+  // --detector-false-alarm-rate, --detector-run-false-alarm-rate,
+  // --detector-context and --detector-threshold-bins, with these fields'
+  // values as defaults.
   void Add(FlagSet& flags);
   // Copies the values into `options` (the others are left as they are;
   // TrainDetector validates them).

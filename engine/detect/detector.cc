@@ -16,8 +16,10 @@ class State final : public DetectorState {
  public:
   explicit State(const DetectorModel& model) : model_(model), scorer_(model) {}
   double Step(const float* x, int action) override {
-    const double raw = scorer_.Step(x, action);
-    return raw - model_.threshold[internal::ClampAction(action)];
+    const int context = model_.ContextOf(x, action);
+    const double raw = scorer_.Step(x, context);
+    return raw -
+           model_.threshold[model_.Slot(context, scorer_.steps_in_context())];
   }
 
  private:

@@ -25,6 +25,15 @@ inline constexpr char kDetectorBundleName[] =
 // Action types run from 0 (none) to kNumActionTypes - 1 (ActionType values).
 inline constexpr int kNumActionTypes = 7;
 
+// DetectorTrainOptions::context_column for one model of every step of a
+// generic data set.
+inline constexpr char kNoContextColumn[] = "none";
+
+// The grid DetectorTrainOptions::tune searches.
+inline constexpr int kTuneWindows[] = {5, 10, 20, 40};
+inline constexpr double kTuneRates[] = {0.001, 0.003, 0.01};
+inline constexpr int kTuneBins[] = {1, 4};
+
 struct DetectorTrainOptions {
   uint64_t seed = 1;
   // Hidden states of each action's nominal HMM (1 .. 4).
@@ -40,6 +49,39 @@ struct DetectorTrainOptions {
   // steps, so the per-step rate must be small for a safe episode to pass
   // without any alarm.
   double false_alarm_rate = 0.001;
+  // The most safe runs (maximal stretches of SAFE steps of the calibration
+  // episodes: whole safe episodes, the safe part before an anomaly) that may
+  // have a step that fires: when the per-step thresholds let more of the
+  // calibration runs fire, every context's threshold rises by one offset
+  // until at most this fraction does. On runs of thousands of steps a
+  // per-step rate alone decides little. 0: off. In [0, 1).
+  double run_false_alarm_rate = 0.1;
+  // The thresholds follow each context through its first steps: the steps
+  // of a context's stretch fall into bins of `window` steps from its
+  // beginning (the last bin holds every later step), each bin with its own
+  // quantile, so the transient after a change of context (the window still
+  // holding the previous context's steps, the filter restarting) does not
+  // set the threshold of the settled steps, in the spirit of Wu et al.'s
+  // threshold that follows the expected likelihood through a skill. 1: one
+  // threshold per context. 1 .. 100.
+  // The default 1 kept the simulated sets' false alarms (4 bins: 0.10 of
+  // safe episodes against 0.03; docs/detection.md); tune may choose 4.
+  int threshold_bins = 1;
+  // Generic data sets: the categorical column whose value is a step's
+  // context, as the action type is for manipulation data (one model and
+  // one threshold per value). Empty: the first categorical column, if the
+  // data set has one; kNoContextColumn: one model of every step.
+  std::string context_column;
+  // Choose window, false_alarm_rate and threshold_bins on the training
+  // episodes (kTuneWindows x kTuneRates x kTuneBins, the values above
+  // first): the choice with the
+  // largest fraction of held-out anomalous training episodes detected at or
+  // after their onset minus the fraction of held-out safe runs that fire,
+  // every choice calibrated on the held-out safe runs of the calibration
+  // folds (so run_false_alarm_rate bounds each). Needs
+  // calibration_folds >= 2 and a training episode with an anomaly; without
+  // one the values above are kept. wentwrong train/eval --tune.
+  bool tune = false;
   // An action type with fewer safe training steps than this shares the
   // model of action 0 (any action), and the threshold calibrated on all
   // the safe steps.

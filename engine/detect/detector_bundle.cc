@@ -1,15 +1,21 @@
-// The detector in a model bundle. With A = kNumActionTypes action types, S
-// states and F features, bundle.parameters holds:
-//   feature_kind [F]        0 Gaussian, 1 Bernoulli, 2 first member of a
-//                           categorical group, 3 a further member
-//   shared       [A]        1 if action a uses action 0's model, else 0
-//   initial      [A, S]     P(y_0 = s) per action model
-//   transition   [A, S, S]  row-stochastic per action model
-//   mean         [A, S, F]  Gaussian mean, Bernoulli or categorical p
-//   variance     [A, S, F]  Gaussian variance (0 for the others)
-// and bundle.hyperparameters holds "window" (an integer >= 1) and
-// "threshold.<a>" for every action a: the raw windowed score above which a
-// step of action a fires (doubles, so that the calibration is exact).
+// The detector in a model bundle. With A contexts, S states and F features,
+// bundle.parameters holds:
+//   feature_kind    [F]        0 Gaussian, 1 Bernoulli, 2 first member of a
+//                              categorical group, 3 a further member
+//   context_feature [A - 1]    only for generic contexts: the feature index
+//                              of context a's indicator is entry a - 1;
+//                              without it the contexts are the
+//                              kNumActionTypes action types
+//   shared          [A]        1 if context a uses context 0's model, else 0
+//   initial         [A, S]     P(y_0 = s) per context model
+//   transition      [A, S, S]  row-stochastic per context model
+//   mean            [A, S, F]  Gaussian mean, Bernoulli or categorical p
+//   variance        [A, S, F]  Gaussian variance (0 for the others)
+// and bundle.hyperparameters holds "window" (an integer >= 1), "bins" (an
+// integer >= 1; 1 when absent), "threshold.<a>" for every context a (its
+// last bin's) and "threshold.<a>.<b>" for its other bins b: the raw
+// windowed score above which a step of context a (in bin b) fires (doubles,
+// so that the calibration is exact).
 #include <cmath>
 #include <string>
 
@@ -97,6 +103,13 @@ absl::StatusOr<double> Hyper(const v1::ModelBundle& bundle,
   return it->second;
 }
 
+// The hyperparameter of context a's threshold in bin b: the last bin's
+// (the settled steps') is "threshold.<a>", as with one bin.
+std::string ThresholdName(int a, int b, int bins) {
+  return b == bins - 1 ? absl::StrCat("threshold.", a)
+                       : absl::StrCat("threshold.", a, ".", b);
+}
+
 }  // namespace
 
 void WriteDetectorModel(const DetectorModel& model, v1::ModelBundle* bundle) {
@@ -118,6 +131,14 @@ void WriteDetectorModel(const DetectorModel& model, v1::ModelBundle* bundle) {
     }
   }
   Put("feature_kind", {f}, kind, bundle);
+  if (!model.context_features.empty()) {
+    const std::vector<double> context(model.context_features.begin(),
+                                      model.context_features.end());
+    Put("context_feature", {static_cast<int64_t>(context.size())}, context,
+        bundle);
+  } else {
+    bundle->mutable_parameters()->erase("context_feature");
+  }
   Put("shared", {a_count}, shared, bundle);
   Put("initial", {a_count, s}, initial, bundle);
   Put("transition", {a_count, s, s}, transition, bundle);
@@ -125,8 +146,12 @@ void WriteDetectorModel(const DetectorModel& model, v1::ModelBundle* bundle) {
   Put("variance", {a_count, s, f}, variance, bundle);
   auto& hyper = *bundle->mutable_hyperparameters();
   hyper["window"] = model.window;
+  hyper["bins"] = model.bins;
   for (int a = 0; a < a_count; ++a) {
-    hyper[absl::StrCat("threshold.", a)] = model.threshold[a];
+    for (int b = 0; b < model.bins; ++b) {
+      hyper[ThresholdName(a, b, model.bins)] =
+          model.threshold[a * model.bins + b];
+    }
   }
 }
 
@@ -134,7 +159,23 @@ absl::StatusOr<DetectorModel> ReadDetectorModel(const v1::ModelBundle& bundle) {
   DetectorModel model;
   WW_ASSIGN_OR_RETURN(model.kinds, ReadKinds(bundle));
   const int f = static_cast<int>(model.kinds.size());
-  const int a_count = kNumActionTypes;
+  int a_count = kNumActionTypes;
+  if (bundle.parameters().contains("context_feature")) {
+    WW_ASSIGN_OR_RETURN(const int k, Dimension(bundle, "context_feature", 0));
+    WW_ASSIGN_OR_RETURN(const v1::Tensor* c,
+                        Get(bundle, "context_feature", {k}));
+    for (float v : c->values()) {
+      const int j = static_cast<int>(v);
+      if (v != j || j < 0 || j >= f ||
+          model.kinds[j] == hmm::EmissionKind::kGaussian) {
+        return Bad("context_feature",
+                   absl::StrCat("holds ", v,
+                                ", want the index of an indicator feature"));
+      }
+      model.context_features.push_back(j);
+    }
+    a_count = k + 1;
+  }
   WW_ASSIGN_OR_RETURN(const int s, Dimension(bundle, "initial", 1));
   if (s > hmm::kMaxStates) {
     return Bad("initial",
@@ -155,7 +196,7 @@ absl::StatusOr<DetectorModel> ReadDetectorModel(const v1::ModelBundle& bundle) {
     if (flag != 0 && flag != 1) {
       return Bad("shared", absl::StrCat("holds ", flag, ", want 0 or 1"));
     }
-    model.shared[a] = flag == 1;
+    model.shared.push_back(flag == 1);
     hmm::HmmParameters p{Eigen::VectorXd(s), Eigen::MatrixXd(s, s),
                          Eigen::MatrixXd(s, f), Eigen::MatrixXd(s, f)};
     for (int r = 0; r < s; ++r) {
@@ -182,9 +223,21 @@ absl::StatusOr<DetectorModel> ReadDetectorModel(const v1::ModelBundle& bundle) {
                      ", want an integer in 1 .. ", kMaxWindow));
   }
   model.window = static_cast<int>(window);
+  if (bundle.hyperparameters().contains("bins")) {
+    WW_ASSIGN_OR_RETURN(const double bins, Hyper(bundle, "bins"));
+    if (bins < 1 || bins > kMaxBins || bins != std::floor(bins)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("detector bundle: hyperparameter \"bins\" is ", bins,
+                       ", want an integer in 1 .. ", kMaxBins));
+    }
+    model.bins = static_cast<int>(bins);
+  }
   for (int a = 0; a < a_count; ++a) {
-    WW_ASSIGN_OR_RETURN(model.threshold[a],
-                        Hyper(bundle, absl::StrCat("threshold.", a)));
+    for (int b = 0; b < model.bins; ++b) {
+      WW_ASSIGN_OR_RETURN(const double threshold,
+                          Hyper(bundle, ThresholdName(a, b, model.bins)));
+      model.threshold.push_back(threshold);
+    }
   }
   return model;
 }

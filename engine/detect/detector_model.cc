@@ -35,14 +35,30 @@ std::vector<hmm::EmissionKind> KindsFromSchema(
   return kinds;
 }
 
+std::vector<int> ContextFeatures(const v1::FeatureSchema& schema,
+                                 const std::string& column) {
+  std::vector<int> out;
+  for (int j = 0; j < schema.features_size(); ++j) {
+    const v1::FeatureSpec& spec = schema.features(j);
+    if (spec.kind() == v1::FeatureSpec::KIND_INDICATOR &&
+        spec.group() == column) {
+      out.push_back(j);
+    }
+  }
+  return out;
+}
+
 WindowScorer::WindowScorer(const DetectorModel& model)
     : model_(model), ring_(std::max(model.window, 1), 0.0) {}
 
-double WindowScorer::Step(const float* x, int action) {
-  const int a = ClampAction(action);
+double WindowScorer::Step(const float* x, int context) {
+  const int a = context >= 0 && context < model_.num_contexts() ? context : 0;
   if (a != action_) {
     filter_ = model_.models[a].NewFilter();
     action_ = a;
+    in_context_ = 0;
+  } else {
+    ++in_context_;
   }
   const double before = filter_.log_likelihood;
   model_.models[a].FilterStep(x, &filter_);

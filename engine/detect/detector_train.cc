@@ -5,6 +5,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <iterator>
+#include <limits>
+#include <optional>
 #include <set>
 #include <utility>
 
@@ -38,6 +41,10 @@ absl::Status ValidateDetectorTrainOptions(const DetectorTrainOptions& o) {
     return bad(absl::StrCat("false_alarm_rate is ", o.false_alarm_rate,
                             ", want a fraction in (0, 1)"));
   }
+  if (!(o.run_false_alarm_rate >= 0 && o.run_false_alarm_rate < 1)) {
+    return bad(absl::StrCat("run_false_alarm_rate is ", o.run_false_alarm_rate,
+                            ", want a fraction in [0, 1)"));
+  }
   if (o.min_steps_per_action < 1) {
     return bad(absl::StrCat("min_steps_per_action is ", o.min_steps_per_action,
                             ", want >= 1"));
@@ -45,6 +52,14 @@ absl::Status ValidateDetectorTrainOptions(const DetectorTrainOptions& o) {
   if (o.calibration_folds < 0) {
     return bad(absl::StrCat("calibration_folds is ", o.calibration_folds,
                             ", want >= 0"));
+  }
+  if (o.threshold_bins < 1 || o.threshold_bins > internal::kMaxBins) {
+    return bad(absl::StrCat("threshold_bins is ", o.threshold_bins,
+                            ", want 1 .. ", internal::kMaxBins));
+  }
+  if (o.tune && o.calibration_folds < 2) {
+    return bad(absl::StrCat("tune needs calibration_folds >= 2, got ",
+                            o.calibration_folds));
   }
   if (!(o.variance_floor > 0) || !std::isfinite(o.variance_floor)) {
     return bad(absl::StrCat("variance_floor is ", o.variance_floor,
@@ -80,11 +95,13 @@ absl::Status CheckIndices(const Dataset& dataset,
   return absl::OkStatus();
 }
 
-// A maximal run of consecutive SAFE steps of one episode.
+// A maximal run of consecutive SAFE steps of one episode; or, for tuning,
+// a whole episode with an anomaly, `onset` its first step not SAFE.
 struct SafeRun {
   int episode = 0;  // position in the training episode list
   FeatureMatrix x;
-  std::vector<int> action;  // clamped ActionType per step
+  std::vector<int> context;  // the detector's context per step
+  int onset = -1;
 };
 
 int ActionOf(const v1::EpisodeStep& step) {
@@ -93,9 +110,13 @@ int ActionOf(const v1::EpisodeStep& step) {
   return internal::ClampAction(o.manipulation().action().type());
 }
 
+// The safe runs of `episodes`; with `anomalous` not null, also every
+// episode with an anomaly, whole.
 absl::StatusOr<std::vector<SafeRun>> SafeRuns(const Dataset& dataset,
                                               const std::vector<int>& episodes,
-                                              const FeatureEncoder& encoder) {
+                                              const FeatureEncoder& encoder,
+                                              const DetectorModel& contexts,
+                                              std::vector<SafeRun>* anomalous) {
   const std::string& safe = dataset.info.classes(0);
   std::vector<SafeRun> runs;
   for (size_t pos = 0; pos < episodes.size(); ++pos) {
@@ -106,6 +127,17 @@ absl::StatusOr<std::vector<SafeRun>> SafeRuns(const Dataset& dataset,
           "detector: episode ", e.info.id(), ": ", x.status().message()));
     }
     const int t_count = static_cast<int>(e.steps.size());
+    std::vector<int> context;
+    for (int k = 0; k < t_count; ++k) {
+      context.push_back(
+          contexts.ContextOf(x->row(k).data(), ActionOf(e.steps[k])));
+    }
+    int onset = 0;
+    while (onset < t_count && e.steps[onset].label() == safe) ++onset;
+    if (anomalous != nullptr && onset < t_count) {
+      anomalous->push_back(
+          {static_cast<int>(pos), *x, context, static_cast<int>(onset)});
+    }
     for (int t = 0; t < t_count;) {
       if (e.steps[t].label() != safe) {
         ++t;
@@ -116,7 +148,7 @@ absl::StatusOr<std::vector<SafeRun>> SafeRuns(const Dataset& dataset,
       SafeRun run;
       run.episode = static_cast<int>(pos);
       run.x = x->middleRows(t, end - t);
-      for (int k = t; k < end; ++k) run.action.push_back(ActionOf(e.steps[k]));
+      run.context.assign(context.begin() + t, context.begin() + end);
       runs.push_back(std::move(run));
       t = end;
     }
@@ -124,24 +156,24 @@ absl::StatusOr<std::vector<SafeRun>> SafeRuns(const Dataset& dataset,
   return runs;
 }
 
-// The sequences one action's model is fitted on: the stretches of the safe
-// runs where `action` runs (every whole run for action 0).
+// The sequences one context's model is fitted on: the stretches of the
+// safe runs in `context` (every whole run for context 0).
 std::vector<FeatureMatrix> Segments(const std::vector<SafeRun>& runs,
-                                    int action) {
+                                    int context) {
   std::vector<FeatureMatrix> out;
   for (const SafeRun& run : runs) {
-    const int t_count = static_cast<int>(run.action.size());
-    if (action == 0) {
+    const int t_count = static_cast<int>(run.context.size());
+    if (context == 0) {
       out.push_back(run.x);
       continue;
     }
     for (int t = 0; t < t_count;) {
-      if (run.action[t] != action) {
+      if (run.context[t] != context) {
         ++t;
         continue;
       }
       int end = t;
-      while (end < t_count && run.action[end] == action) ++end;
+      while (end < t_count && run.context[end] == context) ++end;
       out.push_back(run.x.middleRows(t, end - t));
       t = end;
     }
@@ -188,52 +220,64 @@ double Quantile(std::vector<double> scores, double rate) {
   return scores[k];
 }
 
-// Per action, the raw scores of the safe steps, run as the detector runs.
-std::vector<std::vector<double>> RawScores(const DetectorModel& model,
-                                           const std::vector<SafeRun>& runs) {
-  std::vector<std::vector<double>> scores(kNumActionTypes);
+// One run's raw scores, step by step, and the steps' threshold slots
+// (DetectorModel::Slot).
+struct RunScores {
+  std::vector<double> raw;
+  std::vector<int> slot;
+};
+
+// The raw scores of the safe runs, run as the detector runs.
+std::vector<RunScores> RawScores(const DetectorModel& model,
+                                 const std::vector<SafeRun>& runs) {
+  std::vector<RunScores> scores;
   for (const SafeRun& run : runs) {
     internal::WindowScorer scorer(model);
+    RunScores& r = scores.emplace_back();
     for (long t = 0; t < run.x.rows(); ++t) {
-      scores[run.action[t]].push_back(
-          scorer.Step(run.x.row(t).data(), run.action[t]));
+      r.raw.push_back(scorer.Step(run.x.row(t).data(), run.context[t]));
+      r.slot.push_back(model.Slot(run.context[t], scorer.steps_in_context()));
     }
   }
   return scores;
 }
 
-// Safe steps per action type.
-std::vector<long> CountSteps(const std::vector<SafeRun>& runs) {
-  std::vector<long> steps(kNumActionTypes, 0);
+// Safe steps per context.
+std::vector<long> CountSteps(const std::vector<SafeRun>& runs, int contexts) {
+  std::vector<long> steps(contexts, 0);
   for (const SafeRun& run : runs) {
-    for (int a : run.action) ++steps[a];
+    for (int c : run.context) ++steps[c];
   }
   return steps;
 }
 
-// Every action's model fitted on `runs`, as stored in a bundle (float
+// Every context's model fitted on `runs`, as stored in a bundle (float
 // tensors), so that scores computed with it are those Load's detector
-// gives. Thresholds are left at 0.
-absl::StatusOr<DetectorModel> FitModels(
-    const std::vector<SafeRun>& runs,
-    const std::vector<hmm::EmissionKind>& kinds,
-    const DetectorTrainOptions& options) {
-  const std::vector<long> steps = CountSteps(runs);
+// gives. `layout` gives the kinds, the context features and the number of
+// contexts (its models); thresholds are left at 0.
+absl::StatusOr<DetectorModel> FitModels(const std::vector<SafeRun>& runs,
+                                        const DetectorModel& layout,
+                                        int contexts,
+                                        const DetectorTrainOptions& options) {
+  const std::vector<long> steps = CountSteps(runs, contexts);
   DetectorModel fitted;
-  fitted.kinds = kinds;
+  fitted.kinds = layout.kinds;
+  fitted.context_features = layout.context_features;
   fitted.window = options.window;
-  for (int a = 0; a < kNumActionTypes; ++a) {
-    fitted.shared[a] = a > 0 && steps[a] < options.min_steps_per_action;
+  fitted.bins = options.threshold_bins;
+  fitted.threshold.assign(contexts * fitted.bins, 0.0);
+  for (int a = 0; a < contexts; ++a) {
+    fitted.shared.push_back(a > 0 && steps[a] < options.min_steps_per_action);
     if (fitted.shared[a]) {
       fitted.models.push_back(fitted.models[0]);
       continue;
     }
     absl::StatusOr<hmm::HmmModel> m =
-        FitAction(Segments(runs, a), kinds, options);
+        FitAction(Segments(runs, a), layout.kinds, options);
     if (!m.ok()) {
       return absl::Status(
           m.status().code(),
-          absl::StrCat("detector: action ", a, ": ", m.status().message()));
+          absl::StrCat("detector: context ", a, ": ", m.status().message()));
     }
     fitted.models.push_back(*std::move(m));
   }
@@ -242,55 +286,228 @@ absl::StatusOr<DetectorModel> FitModels(
   return internal::ReadDetectorModel(stored);
 }
 
-// The raw scores the thresholds are calibrated on: with two or more folds
-// (of whole episodes), each fold's safe steps scored by models fitted on
-// the other folds; otherwise the final model's scores of its own steps.
-absl::StatusOr<std::vector<std::vector<double>>> CalibrationScores(
-    const std::vector<SafeRun>& runs, int episodes,
+// The models the calibration scores come from: with two or more folds (of
+// whole episodes), fold k's model is fitted on the safe runs of the other
+// folds; with fewer, none (the final model scores its own runs).
+absl::StatusOr<std::vector<DetectorModel>> FoldModels(
+    const std::vector<SafeRun>& runs, int folds,
     const DetectorModel& final_model, const DetectorTrainOptions& options) {
-  const int folds = std::min(options.calibration_folds, episodes);
-  if (folds < 2) return RawScores(final_model, runs);
-  std::vector<std::vector<double>> scores(kNumActionTypes);
+  std::vector<DetectorModel> models;
+  if (folds < 2) return models;
   for (int k = 0; k < folds; ++k) {
-    std::vector<SafeRun> fit, held;
+    std::vector<SafeRun> fit;
     for (const SafeRun& run : runs) {
-      (run.episode % folds == k ? held : fit).push_back(run);
+      if (run.episode % folds != k) fit.push_back(run);
     }
-    if (fit.empty() || held.empty()) continue;
-    WW_ASSIGN_OR_RETURN(const DetectorModel m,
-                        FitModels(fit, final_model.kinds, options));
-    const std::vector<std::vector<double>> fold = RawScores(m, held);
-    for (int a = 0; a < kNumActionTypes; ++a) {
-      scores[a].insert(scores[a].end(), fold[a].begin(), fold[a].end());
+    if (fit.empty()) {
+      models.push_back(final_model);  // scores nothing: no run is held out
+      continue;
     }
+    WW_ASSIGN_OR_RETURN(
+        DetectorModel m,
+        FitModels(fit, final_model, final_model.num_contexts(), options));
+    models.push_back(std::move(m));
+  }
+  return models;
+}
+
+// The scores of `runs` with `window` and threshold `bins`: each run scored by
+// the model of its fold (by the final model without folds).
+std::vector<RunScores> HeldOutScores(const std::vector<SafeRun>& runs,
+                                     const std::vector<DetectorModel>& folds,
+                                     const DetectorModel& final_model,
+                                     int window, int bins) {
+  std::vector<RunScores> scores;
+  const int n = static_cast<int>(folds.size());
+  for (int k = 0; k < std::max(n, 1); ++k) {
+    std::vector<SafeRun> held;
+    for (const SafeRun& run : runs) {
+      if (n == 0 || run.episode % n == k) held.push_back(run);
+    }
+    if (held.empty()) continue;
+    DetectorModel m = n == 0 ? final_model : folds[k];
+    m.window = window;
+    m.bins = bins;
+    std::vector<RunScores> fold = RawScores(m, held);
+    std::move(fold.begin(), fold.end(), std::back_inserter(scores));
   }
   return scores;
 }
 
-// The fraction of `scores` above their action's threshold.
-double FiringRate(const std::vector<std::vector<double>>& scores,
-                  const DetectorModel& model) {
-  long fired = 0, all = 0;
-  for (int a = 0; a < kNumActionTypes; ++a) {
-    for (double s : scores[a]) fired += s > model.threshold[a] ? 1 : 0;
-    all += static_cast<long>(scores[a].size());
+// The fraction of the scored steps above their context's threshold, and
+// the fraction of the runs with any such step.
+struct FiringRates {
+  double steps = 0;
+  double runs = 0;
+};
+FiringRates Firing(const std::vector<RunScores>& scores,
+                   const DetectorModel& model) {
+  long fired = 0, all = 0, runs_fired = 0;
+  for (const RunScores& r : scores) {
+    bool any = false;
+    for (size_t t = 0; t < r.raw.size(); ++t) {
+      const bool fires = r.raw[t] > model.threshold[r.slot[t]];
+      fired += fires ? 1 : 0;
+      any = any || fires;
+    }
+    all += static_cast<long>(r.raw.size());
+    runs_fired += any ? 1 : 0;
   }
-  return all > 0 ? static_cast<double>(fired) / static_cast<double>(all) : 0;
+  FiringRates rates;
+  if (all > 0) rates.steps = static_cast<double>(fired) / all;
+  if (!scores.empty()) {
+    rates.runs = static_cast<double>(runs_fired) / scores.size();
+  }
+  return rates;
 }
 
-// Sets model->threshold from `scores`: per action its own quantile when it
-// has min_steps_per_action scores, else the quantile of all of them.
-void Calibrate(const std::vector<std::vector<double>>& scores,
+// Sets model->threshold from `scores`: per slot (context and bin) the (1 -
+// false_alarm_rate) quantile of its steps when it has min_steps_per_action
+// of them, else that of its context's steps, else that of all of them;
+// then, with run_false_alarm_rate > 0, if more than that fraction of the
+// runs has a step above its threshold, every threshold rises by the one
+// offset that brings the fraction down to it.
+void Calibrate(const std::vector<RunScores>& scores,
                const DetectorTrainOptions& options, DetectorModel* model) {
+  const int bins = model->bins;
+  const int slots = model->num_contexts() * bins;
+  std::vector<std::vector<double>> by_slot(slots);
   std::vector<double> all;
-  for (const auto& s : scores) all.insert(all.end(), s.begin(), s.end());
-  const double pooled = Quantile(all, options.false_alarm_rate);
-  for (int a = 0; a < kNumActionTypes; ++a) {
-    const bool own =
-        static_cast<int>(scores[a].size()) >= options.min_steps_per_action;
-    model->threshold[a] =
-        own ? Quantile(scores[a], options.false_alarm_rate) : pooled;
+  for (const RunScores& r : scores) {
+    for (size_t t = 0; t < r.raw.size(); ++t) {
+      by_slot[r.slot[t]].push_back(r.raw[t]);
+      all.push_back(r.raw[t]);
+    }
   }
+  const double rate = options.false_alarm_rate;
+  const auto enough = [&](const std::vector<double>& v) {
+    return static_cast<int>(v.size()) >= options.min_steps_per_action;
+  };
+  const double pooled = Quantile(all, rate);
+  for (int a = 0; a < model->num_contexts(); ++a) {
+    std::vector<double> context;
+    for (int b = 0; b < bins; ++b) {
+      const std::vector<double>& v = by_slot[a * bins + b];
+      context.insert(context.end(), v.begin(), v.end());
+    }
+    const double own = enough(context) ? Quantile(context, rate) : pooled;
+    for (int b = 0; b < bins; ++b) {
+      const std::vector<double>& v = by_slot[a * bins + b];
+      model->threshold[a * bins + b] = enough(v) ? Quantile(v, rate) : own;
+    }
+  }
+  if (options.run_false_alarm_rate <= 0 || scores.empty()) return;
+  // Each run's largest excess over its steps' thresholds.
+  std::vector<double> excess;
+  for (const RunScores& r : scores) {
+    double worst = -std::numeric_limits<double>::infinity();
+    for (size_t t = 0; t < r.raw.size(); ++t) {
+      worst = std::max(worst, r.raw[t] - model->threshold[r.slot[t]]);
+    }
+    if (std::isfinite(worst)) excess.push_back(worst);
+  }
+  if (excess.empty()) return;
+  const double offset =
+      std::max(0.0, Quantile(excess, options.run_false_alarm_rate));
+  for (double& threshold : model->threshold) threshold += offset;
+}
+
+// The fraction of the anomalous episodes (scored whole, `onsets` their
+// first anomalous steps) with a step at or after the onset above its
+// context's threshold.
+double HeldOutDetection(const std::vector<RunScores>& scores,
+                        const std::vector<SafeRun>& anomalous,
+                        const DetectorModel& model) {
+  if (scores.empty()) return 0;
+  long detected = 0;
+  for (size_t i = 0; i < scores.size(); ++i) {
+    const RunScores& r = scores[i];
+    for (size_t t = anomalous[i].onset; t < r.raw.size(); ++t) {
+      if (r.raw[t] > model.threshold[r.slot[t]]) {
+        ++detected;
+        break;
+      }
+    }
+  }
+  return static_cast<double>(detected) / static_cast<double>(scores.size());
+}
+
+// What --tune chose and how the choices did on the held-out runs.
+struct TuneResult {
+  int window = 0;
+  int bins = 1;
+  double false_alarm_rate = 0;
+  double detection = 0;                // of the held-out anomalous episodes
+  double run_alarms = 0;               // of the held-out safe runs
+  std::vector<RunScores> calibration;  // the chosen window's safe scores
+};
+
+// Chooses window, false_alarm_rate and threshold_bins from kTuneWindows x
+// kTuneRates x kTuneBins, the
+// thresholds of each choice calibrated on the held-out safe runs as Calibrate
+// sets them (so the run false-alarm bound holds for every choice): the choice
+// with the largest fraction of held-out anomalous training episodes
+// detected at or after their onset minus the fraction of held-out safe runs
+// that fire (a pair that buys detections with as many false alarms is no
+// better); ties go to the first in grid order (the defaults first).
+TuneResult Tune(const std::vector<SafeRun>& runs,
+                const std::vector<SafeRun>& anomalous,
+                const std::vector<DetectorModel>& folds,
+                const DetectorModel& final_model,
+                const DetectorTrainOptions& options) {
+  std::vector<int> windows = {options.window};
+  for (int w : kTuneWindows) {
+    if (w != options.window) windows.push_back(w);
+  }
+  std::vector<double> rates = {options.false_alarm_rate};
+  for (double r : kTuneRates) {
+    if (r != options.false_alarm_rate) rates.push_back(r);
+  }
+  std::vector<std::pair<int, int>> shapes;  // window, bins
+  std::vector<int> bins = {options.threshold_bins};
+  for (int b : kTuneBins) {
+    if (b != options.threshold_bins) bins.push_back(b);
+  }
+  for (int b : bins) {
+    for (int w : windows) shapes.emplace_back(w, b);
+  }
+  TuneResult best;
+  bool any = false;
+  for (const auto& [w, nb] : shapes) {
+    std::vector<RunScores> safe =
+        HeldOutScores(runs, folds, final_model, w, nb);
+    const std::vector<RunScores> bad =
+        HeldOutScores(anomalous, folds, final_model, w, nb);
+    // HeldOutScores groups the runs by fold; put the anomalous episodes in
+    // the same order.
+    std::vector<SafeRun> ordered;
+    const int n = std::max<int>(static_cast<int>(folds.size()), 1);
+    for (int k = 0; k < n; ++k) {
+      for (const SafeRun& run : anomalous) {
+        if (folds.empty() || run.episode % n == k) ordered.push_back(run);
+      }
+    }
+    for (double r : rates) {
+      DetectorTrainOptions o = options;
+      o.false_alarm_rate = r;
+      DetectorModel m = final_model;
+      m.bins = nb;
+      m.threshold.assign(m.num_contexts() * nb, 0.0);
+      Calibrate(safe, o, &m);
+      const double detection = HeldOutDetection(bad, ordered, m);
+      const double alarms = Firing(safe, m).runs;
+      if (!any || detection - alarms > best.detection - best.run_alarms) {
+        best.window = w;
+        best.bins = nb;
+        best.false_alarm_rate = r;
+        best.detection = detection;
+        best.run_alarms = alarms;
+        best.calibration = safe;
+        any = true;
+      }
+    }
+  }
+  return best;
 }
 
 void RecordOptions(const DetectorTrainOptions& o,
@@ -299,12 +516,42 @@ void RecordOptions(const DetectorTrainOptions& o,
   h["states"] = o.states;
   h["iterations"] = o.iterations;
   h["false_alarm_rate"] = o.false_alarm_rate;
+  h["run_false_alarm_rate"] = o.run_false_alarm_rate;
   h["min_steps_per_action"] = o.min_steps_per_action;
   h["variance_floor"] = o.variance_floor;
   h["calibration_folds"] = o.calibration_folds;
-  for (int a = 0; a < kNumActionTypes; ++a) {
+  h["threshold_bins"] = o.threshold_bins;
+  for (size_t a = 0; a < steps.size(); ++a) {
     h[absl::StrCat("safe_steps.", a)] = static_cast<double>(steps[a]);
   }
+}
+
+// The layout of the detector for `schema` (kinds and context features) and
+// its number of contexts.
+absl::StatusOr<std::pair<DetectorModel, int>> Layout(
+    const Dataset& dataset, const v1::FeatureSchema& schema,
+    const DetectorTrainOptions& options) {
+  DetectorModel layout;
+  layout.kinds = internal::KindsFromSchema(schema);
+  if (dataset.info.observation_kind() != kGenericKind ||
+      options.context_column == kNoContextColumn) {
+    return std::make_pair(std::move(layout), kNumActionTypes);
+  }
+  std::string column = options.context_column;
+  if (column.empty()) {
+    if (dataset.info.categorical_size() == 0) {
+      return std::make_pair(std::move(layout), kNumActionTypes);
+    }
+    column = dataset.info.categorical(0).name();
+  }
+  layout.context_features = internal::ContextFeatures(schema, column);
+  if (layout.context_features.empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("detector: context_column \"", column,
+                     "\" is not a categorical column of the data set"));
+  }
+  const int contexts = static_cast<int>(layout.context_features.size()) + 1;
+  return std::make_pair(std::move(layout), contexts);
 }
 
 }  // namespace
@@ -324,22 +571,41 @@ absl::StatusOr<v1::ModelBundle> TrainDetector(
   WW_ASSIGN_OR_RETURN(v1::FeatureSchema schema, FitSchema(dataset.info, train));
   WW_ASSIGN_OR_RETURN(std::unique_ptr<FeatureEncoder> encoder,
                       FeatureEncoder::Create(schema));
+  WW_ASSIGN_OR_RETURN(auto layout, Layout(dataset, schema, options));
+  const int contexts = layout.second;
+  std::vector<SafeRun> anomalous;
   WW_ASSIGN_OR_RETURN(const std::vector<SafeRun> runs,
-                      SafeRuns(dataset, train_episodes, *encoder));
+                      SafeRuns(dataset, train_episodes, *encoder, layout.first,
+                               options.tune ? &anomalous : nullptr));
   if (runs.empty()) {
     return absl::InvalidArgumentError(
         "detector: the training episodes have no SAFE step");
   }
-  WW_ASSIGN_OR_RETURN(
-      DetectorModel model,
-      FitModels(runs, internal::KindsFromSchema(schema), options));
-  WW_ASSIGN_OR_RETURN(
-      const auto calibration,
-      CalibrationScores(runs, static_cast<int>(train_episodes.size()), model,
-                        options));
-  Calibrate(calibration, options, &model);
-  const double calibration_rate = FiringRate(calibration, model);
-  const double train_rate = FiringRate(RawScores(model, runs), model);
+  WW_ASSIGN_OR_RETURN(DetectorModel model,
+                      FitModels(runs, layout.first, contexts, options));
+  const int folds = std::min(options.calibration_folds,
+                             static_cast<int>(train_episodes.size()));
+  WW_ASSIGN_OR_RETURN(const std::vector<DetectorModel> fold_models,
+                      FoldModels(runs, folds, model, options));
+  DetectorTrainOptions chosen = options;
+  std::vector<RunScores> calibration;
+  std::optional<TuneResult> tuned;
+  if (options.tune && !anomalous.empty()) {
+    tuned = Tune(runs, anomalous, fold_models, model, options);
+    chosen.window = tuned->window;
+    chosen.false_alarm_rate = tuned->false_alarm_rate;
+    chosen.threshold_bins = tuned->bins;
+    calibration = std::move(tuned->calibration);
+    model.window = chosen.window;
+    model.bins = chosen.threshold_bins;
+    model.threshold.assign(model.num_contexts() * model.bins, 0.0);
+  } else {
+    calibration = HeldOutScores(runs, fold_models, model, options.window,
+                                options.threshold_bins);
+  }
+  Calibrate(calibration, chosen, &model);
+  const FiringRates calibration_rate = Firing(calibration, model);
+  const FiringRates train_rate = Firing(RawScores(model, runs), model);
 
   v1::ModelBundle bundle;
   bundle.set_format(model::kBundleFormat);
@@ -347,7 +613,8 @@ absl::StatusOr<v1::ModelBundle> TrainDetector(
   for (const std::string& c : dataset.info.classes()) bundle.add_classes(c);
   *bundle.mutable_schema() = schema;
   internal::WriteDetectorModel(model, &bundle);
-  RecordOptions(options, CountSteps(runs), &bundle);
+  RecordOptions(chosen, CountSteps(runs, contexts), &bundle);
+  (*bundle.mutable_hyperparameters())["tuned"] = tuned.has_value() ? 1 : 0;
   v1::Provenance* p = bundle.mutable_provenance();
   p->set_data_name(dataset.info.name());
   p->set_data_hash(train::HashEpisodes(dataset, train_episodes));
@@ -359,8 +626,15 @@ absl::StatusOr<v1::ModelBundle> TrainDetector(
           .count());
   p->set_created_at(model::FormatRfc3339(std::chrono::system_clock::now()));
   p->set_tool_version(train::ToolVersion());
-  (*p->mutable_metrics())["train_false_alarm_rate"] = train_rate;
-  (*p->mutable_metrics())["calibration_false_alarm_rate"] = calibration_rate;
+  auto& metrics = *p->mutable_metrics();
+  metrics["train_false_alarm_rate"] = train_rate.steps;
+  metrics["calibration_false_alarm_rate"] = calibration_rate.steps;
+  metrics["train_run_false_alarm_rate"] = train_rate.runs;
+  metrics["calibration_run_false_alarm_rate"] = calibration_rate.runs;
+  if (tuned.has_value()) {
+    metrics["tune_heldout_detection"] = tuned->detection;
+    metrics["tune_heldout_run_false_alarm_rate"] = tuned->run_alarms;
+  }
   if (absl::Status valid = model::ValidateBundle(bundle); !valid.ok()) {
     return absl::InternalError(
         absl::StrCat("detector: made an invalid bundle: ", valid.message()));

@@ -149,9 +149,11 @@ double FiringRate(const v1::ModelBundle& bundle, const Dataset& data) {
 TEST_F(PlantedTest, CalibrationMeetsTheFalseAlarmRateOnTrainingData) {
   const double steps = 20 * 120;
   for (double target : {0.001, 0.05}) {
-    // In-sample: the final model's own training steps.
+    // In-sample: the final model's own training steps; the per-step
+    // quantiles alone (no bound on the runs that fire).
     DetectorTrainOptions o;
     o.false_alarm_rate = target;
+    o.run_false_alarm_rate = 0;
     o.calibration_folds = 0;
     auto b = TrainDetector(train_, All(train_), o);
     ASSERT_TRUE(b.ok()) << b.status();
@@ -177,6 +179,7 @@ TEST_F(PlantedTest, HigherFalseAlarmRateFiresMoreOftenOnNewEpisodes) {
   const Dataset fresh = Planted(10, 0, 5);
   DetectorTrainOptions loose = options_;
   loose.false_alarm_rate = 0.2;
+  loose.run_false_alarm_rate = 0;
   auto b = TrainDetector(train_, All(train_), loose);
   ASSERT_TRUE(b.ok()) << b.status();
   const double rate = FiringRate(*b, fresh);
