@@ -19,6 +19,9 @@ void DetectorFlags::Add(FlagSet& flags) {
   flags.AddInt("detector-threshold-bins", &threshold_bins,
                "thresholds per context, over its first steps in bins of "
                "the window (1: one per context)");
+  flags.AddBool("detector-tune", &tune,
+                "choose the detector's window, per-step rate and threshold "
+                "bins on held-out training episodes (docs/detection.md)");
 }
 
 void DetectorFlags::ApplyTo(detect::DetectorTrainOptions* options) const {
@@ -28,6 +31,7 @@ void DetectorFlags::ApplyTo(detect::DetectorTrainOptions* options) const {
   options->run_false_alarm_rate = run_false_alarm_rate;
   options->context_column = context_column;
   options->threshold_bins = static_cast<int>(threshold_bins);
+  options->tune = tune;
 }
 
 }  // namespace wentwrong::cli

@@ -18,11 +18,12 @@ struct DetectorFlags {
       detect::DetectorTrainOptions{}.run_false_alarm_rate;
   std::string context_column = detect::DetectorTrainOptions{}.context_column;
   int64_t threshold_bins = detect::DetectorTrainOptions{}.threshold_bins;
+  bool tune = detect::DetectorTrainOptions{}.tune;
 
   // Registers --detector-window, --detector-states,
   // --detector-false-alarm-rate, --detector-run-false-alarm-rate,
-  // --detector-context and --detector-threshold-bins, with these fields'
-  // values as defaults.
+  // --detector-context, --detector-threshold-bins and --detector-tune,
+  // with these fields' values as defaults.
   void Add(FlagSet& flags);
   // Copies the values into `options` (the others are left as they are;
   // TrainDetector validates them).

@@ -160,7 +160,6 @@ absl::StatusOr<eval::EvalOptions> MakeOptions(const EvalFlags& f) {
   }
   options.consensus.weighted = f.consensus == "weighted";
   f.detector_flags.ApplyTo(&options.detection.detector);
-  options.detection.detector.tune = f.tune;
   options.detection.rules.persistence = static_cast<int>(f.rule_persistence);
   if (!f.quiet) options.progress = PrintProgress;
   return options;

@@ -191,7 +191,6 @@ detect::DetectorTrainOptions DetectorOptions(const TrainFlags& f) {
   detect::DetectorTrainOptions options;
   options.seed = static_cast<uint64_t>(f.seed);
   f.detector_flags.ApplyTo(&options);
-  options.tune = f.tune;
   return options;
 }
 

@@ -80,7 +80,9 @@ struct DetectorTrainOptions {
   // every choice calibrated on the held-out safe runs of the calibration
   // folds (so run_false_alarm_rate bounds each). Needs
   // calibration_folds >= 2 and a training episode with an anomaly; without
-  // one the values above are kept. wentwrong train/eval --tune.
+  // one the values above are kept. wentwrong train/eval --detector-tune
+  // (not implied by --tune: on the simulated sets it detects more but
+  // raises the false alarms; docs/detection.md).
   bool tune = false;
   // An action type with fewer safe training steps than this shares the
   // model of action 0 (any action), and the threshold calibrated on all
