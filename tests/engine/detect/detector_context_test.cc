@@ -72,8 +72,8 @@ std::vector<int> Range(int from, int to) {
 }
 
 struct Alarms {
-  int safe_runs_fired = 0;   // episodes (or prefixes) with a step before
-  int anomalies_found = 0;   // anomalous episodes with a step from onset on
+  int safe_runs_fired = 0;  // episodes (or prefixes) with a step before
+  int anomalies_found = 0;  // anomalous episodes with a step from onset on
 };
 
 // Runs the detector of `bundle` over every episode of `data` as a session
@@ -143,9 +143,9 @@ TEST(ContextDetectorTest, RunBoundCapsTheSafeRunsThatFire) {
   auto loose = TrainDetector(train, Range(0, 40), steps_only);
   ASSERT_TRUE(loose.ok()) << loose.status();
   EXPECT_GT(RunDetector(*loose, fresh).safe_runs_fired, 30);
-  EXPECT_GT(loose->provenance().metrics().at(
-                "calibration_run_false_alarm_rate"),
-            0.8);
+  EXPECT_GT(
+      loose->provenance().metrics().at("calibration_run_false_alarm_rate"),
+      0.8);
   // ... the run bound raises the thresholds until at most 1 in 10 of the
   // held-out calibration runs fires, and about that many fresh runs do.
   DetectorTrainOptions bounded = steps_only;
