@@ -1,8 +1,10 @@
 // Anomaly detection, in the spirit of Altan & Sariel's detector of nominal
-// execution: for every action type, an HMM of SAFE behaviour; a step is
-// anomalous when the windowed log-likelihood of the recent steps under the
-// running action's model falls below a threshold calibrated on the training
-// data for a target false-alarm rate. See docs/detection.md.
+// execution: for every context (the action type of manipulation data, the
+// value of a categorical context column of generic data), an HMM of SAFE
+// behaviour; a step is anomalous when the windowed log-likelihood of the
+// recent steps under the running context's model falls below a threshold
+// calibrated on the training data for a target false-alarm rate. See
+// docs/detection.md.
 #pragma once
 
 #include <cstdint>
@@ -36,7 +38,7 @@ inline constexpr int kTuneBins[] = {1, 4};
 
 struct DetectorTrainOptions {
   uint64_t seed = 1;
-  // Hidden states of each action's nominal HMM (1 .. 4).
+  // Hidden states of each context's nominal HMM (1 .. 4).
   int states = 3;
   // Baum-Welch iterations after the initial fit.
   int iterations = 5;
@@ -45,7 +47,7 @@ struct DetectorTrainOptions {
   int window = 10;
   // Target fraction of safe training steps whose window would fire; the
   // threshold is the (1 - rate) quantile of the windowed scores on the safe
-  // training steps, per action type. In (0, 1). An episode has hundreds of
+  // training steps, per context. In (0, 1). An episode has hundreds of
   // steps, so the per-step rate must be small for a safe episode to pass
   // without any alarm.
   double false_alarm_rate = 0.001;
@@ -84,8 +86,8 @@ struct DetectorTrainOptions {
   // (not implied by --tune: on the simulated sets it detects more but
   // raises the false alarms; docs/detection.md).
   bool tune = false;
-  // An action type with fewer safe training steps than this shares the
-  // model of action 0 (any action), and the threshold calibrated on all
+  // A context with fewer safe training steps than this shares the model of
+  // context 0 (any action or context), and the threshold calibrated on all
   // the safe steps.
   int min_steps_per_action = 50;
   // Smallest Gaussian variance of an emission (features are scaled to unit
@@ -116,17 +118,19 @@ struct DetectorTrainOptions {
     const Dataset& dataset, const std::vector<int>& train_episodes,
     const DetectorTrainOptions& options);
 
-// The per-episode state: the running action's filter and the recent
-// window. When the action changes, the filter restarts from the new
-// action's initial state distribution; the window keeps running across the
+// The per-episode state: the running context's filter and the recent
+// window. When the context changes, the filter restarts from the new
+// context's initial state distribution; the window keeps running across the
 // change. Not thread-safe; one per episode.
 class DetectorState {
  public:
   virtual ~DetectorState() = default;
   // Consumes x_t (num_features() floats) while `action` (an ActionType
   // value; out-of-range values count as 0) runs, and returns the step's
-  // score: the negative windowed log-likelihood per step minus the action's
-  // threshold. A score > 0 fires. O(1) per step.
+  // score: the negative windowed log-likelihood per step minus the
+  // threshold of the step's context (the action; for a generic detector,
+  // the context column's value read from x) and bin. A score > 0 fires.
+  // O(1) per step.
   virtual double Step(const float* x, int action) = 0;
 };
 
