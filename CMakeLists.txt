@@ -15,6 +15,9 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 # meant for other machines) sets -DWENTWRONG_ARCH=x86-64-v2 or "".
 set(WENTWRONG_ARCH "native" CACHE STRING "value for -march (empty: compiler default)")
 option(WENTWRONG_WERROR "treat warnings as errors" ON)
+# OFF: no tests and no benchmarks (nor GoogleTest and Google Benchmark to
+# find): what a build of the programs alone needs, as the container image's.
+option(WENTWRONG_BUILD_TESTS "build the tests and the benchmarks" ON)
 # WENTWRONG_SANITIZE (ASan, UBSan and, with clang, libFuzzer's
 # instrumentation and fuzz/), WENTWRONG_TSAN, WENTWRONG_FUZZ.
 include(cmake/Sanitizers.cmake)
@@ -41,8 +44,10 @@ find_package(absl CONFIG REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenCV REQUIRED core imgproc imgcodecs ml)
 find_package(Threads REQUIRED)
-find_package(GTest REQUIRED)
-find_package(benchmark REQUIRED)
+if(WENTWRONG_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+  find_package(benchmark REQUIRED)
+endif()
 
 # Protobuf code generation: proto/wentwrong/v1/<name>.proto becomes
 # <build>/proto/wentwrong/v1/<name>.pb.{h,cc}, included as
@@ -121,12 +126,14 @@ function(ww_test name)
     PROPERTIES ENVIRONMENT "WENTWRONG_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
     DISCOVERY_TIMEOUT 60)
 endfunction()
-add_subdirectory(tests)
-# A sanitizer build leaves the benchmarks out of `all` (no test runs them).
-if(WENTWRONG_SANITIZER_BUILD)
-  add_subdirectory(bench EXCLUDE_FROM_ALL)
-else()
-  add_subdirectory(bench)
+if(WENTWRONG_BUILD_TESTS)
+  add_subdirectory(tests)
+  # A sanitizer build leaves the benchmarks out of `all` (no test runs them).
+  if(WENTWRONG_SANITIZER_BUILD)
+    add_subdirectory(bench EXCLUDE_FROM_ALL)
+  else()
+    add_subdirectory(bench)
+  endif()
 endif()
 # Its own binary folder: <build>/dashboard/ holds only the page served.
 add_subdirectory(dashboard dashboard-cmake)

@@ -1,4 +1,4 @@
-# wentwrongd in a container: docker build -t wentwrongd .
+# wentwrongd in a container: make image (scripts/image.sh, podman or docker).
 # docs/deployment.md says how to run it and which variables it reads.
 #
 # Every RUN step is a script that CI runs too (tests/deploy/container_test.py
@@ -13,8 +13,20 @@ WORKDIR /src
 COPY scripts/install-deps.sh scripts/install-deps.sh
 RUN scripts/install-deps.sh
 COPY . .
-# Binaries in build/bin/, the dashboard's assets in build/dashboard/.
-RUN make build BUILD=build
+# The build's -march: a baseline any x86-64 machine of the last decade runs
+# (docs/deployment.md, "Portable binaries"), not the build machine's CPU.
+ARG WENTWRONG_ARCH=x86-64-v2
+# wentwrongd in build/bin/ and the dashboard's assets in build/dashboard/,
+# nothing else: no tests, no benchmarks, no CLI (make build as in `make
+# test`, with these targets and options). No compile cache: nothing reuses
+# it. npm ci fetches over HTTPS: behind a TLS-inspecting proxy it trusts
+# the build machine's extra CA certificates, which `make image` passes as
+# the secret "extra-ca" (a PEM bundle, empty when there are none), mounted
+# for this step only and kept by no layer.
+RUN --mount=type=secret,id=extra-ca \
+    if [ -s /run/secrets/extra-ca ]; then export NODE_EXTRA_CA_CERTS=/run/secrets/extra-ca; fi; \
+    CCACHE_DISABLE=1 make build BUILD=build TARGETS="wentwrongd dashboard" \
+      CMAKE_FLAGS="-DWENTWRONG_BUILD_TESTS=OFF -DWENTWRONG_ARCH=$WENTWRONG_ARCH"
 
 FROM debian:bookworm AS runtime
 COPY scripts/install-deps.sh /usr/local/lib/wentwrong/install-deps.sh

@@ -11,7 +11,7 @@ SOURCES := $(shell git ls-files '*.cc' '*.h' 2>/dev/null)
 export CCACHE_BASEDIR := $(CURDIR)
 export CCACHE_NOHASHDIR := 1
 
-.PHONY: all deps configure build test test-fresh asan-build test-asan test-tsan fuzz demo eval-demo models format check-format bench clean
+.PHONY: all deps configure build test test-fresh image container-test asan-build test-asan test-tsan fuzz demo eval-demo models format check-format bench clean
 
 all: build
 
@@ -46,6 +46,26 @@ test: build check-format
 FRESH_SCOPE ?= full
 test-fresh:
 	@scripts/test_fresh.sh --scope $(FRESH_SCOPE)
+
+# The container image (docs/deployment.md, "Building and testing the
+# image"): podman, or docker when that is what the machine has
+# (scripts/container-engine.sh), on a local debian:bookworm when no
+# registry has one (scripts/container-base.sh). Without a compile cache it
+# takes 20 to 40 minutes on a shared 2-core machine; a change of the
+# sources alone reuses the dependency layers. IMAGE_ARCH: the binaries'
+# -march (default the Dockerfile's x86-64-v2).
+IMAGE_ARCH ?=
+image:
+	@scripts/install-deps.sh --containers
+	@scripts/image.sh $(if $(IMAGE_ARCH),--arch $(IMAGE_ARCH))
+
+# The image run for real (tests/deploy/image_test.py): read-only root, its
+# own user, health check, /readyz, the sample replayed through the
+# published port, /metrics, WENTWRONG_<FLAG> variables, SIGTERM's drain.
+# Builds the image first; the ctest entry (deploy_image_test) skips when
+# no image is built.
+container-test: image build
+	@WENTWRONG_IMAGE_TEST=required /usr/bin/python3 tests/deploy/image_test.py -v
 
 # The sanitizer builds (docs/reliability.md, "Sanitizers"): clang 14, -O1,
 # line tables only, the benchmarks left out. build-asan/ is one build for

@@ -8,7 +8,7 @@
 # (so the root's apt sees the same suites, updates and security included)
 # and the packages of --include, no apt lists and no downloaded .debs (its
 # first `apt-get update` is a real one). It is cached as
-#   CACHE/debian-SUITE-VERSION-minbase-HASH.tar
+#   CACHE/debian-SUITE-VERSION-minbase-HASH.tar (and .include beside it)
 # where VERSION is the point release the mirror serves (the Version of its
 # dists/SUITE/Release), HASH is of this script and of --include, and CACHE
 # is $WENTWRONG_CACHE, default ~/.cache/wentwrong: a new point release or a
@@ -109,9 +109,16 @@ rm -f "$root/etc/apt/sources.list"
 rm -rf "$root"/var/lib/apt/lists/* "$root"/var/cache/apt/archives/*.deb
 tar --numeric-owner --xattrs --xattrs-include='*' -C "$root" -cf "$tarball.part" .
 mv "$tarball.part" "$tarball"
-# Older tarballs of the suite (another release or script) are stale.
+# Older tarballs of the suite with the same --include (another release or
+# script) are stale, and so are those of a script that did not note their
+# --include; those of another --include (test-fresh's, the container
+# base's) are another user's and stay.
+echo "$include" >"$tarball.include"
 for old in "$cache"/debian-"$suite"-*-minbase-*.tar; do
-  [[ $old == "$tarball" ]] || rm -f "$old"
+  if [[ $old != "$tarball" ]] &&
+     { [[ ! -f $old.include ]] || [[ $(cat "$old.include") == "$include" ]]; }; then
+    rm -f "$old" "$old.include"
+  fi
 done
 say "made $tarball ($(du -m "$tarball" | cut -f1) MB) in $(($(date +%s) - started)) s"
 echo "$tarball"

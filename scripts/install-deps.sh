@@ -2,13 +2,18 @@
 # Installs the Debian packages wentwrong needs to build, test and run its
 # demo, and only those that are missing. Safe to run again: with everything in
 # place it checks and exits.
-# Usage: scripts/install-deps.sh [--runtime | --fuzz | --baselines] [--check | --list]
+# Usage: scripts/install-deps.sh [--runtime | --fuzz | --baselines | --containers]
+#                                [--check | --list]
 #   --runtime only what wentwrongd needs to run (the container's runtime
 #             stage, Dockerfile); after installing, apt's cache and lists
 #             are removed.
 #   --fuzz    only what `make fuzz` needs beyond the build: clang and its
 #             libFuzzer and sanitizer runtimes.
 #   --baselines only what scripts/baselines.py needs (python3-sklearn).
+#   --containers only what `make image` and `make container-test` need to
+#             build and run the image here: podman with runc, debootstrap
+#             for the local base image (scripts/container-base.sh) and
+#             podman-compose for deploy/compose.yaml.
 #   --check   list what is missing and exit 1 if anything is, install nothing.
 #   --list    print the package names, one a line, and exit.
 set -euo pipefail
@@ -16,15 +21,17 @@ set -euo pipefail
 runtime=false
 fuzz=false
 baselines=false
+containers=false
 action=install
 for arg in "$@"; do
   case "$arg" in
     --runtime) runtime=true ;;
     --fuzz) fuzz=true ;;
     --baselines) baselines=true ;;
+    --containers) containers=true ;;
     --check) action=check ;;
     --list) action=list ;;
-    *) echo "install-deps: unknown argument $arg (want --runtime, --fuzz, --baselines, --check, --list)" >&2; exit 2 ;;
+    *) echo "install-deps: unknown argument $arg (want --runtime, --fuzz, --baselines, --containers, --check, --list)" >&2; exit 2 ;;
   esac
 done
 
@@ -93,6 +100,12 @@ if $fuzz; then packages=(clang libclang-rt-14-dev); fi
 # scripts/baselines.py (a check for docs, not a test dependency):
 # scikit-learn's classifiers on the same splits as wentwrong eval.
 if $baselines; then packages=(python3-sklearn); fi
+# make image / make container-test (docs/deployment.md, "Building and
+# testing the image"): Debian's podman with runc (crun refuses this
+# machine's hybrid cgroup layout), debootstrap for the local base image
+# when no registry is reachable (scripts/container-base.sh), podman-compose
+# for deploy/compose.yaml.
+if $containers; then packages=(podman runc debootstrap podman-compose); fi
 if [[ $action == list ]]; then
   printf '%s\n' "${packages[@]}"
   exit 0

@@ -112,6 +112,20 @@ def dockerfile_stages():
     return stages
 
 
+def run_command(run):
+    """The command of a RUN step's arguments, without its --mount options,
+    the build stage's use of the extra-ca secret and environment
+    assignments (VAR=value) before it."""
+    words = shlex.split(run.replace("; ", " ; "))
+    while words and words[0].startswith("--mount="):
+        words.pop(0)
+    if "fi" in words:
+        words = words[words.index("fi") + 2:]
+    while words and re.match(r"^[A-Z_]+=", words[0]):
+        words.pop(0)
+    return " ".join(words)
+
+
 class DockerfileTest(unittest.TestCase):
     def setUp(self):
         self.stages = dict(dockerfile_stages())
@@ -127,15 +141,34 @@ class DockerfileTest(unittest.TestCase):
         ci = du.read(du.source(".ci", "run"))
         self.assertIn("make test", ci)
         self.assertRegex(du.read(du.source("Makefile")), r"(?m)^test: build\b")
-        allowed = {"scripts/install-deps.sh", "make build BUILD=build",
-                   "/usr/local/lib/wentwrong/install-deps.sh --runtime"}
+        allowed = ["scripts/install-deps.sh", "make build BUILD=build",
+                   "/usr/local/lib/wentwrong/install-deps.sh --runtime"]
         runs = [a for steps in self.stages.values() for i, a in steps if i == "RUN"]
         self.assertEqual(len(runs), 3)
         for run in runs:
-            self.assertIn(run, allowed)
+            self.assertIn(run_command(run).split(" TARGETS=")[0], allowed, run)
         checked = subprocess.run([INSTALL_DEPS, "--runtime", "--check"], capture_output=True,
                                  text=True, timeout=60)
         self.assertEqual(checked.returncode, 0, checked.stdout + checked.stderr)
+
+    def test_build_stage_builds_only_the_image_and_keeps_no_certificate(self):
+        runs = [a for i, a in self.stages["build"] if i == "RUN"]
+        make = [run for run in runs if "make build" in run]
+        self.assertEqual(len(make), 1, runs)
+        command = run_command(make[0])
+        # The server and the dashboard's assets; no test, benchmark or CLI.
+        self.assertIn('TARGETS="wentwrongd dashboard"', make[0])
+        self.assertIn("-DWENTWRONG_BUILD_TESTS=OFF", command)
+        self.assertIn("-DWENTWRONG_ARCH=$WENTWRONG_ARCH", command)
+        self.assertIn(("ARG", "WENTWRONG_ARCH=x86-64-v2"), self.stages["build"])
+        # The extra CAs: a secret mounted for that step alone, no layer's.
+        self.assertTrue(make[0].startswith("--mount=type=secret,id=extra-ca "), make[0])
+        self.assertIn("NODE_EXTRA_CA_CERTS=/run/secrets/extra-ca", make[0])
+        for name, steps in self.stages.items():
+            for instruction, arguments in steps:
+                if (instruction, arguments) != ("RUN", make[0]):
+                    self.assertNotIn("extra-ca", arguments, f"{name}: {instruction}")
+                    self.assertNotIn("ca-certificates", arguments, f"{name}: {instruction}")
 
     def test_runtime_stage(self):
         steps = self.stages["runtime"]
