@@ -47,3 +47,9 @@ STOPSIGNAL SIGTERM
 HEALTHCHECK --interval=10s --timeout=3s --start-period=30s --retries=3 \
   CMD ["/usr/local/bin/wentwrongd-healthcheck"]
 ENTRYPOINT ["/usr/local/bin/wentwrongd-entrypoint"]
+# The source tree it was built from (make image: git's tree of HEAD, with
+# "-dirty" for uncommitted changes); tests/deploy/image_test.py runs the
+# image only when it was built from the tree under test. Last, so that a
+# new value changes no other layer.
+ARG WENTWRONG_SOURCE=unknown
+LABEL org.wentwrong.source=$WENTWRONG_SOURCE

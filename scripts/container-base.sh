@@ -27,6 +27,6 @@ fi
 say "$image is missing and cannot be pulled: making it locally with debootstrap"
 started=$(date +%s)
 tarball=$(scripts/debian_base.sh --suite bookworm | tail -n 1)
-"${engine[@]}" import --change 'CMD ["bash"]' "$tarball" "$image" >/dev/null
+"${engine[@]}" import -q --change 'CMD ["bash"]' "$tarball" "$image" >/dev/null
 say "made $image from $tarball in $(($(date +%s) - started)) s" \
   "($("${engine[@]}" image inspect --format '{{.Size}}' "$image" | awk '{printf "%d MB", $1 / 1e6}'))"

@@ -45,7 +45,14 @@ if [[ ${#certificates[@]} -gt 0 ]]; then
   cat "${certificates[@]}" >"$bundle"
   echo "image: the build stage trusts ${#certificates[@]} extra CA certificates of $extra"
 fi
-args=(build "${limits[@]}" --secret "id=extra-ca,src=$bundle" -t "$tag")
+# The label tests/deploy/image_test.py compares with the tree it tests.
+source_tree=unknown
+if git rev-parse -q --verify 'HEAD^{tree}' >/dev/null 2>&1; then
+  source_tree=$(git rev-parse 'HEAD^{tree}')
+  [[ -z $(git status --porcelain --untracked-files=no) ]] || source_tree+=-dirty
+fi
+args=(build "${limits[@]}" --secret "id=extra-ca,src=$bundle" -t "$tag"
+      --build-arg "WENTWRONG_SOURCE=$source_tree")
 [[ -z $target ]] || args+=(--target "$target")
 [[ -z $arch ]] || args+=(--build-arg "WENTWRONG_ARCH=$arch")
 echo "image: ${engine[*]} ${args[*]} ."
