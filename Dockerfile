@@ -3,16 +3,26 @@
 #
 # Every RUN step is a script that CI runs too (tests/deploy/container_test.py
 # checks that): the build stage installs the build's Debian packages and
-# builds exactly as `make test` does; the runtime stage installs only the
-# libraries wentwrongd links (scripts/install-deps.sh --runtime, checked
-# against ldd by the same test).
+# builds as `make test` does, only the targets the image needs; the runtime
+# stage installs only the libraries wentwrongd links (scripts/
+# install-deps.sh --runtime, checked against ldd by the same test), without
+# Mesa (deploy/container/glx-without-mesa.sh).
 
 FROM debian:bookworm AS build
 WORKDIR /src
 # The dependency layer first, so that a change of the sources reuses it.
 COPY scripts/install-deps.sh scripts/install-deps.sh
 RUN scripts/install-deps.sh
-COPY . .
+# Only what the build reads (no tests, benchmarks, docs, data or deploy/),
+# so that a change elsewhere reuses the compiled layer.
+COPY CMakeLists.txt Makefile ./
+COPY cmake cmake
+COPY proto proto
+COPY engine engine
+COPY sim sim
+COPY service service
+COPY clients clients
+COPY dashboard dashboard
 # The build's -march: a baseline any x86-64 machine of the last decade runs
 # (docs/deployment.md, "Portable binaries"), not the build machine's CPU.
 ARG WENTWRONG_ARCH=x86-64-v2
@@ -30,6 +40,8 @@ RUN --mount=type=secret,id=extra-ca \
 
 FROM debian:bookworm AS runtime
 COPY scripts/install-deps.sh /usr/local/lib/wentwrong/install-deps.sh
+COPY deploy/container/glx-without-mesa.sh /usr/local/lib/wentwrong/glx-without-mesa.sh
+RUN /usr/local/lib/wentwrong/glx-without-mesa.sh
 RUN /usr/local/lib/wentwrong/install-deps.sh --runtime
 COPY deploy/container/entrypoint.sh /usr/local/bin/wentwrongd-entrypoint
 COPY deploy/container/healthcheck.sh /usr/local/bin/wentwrongd-healthcheck

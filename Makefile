@@ -61,11 +61,14 @@ image:
 
 # The image run for real (tests/deploy/image_test.py): read-only root, its
 # own user, health check, /readyz, the sample replayed through the
-# published port, /metrics, WENTWRONG_<FLAG> variables, SIGTERM's drain.
-# Builds the image first; the ctest entry (deploy_image_test) skips when
-# no image is built.
-container-test: image build
-	@WENTWRONG_IMAGE_TEST=required /usr/bin/python3 tests/deploy/image_test.py -v
+# published port from this build's wentwrong, /metrics, WENTWRONG_<FLAG>
+# variables, SIGTERM's drain, no extra CA certificate in it. Builds the
+# image first; the ctest entry (deploy_image_test) skips when no image of
+# this tree is built.
+container-test: image
+	@$(MAKE) --no-print-directory build TARGETS="wentwrongd wentwrong"
+	@WENTWRONG_IMAGE_TEST=required DEPLOY_TEST_BUILD_DIR=$(abspath $(BUILD)) \
+	  /usr/bin/python3 tests/deploy/image_test.py -v
 
 # The sanitizer builds (docs/reliability.md, "Sanitizers"): clang 14, -O1,
 # line tables only, the benchmarks left out. build-asan/ is one build for

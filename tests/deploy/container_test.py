@@ -9,6 +9,7 @@ import os
 import re
 import shlex
 import subprocess
+import tempfile
 import unittest
 
 import deploy_util as du
@@ -16,6 +17,7 @@ import deploy_util as du
 ENTRYPOINT = du.source("deploy", "container", "entrypoint.sh")
 HEALTHCHECK = du.source("deploy", "container", "healthcheck.sh")
 INSTALL_DEPS = du.source("scripts", "install-deps.sh")
+GLX_WITHOUT_MESA = du.source("deploy", "container", "glx-without-mesa.sh")
 
 
 def entrypoint_env(**variables):
@@ -142,14 +144,29 @@ class DockerfileTest(unittest.TestCase):
         self.assertIn("make test", ci)
         self.assertRegex(du.read(du.source("Makefile")), r"(?m)^test: build\b")
         allowed = ["scripts/install-deps.sh", "make build BUILD=build",
-                   "/usr/local/lib/wentwrong/install-deps.sh --runtime"]
+                   "/usr/local/lib/wentwrong/install-deps.sh --runtime",
+                   "/usr/local/lib/wentwrong/glx-without-mesa.sh"]
         runs = [a for steps in self.stages.values() for i, a in steps if i == "RUN"]
-        self.assertEqual(len(runs), 3)
+        self.assertEqual(len(runs), 4)
         for run in runs:
             self.assertIn(run_command(run).split(" TARGETS=")[0], allowed, run)
         checked = subprocess.run([INSTALL_DEPS, "--runtime", "--check"], capture_output=True,
                                  text=True, timeout=60)
         self.assertEqual(checked.returncode, 0, checked.stdout + checked.stderr)
+        # glx-without-mesa.sh makes its package (installing it is the image's).
+        with tempfile.TemporaryDirectory() as scratch:
+            deb = os.path.join(scratch, "stub.deb")
+            made = subprocess.run([GLX_WITHOUT_MESA, "--deb", deb], capture_output=True,
+                                  text=True, timeout=60)
+            self.assertEqual(made.returncode, 0, made.stderr)
+            fields = subprocess.run(["dpkg-deb", "--field", deb, "Package", "Provides"],
+                                    capture_output=True, text=True, timeout=60).stdout
+            self.assertEqual(fields.split(), ["Package:", "wentwrong-no-glx-vendor",
+                                              "Provides:", "libglx-mesa0"])
+            files = subprocess.run(["dpkg-deb", "--contents", deb], capture_output=True,
+                                   text=True, timeout=60).stdout.splitlines()
+            self.assertEqual(len(files), 1, files)  # no file, the folder ./ alone
+            self.assertTrue(files[0].startswith("drwxr-xr-x root/root"), files)
 
     def test_build_stage_builds_only_the_image_and_keeps_no_certificate(self):
         runs = [a for i, a in self.stages["build"] if i == "RUN"]

@@ -54,26 +54,27 @@ def source_tree():
     return tree.stdout.strip() + ("-dirty" if dirty else "")
 
 
-def why_not_runnable():
-    """None when the image can be run here, else the reason."""
+def why_not_runnable(image, make):
+    """None when `image` can be run here, else the reason (`make`: the
+    make target that builds it)."""
     status, engine, error = engine_words()
     if status != 0:
         return error or "no container engine"
     inspect = subprocess.run(
         engine + ["image", "inspect", "--format",
-                  '{{index .Config.Labels "org.wentwrong.source"}}', IMAGE],
+                  '{{index .Config.Labels "org.wentwrong.source"}}', image],
         capture_output=True, text=True, timeout=60)
     if inspect.returncode != 0:
-        return (f"the image {IMAGE} is not built ({' '.join(engine)}); make image builds it "
-                f"(20 to 40 minutes), make container-test builds and runs it")
+        return (f"the image {image} is not built ({' '.join(engine)}); make {make} builds it "
+                f"(20 to 40 minutes cold)")
     label = inspect.stdout.strip()
     if not REQUIRED and label != source_tree():
-        return (f"the image {IMAGE} was built from source tree {label}, this is "
-                f"{source_tree()}: make container-test rebuilds and runs it")
+        return (f"the image {image} was built from source tree {label}, this is "
+                f"{source_tree()}: make {make} rebuilds it")
     return None
 
 
-REASON = why_not_runnable()
+REASON = why_not_runnable(IMAGE, "image")
 
 
 class Container:
