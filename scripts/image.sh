@@ -53,6 +53,9 @@ if git rev-parse -q --verify 'HEAD^{tree}' >/dev/null 2>&1; then
 fi
 args=(build "${limits[@]}" --secret "id=extra-ca,src=$bundle" -t "$tag"
       --build-arg "WENTWRONG_SOURCE=$source_tree")
+# podman writes OCI images by default, whose format has no HEALTHCHECK
+# (podman drops it with a warning); Docker's format keeps it.
+[[ $(basename "${engine[0]}") != podman ]] || args+=(--format docker)
 [[ -z $target ]] || args+=(--target "$target")
 [[ -z $arch ]] || args+=(--build-arg "WENTWRONG_ARCH=$arch")
 echo "image: ${engine[*]} ${args[*]} ."

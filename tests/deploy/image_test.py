@@ -105,7 +105,8 @@ class Container:
         return self
 
     def __exit__(self, *unused):
-        self.run("rm", "--force", "--time", "2", self.name, check=False)
+        self.run("kill", self.name, check=False)
+        self.run("rm", "--force", self.name, check=False)
 
     def logs(self):
         ran = self.run("logs", self.name, check=False)
@@ -158,7 +159,9 @@ class ImageTest(unittest.TestCase):
             # The image's user, and a root filesystem it cannot write.
             self.assertEqual(box.run("exec", box.name, "id", "-u").stdout.strip(), "65532")
             self.assertEqual(box.inspect("{{.HostConfig.ReadonlyRootfs}}"), "true")
-            wrote = box.run("exec", box.name, "touch", "/opt/wentwrong/x", check=False)
+            # As root, so that only the read-only mount can refuse it.
+            wrote = box.run("exec", "--user", "0", box.name, "touch", "/opt/wentwrong/x",
+                            check=False)
             self.assertNotEqual(wrote.returncode, 0)
             self.assertIn("Read-only file system", wrote.stderr)
 
@@ -225,6 +228,26 @@ class ImageTest(unittest.TestCase):
             self.assertEqual(waited.stdout.strip().splitlines()[-1], "2")
             self.assertIn("WENTWRONG_MAX_SESSION names no wentwrongd flag", box.logs())
 
+    def test_every_library_resolves_without_mesa(self):
+        _, engine, _ = engine_words()
+        _, limits, _ = engine_words("--limits")
+        ldd = subprocess.run(engine + ["run", "--rm", *limits, "--entrypoint", "ldd", IMAGE,
+                                       "/usr/local/bin/wentwrongd"],
+                             capture_output=True, text=True, timeout=120)
+        self.assertEqual(ldd.returncode, 0, ldd.stderr)
+        self.assertIn("libGLX.so.0 => ", ldd.stdout)  # OpenCV core's, from libglx0
+        self.assertNotIn("not found", ldd.stdout)
+        installed = subprocess.run(
+            engine + ["run", "--rm", *limits, "--entrypoint", "dpkg-query", IMAGE, "-W",
+                      "-f", "${db:Status-Abbrev} ${Package}\n"],
+            capture_output=True, text=True, timeout=120).stdout
+        packages = {line.split()[1] for line in installed.splitlines()
+                    if line.startswith("ii")}
+        self.assertIn("wentwrong-no-glx-vendor", packages)
+        self.assertIn("libglx0", packages)
+        for mesa in ("libglx-mesa0", "libgl1-mesa-dri", "libllvm15"):
+            self.assertNotIn(mesa, packages)
+
     def test_no_extra_ca_certificate_in_the_image(self):
         certificates = sorted(glob.glob(os.path.join(EXTRA_CA_DIR, "**", "*.crt"),
                                         recursive=True))
@@ -240,7 +263,8 @@ class ImageTest(unittest.TestCase):
         _, limits, _ = engine_words("--limits")
         patterns = [arg for line in lines for arg in ("-e", line)]
         found = subprocess.run(
-            engine + ["run", "--rm", *limits, "--entrypoint", "grep", IMAGE, "-rlF",
+            engine + ["run", "--rm", *limits, "--user", "0", "--entrypoint", "grep", IMAGE,
+                      "-rlF",
                       *patterns, "/", "--exclude-dir=proc", "--exclude-dir=sys",
                       "--exclude-dir=dev"], capture_output=True, text=True, timeout=300)
         # grep: 1 is "nothing found", 0 found, 2 an error.
