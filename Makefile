@@ -50,10 +50,10 @@ test-fresh:
 # The container image (docs/deployment.md, "Building and testing the
 # image"): podman, or docker when that is what the machine has
 # (scripts/container-engine.sh), on a local debian:bookworm when no
-# registry has one (scripts/container-base.sh). Without a compile cache it
-# takes 20 to 40 minutes on a shared 2-core machine; a change of the
-# sources alone reuses the dependency layers. IMAGE_ARCH: the binaries'
-# -march (default the Dockerfile's x86-64-v2).
+# registry has one (scripts/container-base.sh). Without a compile cache:
+# about 47 minutes from nothing on a loaded shared 2-core machine, 26 when
+# only the sources changed (the dependency layer is reused). IMAGE_ARCH:
+# the binaries' -march (default the Dockerfile's x86-64-v2).
 IMAGE_ARCH ?=
 image:
 	@scripts/install-deps.sh --containers
