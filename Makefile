@@ -11,7 +11,7 @@ SOURCES := $(shell git ls-files '*.cc' '*.h' 2>/dev/null)
 export CCACHE_BASEDIR := $(CURDIR)
 export CCACHE_NOHASHDIR := 1
 
-.PHONY: all deps configure build test test-fresh asan-build test-asan test-tsan fuzz demo demo-loop eval-demo models format check-format bench clean
+.PHONY: all deps configure build test test-fresh image container-test asan-build test-asan test-tsan fuzz demo demo-loop eval-demo models format check-format bench clean
 
 all: build
 
@@ -46,6 +46,29 @@ test: build check-format
 FRESH_SCOPE ?= full
 test-fresh:
 	@scripts/test_fresh.sh --scope $(FRESH_SCOPE)
+
+# The container image (docs/deployment.md, "Building and testing the
+# image"): podman, or docker when that is what the machine has
+# (scripts/container-engine.sh), on a local debian:bookworm when no
+# registry has one (scripts/container-base.sh). Without a compile cache:
+# about 47 minutes from nothing on a loaded shared 2-core machine, 26 when
+# only the sources changed (the dependency layer is reused). IMAGE_ARCH:
+# the binaries' -march (default the Dockerfile's x86-64-v2).
+IMAGE_ARCH ?=
+image:
+	@scripts/install-deps.sh --containers
+	@scripts/image.sh $(if $(IMAGE_ARCH),--arch $(IMAGE_ARCH))
+
+# The image run for real (tests/deploy/image_test.py): read-only root, its
+# own user, health check, /readyz, the sample replayed through the
+# published port from this build's wentwrong, /metrics, WENTWRONG_<FLAG>
+# variables, SIGTERM's drain, no extra CA certificate in it. Builds the
+# image first; the ctest entry (deploy_image_test) skips when no image of
+# this tree is built.
+container-test: image
+	@$(MAKE) --no-print-directory build TARGETS="wentwrongd wentwrong"
+	@WENTWRONG_IMAGE_TEST=required DEPLOY_TEST_BUILD_DIR=$(abspath $(BUILD)) \
+	  /usr/bin/python3 tests/deploy/image_test.py -v
 
 # The sanitizer builds (docs/reliability.md, "Sanitizers"): clang 14, -O1,
 # line tables only, the benchmarks left out. build-asan/ is one build for
