@@ -11,6 +11,7 @@ add_library(wentwrong_store
   postgres_backend.cc
   recorder.cc
   sql_episode_store.cc
+  sql_summary.cc
   sqlite_backend.cc)
 target_link_libraries(wentwrong_store
   PUBLIC wentwrong_proto absl::status absl::statusor prometheus-cpp::core

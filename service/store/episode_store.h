@@ -41,6 +41,23 @@ struct HistoryPage {
   int64_t next_before_record_id = 0;      // 0: no more
 };
 
+// A summary's range, split and bounds (v1::HistorySummaryRequest's
+// meaning; SummarizeHistory in history.h fills the defaults and checks the
+// flags' limits).
+struct SummaryQuery {
+  std::string robot_id;               // empty: any
+  std::string site;                   // empty: any
+  int64_t since_us = 0;               // started at or after
+  int64_t until_us = 0;               // started before; more than since_us
+  int64_t bucket_us = 3'600'000'000;  // the counts' step, more than 0
+  v1::HistorySummaryRequest::By by = v1::HistorySummaryRequest::BY_CAUSE;
+  uint32_t robots = 10;        // worst robots listed, at least 1
+  uint32_t max_counts = 2000;  // counts answered, at least 1
+  // The served verdicts that are no anomaly (each served model set's safe
+  // class); UNKNOWN and every other cause is one. Empty: every cause is.
+  std::vector<std::string> safe_causes;
+};
+
 // One recorded episode as read back.
 struct StoredEpisode {
   v1::HistoryEntry entry;
@@ -79,6 +96,14 @@ class EpisodeStore {
   // recording. The caller validates it first (ValidateFeedback).
   [[nodiscard]] virtual absl::Status AddFeedback(
       int64_t record_id, const v1::Feedback& feedback) = 0;
+
+  // Counts over the episodes that started in [since_us, until_us): per
+  // bucket and key (ordered so; past max_counts the latest buckets are left
+  // out whole and `truncated` set), the `robots` worst robots and the
+  // totals (v1::HistorySummaryResponse). InvalidArgument naming the field
+  // for an empty range, a bucket or a count below 1.
+  [[nodiscard]] virtual absl::StatusOr<v1::HistorySummaryResponse> Summarize(
+      const SummaryQuery& query) = 0;
 
   // Deletes the recordings (and their feedback) that ended before
   // `cutoff_us`; returns how many.

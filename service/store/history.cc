@@ -1,5 +1,6 @@
 #include "service/store/history.h"
 
+#include <algorithm>
 #include <chrono>
 #include <memory>
 
@@ -89,6 +90,64 @@ absl::StatusOr<v1::GetHistoryResponse> GetHistory(
     *response.add_feedback() = std::move(f);
   }
   return response;
+}
+
+std::vector<std::string> SafeClassesOf(const v1::ListModelsResponse& models) {
+  std::vector<std::string> safe;
+  for (const v1::ModelSetSummary& set : models.model_sets()) {
+    if (set.classes().empty()) continue;
+    if (std::find(safe.begin(), safe.end(), set.classes(0)) == safe.end()) {
+      safe.push_back(set.classes(0));
+    }
+  }
+  return safe;
+}
+
+absl::StatusOr<v1::HistorySummaryResponse> SummarizeHistory(
+    const Recorder* recorder, const v1::HistorySummaryRequest& request,
+    std::vector<std::string> safe_causes) {
+  absl::StatusOr<std::shared_ptr<EpisodeStore>> store = StoreOf(recorder);
+  if (!store.ok()) return store.status();
+  const RecorderOptions& limits = recorder->options();
+  constexpr int64_t kSecond = 1'000'000;
+  SummaryQuery query;
+  query.robot_id = request.robot_id();
+  query.site = request.site();
+  query.until_us =
+      request.until_us() != 0
+          ? request.until_us()
+          : std::chrono::duration_cast<std::chrono::microseconds>(
+                std::chrono::system_clock::now().time_since_epoch())
+                .count();
+  query.since_us = request.since_us() != 0 ? request.since_us()
+                                           : query.until_us - 86'400 * kSecond;
+  if (query.since_us >= query.until_us) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("since: %.3f s is not before until (%.3f s)",
+                        query.since_us / 1e6, query.until_us / 1e6));
+  }
+  const int64_t bucket_s =
+      request.bucket_seconds() == 0 ? 3600 : request.bucket_seconds();
+  query.bucket_us = bucket_s * kSecond;
+  const int64_t span = query.until_us - query.since_us;
+  const int64_t buckets = (span + query.bucket_us - 1) / query.bucket_us;
+  if (buckets > limits.summary_max_buckets) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "bucket %d s: the range's %.0f s would make %d buckets, at most %d "
+        "(--history-summary-max-buckets); ask for a longer bucket or a "
+        "shorter range",
+        bucket_s, span / 1e6, buckets, limits.summary_max_buckets));
+  }
+  query.by = request.by();
+  query.robots = request.robots() == 0 ? 10 : request.robots();
+  if (query.robots > limits.summary_max_rows) {
+    return absl::InvalidArgumentError(
+        absl::StrFormat("robots %d: at most %d (--history-summary-max-rows)",
+                        query.robots, limits.summary_max_rows));
+  }
+  query.max_counts = limits.summary_max_rows;
+  query.safe_causes = std::move(safe_causes);
+  return (*store)->Summarize(query);
 }
 
 absl::StatusOr<v1::FeedbackResponse> AddFeedback(

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "service/store/recorder.h"
@@ -28,5 +29,17 @@ namespace wentwrong::store {
 [[nodiscard]] absl::StatusOr<v1::FeedbackResponse> AddFeedback(
     const Recorder* recorder, const v1::FeedbackRequest& request,
     const std::string& principal);
+
+// The safe class (the first) of each model set in `models`, once each.
+std::vector<std::string> SafeClassesOf(const v1::ListModelsResponse& models);
+
+// The counts of the fleet view: until defaults to now, since to a day
+// before until, the bucket to an hour, the robots to 10. InvalidArgument
+// naming the field for a range that is empty or spans more buckets than
+// the recorder's summary_max_buckets, or more robots than its
+// summary_max_rows. `safe_causes`: the served model sets' safe classes.
+[[nodiscard]] absl::StatusOr<v1::HistorySummaryResponse> SummarizeHistory(
+    const Recorder* recorder, const v1::HistorySummaryRequest& request,
+    std::vector<std::string> safe_causes);
 
 }  // namespace wentwrong::store

@@ -43,6 +43,13 @@ struct RecorderOptions {
   // After a failed write or connection the writer waits this long before
   // it tries again (seconds); records keep waiting in the queue meanwhile.
   double retry_seconds = 1;
+  // Bounds of a history summary (docs/store.md, "Summary"): the most
+  // buckets its range may span (--history-summary-max-buckets; a longer
+  // range or a shorter bucket is refused) and the most counts it answers
+  // (--history-summary-max-rows; past it the latest buckets are left out),
+  // which also bounds the worst robots asked for.
+  uint32_t summary_max_buckets = 500;
+  uint32_t summary_max_rows = 2000;
   // Where log lines go (wentwrongd: stderr). Null: nowhere.
   std::function<void(const std::string&)> log;
 };
@@ -82,6 +89,8 @@ class Recorder {
   // The store once it is open (for history and feedback), else
   // Unavailable naming the URL and the last error.
   [[nodiscard]] absl::StatusOr<std::shared_ptr<EpisodeStore>> store() const;
+
+  const RecorderOptions& options() const { return options_; }
 
   struct Counts {
     uint64_t recorded = 0;

@@ -18,6 +18,7 @@
 #include "absl/strings/strip.h"
 #include "service/store/episode_store.h"
 #include "service/store/sql_backend.h"
+#include "service/store/sql_summary.h"
 
 namespace wentwrong::store {
 
@@ -393,6 +394,22 @@ class SqlEpisodeStore final : public EpisodeStore {
            SqlValue::Text(f.note())});
       return inserted.status();
     });
+  }
+
+  absl::StatusOr<v1::HistorySummaryResponse> Summarize(
+      const SummaryQuery& query) override {
+    if (absl::Status valid = CheckSummaryQuery(query); !valid.ok()) {
+      return valid;
+    }
+    absl::StatusOr<v1::HistorySummaryResponse> summary;
+    std::lock_guard<std::mutex> lock(mu_);
+    absl::Status status =
+        backend_->InTransaction([&](SqlExecutor& exec) -> absl::Status {
+          summary = RunSummary(exec, query);
+          return summary.status();
+        });
+    if (!status.ok()) return status;
+    return summary;
   }
 
   absl::StatusOr<int64_t> DeleteEndedBefore(int64_t cutoff_us) override {

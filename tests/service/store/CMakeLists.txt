@@ -24,3 +24,4 @@ ww_store_test(episode_store_test episode_store_test.cc
 ww_store_test(recorder_test recorder_test.cc LIBS wentwrong_store)
 ww_store_test(export_test export_test.cc LIBS wentwrong_store_export)
 ww_store_test(feedback_test feedback_test.cc LIBS wentwrong_store)
+ww_store_test(summary_test summary_test.cc LIBS wentwrong_store)
