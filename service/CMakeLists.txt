@@ -45,6 +45,7 @@ add_library(wentwrong_server
   episode_feed.cc
   episode_recording.cc
   grpc_service.cc
+  http_history_params.cc
   http_request_checks.cc
   http_server.cc
   metrics.cc

@@ -163,6 +163,19 @@ grpc::ServerUnaryReactor* AnomalyServiceImpl::GetHistory(
       });
 }
 
+grpc::ServerUnaryReactor* AnomalyServiceImpl::SummarizeHistory(
+    grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+    grpc::ByteBuffer* response) {
+  return Unary<v1::HistorySummaryRequest, v1::HistorySummaryResponse>(
+      context, core_, "SummarizeHistory", request,
+      Authorize(*context, security::Scope::kRead), response,
+      [&](const v1::HistorySummaryRequest& parsed, const security::Principal&) {
+        return store::SummarizeHistory(
+            core_->recorder(), parsed,
+            store::SafeClassesOf(core_->ListModels()));
+      });
+}
+
 grpc::ServerUnaryReactor* AnomalyServiceImpl::Feedback(
     grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
     grpc::ByteBuffer* response) {

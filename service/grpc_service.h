@@ -4,8 +4,8 @@
 // request that does not parse ends its call with INVALID_ARGUMENT saying
 // so, counted in wentwrong_malformed_messages_total{method}.
 // Each call's `authorization: Bearer <token>` metadata is checked first
-// (StreamEpisode and Identify need scope stream, ListModels, ListHistory
-// and GetHistory read, Feedback label): a
+// (StreamEpisode and Identify need scope stream, ListModels, ListHistory,
+// GetHistory and SummarizeHistory read, Feedback label): a
 // refused call ends at once with UNAUTHENTICATED or PERMISSION_DENIED.
 #pragma once
 
@@ -25,7 +25,9 @@ using RawAnomalyService =
                 v1::AnomalyService::WithRawCallbackMethod_ListHistory<
                     v1::AnomalyService::WithRawCallbackMethod_GetHistory<
                         v1::AnomalyService::WithRawCallbackMethod_Feedback<
-                            v1::AnomalyService::Service>>>>>>;
+                            v1::AnomalyService::
+                                WithRawCallbackMethod_SummarizeHistory<
+                                    v1::AnomalyService::Service>>>>>>>;
 
 class AnomalyServiceImpl final : public RawAnomalyService {
  public:
@@ -61,6 +63,9 @@ class AnomalyServiceImpl final : public RawAnomalyService {
   grpc::ServerUnaryReactor* Feedback(grpc::CallbackServerContext* context,
                                      const grpc::ByteBuffer* request,
                                      grpc::ByteBuffer* response) override;
+  grpc::ServerUnaryReactor* SummarizeHistory(
+      grpc::CallbackServerContext* context, const grpc::ByteBuffer* request,
+      grpc::ByteBuffer* response) override;
 
  private:
   // The caller's principal if it may use `scope`, else the refusal.

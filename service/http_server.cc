@@ -15,6 +15,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/time/time.h"
 #include "google/protobuf/util/json_util.h"
+#include "service/http_history_params.h"
 #include "service/http_request_checks.h"
 #include "service/status_codes.h"
 #include "service/store/history.h"
@@ -89,62 +90,6 @@ absl::StatusOr<std::pair<std::string, int>> SplitAddress(
     host = host.substr(1, host.size() - 2);
   }
   return std::make_pair(host, port);
-}
-
-// A time parameter of /v1/history: RFC 3339 or seconds since 1970, as
-// microseconds. InvalidArgument naming the parameter.
-absl::StatusOr<int64_t> TimeParam(const httplib::Request& req,
-                                  const char* name) {
-  if (!req.has_param(name)) return 0;
-  const std::string text = req.get_param_value(name);
-  double seconds = 0;
-  if (absl::SimpleAtod(text, &seconds) && std::isfinite(seconds)) {
-    return static_cast<int64_t>(seconds * 1e6);
-  }
-  absl::Time time;
-  std::string error;
-  if (absl::ParseTime(absl::RFC3339_full, text, &time, &error)) {
-    return absl::ToUnixMicros(time);
-  }
-  return absl::InvalidArgumentError(absl::StrFormat(
-      "%s \"%s\": want RFC 3339 (2026-12-22T08:00:00Z) or seconds since "
-      "1970",
-      name, text));
-}
-
-// GET /v1/history's parameters as a ListHistoryRequest.
-absl::StatusOr<v1::ListHistoryRequest> HistoryQuery(
-    const httplib::Request& req) {
-  v1::ListHistoryRequest q;
-  q.set_robot_id(req.get_param_value("robot"));
-  q.set_site(req.get_param_value("site"));
-  q.set_cause(req.get_param_value("cause"));
-  absl::StatusOr<int64_t> since = TimeParam(req, "since");
-  if (!since.ok()) return since.status();
-  absl::StatusOr<int64_t> until = TimeParam(req, "until");
-  if (!until.ok()) return until.status();
-  q.set_since_us(*since);
-  q.set_until_us(*until);
-  if (req.has_param("labelled")) {
-    const std::string labelled = req.get_param_value("labelled");
-    if (labelled == "true" || labelled == "1") {
-      q.set_labelled(v1::ListHistoryRequest::LABELLED_YES);
-    } else if (labelled == "false" || labelled == "0") {
-      q.set_labelled(v1::ListHistoryRequest::LABELLED_NO);
-    } else if (!labelled.empty()) {
-      return absl::InvalidArgumentError(
-          absl::StrFormat("labelled \"%s\": want true or false", labelled));
-    }
-  }
-  if (req.has_param("page_size")) {
-    uint32_t size = 0;
-    if (!absl::SimpleAtoi(req.get_param_value("page_size"), &size)) {
-      return absl::InvalidArgumentError("page_size: want a count");
-    }
-    q.set_page_size(size);
-  }
-  q.set_page_token(req.get_param_value("page_token"));
-  return q;
 }
 
 // Answers `answer` as JSON, or its error.
@@ -534,13 +479,31 @@ void HttpServer::RouteHistory() {
       Guarded(security::Scope::kRead, [recorder](const httplib::Request& req,
                                                  httplib::Response& res,
                                                  const security::Principal&) {
-        absl::StatusOr<v1::ListHistoryRequest> query = HistoryQuery(req);
+        absl::StatusOr<v1::ListHistoryRequest> query = HistoryListParams(req);
         if (!query.ok()) {
           SetError(query.status(), res);
           return;
         }
         Answer(store::ListHistory(recorder, *query), res);
       }));
+  // Before /v1/history/{id}, which would take "summary" for an episode id
+  // (an episode of that id is still #<record id>).
+  server_->Get("/v1/history/summary",
+               Guarded(security::Scope::kRead,
+                       [this, recorder](const httplib::Request& req,
+                                        httplib::Response& res,
+                                        const security::Principal&) {
+                         absl::StatusOr<v1::HistorySummaryRequest> query =
+                             HistorySummaryParams(req);
+                         if (!query.ok()) {
+                           SetError(query.status(), res);
+                           return;
+                         }
+                         Answer(store::SummarizeHistory(
+                                    recorder, *query,
+                                    store::SafeClassesOf(core_->ListModels())),
+                                res);
+                       }));
   server_->Get(
       R"(/v1/history/([^/]+))",
       Guarded(security::Scope::kRead,

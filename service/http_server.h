@@ -17,6 +17,10 @@
 //   GET  /v1/history   the recorded episodes (ListHistoryResponse JSON;
 //                      ?robot=&site=&cause=&since=&until=&labelled=
 //                      &page_size=&page_token=; docs/store.md)
+//   GET  /v1/history/summary
+//                      the fleet's episodes counted over time, the worst
+//                      robots, the totals (HistorySummaryResponse JSON;
+//                      ?robot=&site=&since=&until=&bucket=&by=&robots=)
 //   GET  /v1/history/{id}
 //                      one recorded episode (GetHistoryResponse JSON)
 //   POST /v1/history/{id}/feedback

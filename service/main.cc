@@ -89,6 +89,8 @@ struct Flags {
   double http_write_timeout;
   double http_keepalive_timeout;
   int64_t http_keepalive_max_requests;
+  int64_t history_summary_max_buckets;
+  int64_t history_summary_max_rows;
 };
 
 void Register(wentwrong::cli::FlagSet& set, Flags& f) {
@@ -227,6 +229,11 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
   set.AddDouble("store-flush-timeout", &f.store_flush_timeout,
                 "seconds a shutdown waits for the store's queue to be "
                 "written");
+  set.AddInt("history-summary-max-buckets", &f.history_summary_max_buckets,
+             "most time buckets one /v1/history/summary may span");
+  set.AddInt("history-summary-max-rows", &f.history_summary_max_rows,
+             "most counts (and worst robots) one /v1/history/summary "
+             "answers");
   set.AddString("health-address", &f.health_address,
                 "host:port also serving /healthz and /readyz, with workers "
                 "of its own (empty: on --http-address only)");
@@ -357,6 +364,18 @@ absl::Status StoreOptions(const Flags& f, ServerOptions* options) {
   options->recording.max_episode_bytes =
       static_cast<uint64_t>(f.store_max_episode_bytes);
   options->store_flush_timeout_s = f.store_flush_timeout;
+  if (f.history_summary_max_buckets < 1 ||
+      f.history_summary_max_buckets > 100'000 ||
+      f.history_summary_max_rows < 1 ||
+      f.history_summary_max_rows > 1'000'000) {
+    return absl::InvalidArgumentError(
+        "--history-summary-max-buckets: want 1..100000, "
+        "--history-summary-max-rows: want 1..1000000");
+  }
+  options->store.summary_max_buckets =
+      static_cast<uint32_t>(f.history_summary_max_buckets);
+  options->store.summary_max_rows =
+      static_cast<uint32_t>(f.history_summary_max_rows);
   return absl::OkStatus();
 }
 
@@ -615,7 +634,9 @@ int main(int argc, char** argv) {
           defaults.http_connection.body_timeout_s,
           defaults.http_connection.write_timeout_s,
           defaults.http_connection.keepalive_timeout_s,
-          defaults.http_connection.keepalive_max_requests};
+          defaults.http_connection.keepalive_max_requests,
+          defaults.store.summary_max_buckets,
+          defaults.store.summary_max_rows};
   TextFlags text = DefaultTextFlags(defaults.session);
   wentwrong::cli::FlagSet flags("wentwrongd [--flag value]...");
   Register(flags, f);

@@ -45,7 +45,7 @@ add_library(wentwrong_server_test_util server_test_util.cc)
 target_link_libraries(wentwrong_server_test_util
   PUBLIC wentwrong_server wentwrong_test_models GTest::gtest)
 foreach(name grpc_service stream_errors stream_protocol parallel_streams http server_metrics drain
-        drain_streams connection_age resume recording
+        drain_streams connection_age resume recording history_summary
         wentwrongd)
   ww_test(${name}_test ${name}_test.cc LIBS wentwrong_server_test_util)
 endforeach()
