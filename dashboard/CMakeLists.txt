@@ -15,7 +15,7 @@ endif()
 
 set(npm_dir ${CMAKE_BINARY_DIR}/dashboard-npm)
 set(out_dir ${CMAKE_BINARY_DIR}/dashboard)
-set(page_files index.html app.js sse.js style.css)
+set(page_files index.html fleet.html app.js common.js fleet.js record.js sse.js style.css)
 set(uplot_dist ${npm_dir}/node_modules/uplot/dist)
 set(npm_stamp ${npm_dir}/npm-ci.stamp)
 
@@ -83,3 +83,17 @@ add_test(NAME DashboardSseTest
   COMMAND ${WENTWRONG_NODE} ${PROJECT_SOURCE_DIR}/tests/dashboard/sse_test.cjs
           --sse ${CMAKE_CURRENT_SOURCE_DIR}/sse.js)
 set_tests_properties(DashboardSseTest PROPERTIES TIMEOUT 120)
+
+# The fleet view and the episode page over a real store (SQLite in a
+# temporary folder): the sample episodes replayed as two robots, the counts
+# and lists of the fleet view, a recorded episode's charts, a correction
+# refused to a token without the label scope (403) and with a bad onset
+# (400), then saved, and the listing and the counts showing it.
+add_test(NAME DashboardFleetTest
+  COMMAND ${WENTWRONG_NODE} ${PROJECT_SOURCE_DIR}/tests/dashboard/fleet_test.cjs
+          --bin ${CMAKE_BINARY_DIR}/bin
+          --modules ${npm_dir}/node_modules
+          --models ${PROJECT_SOURCE_DIR}/models
+          --data ${PROJECT_SOURCE_DIR}/data/sample
+          --out ${CMAKE_BINARY_DIR}/dashboard-test)
+set_tests_properties(DashboardFleetTest PROPERTIES TIMEOUT 150)

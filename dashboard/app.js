@@ -16,162 +16,11 @@
   const EXISTENCE_LEVEL = { YES: 0.8, UNKNOWN: 0.45, NO: 0.1 };
   const POLL_MS = 1000;
 
-  const TOKEN_KEY = 'wentwrong.token';
+  const {
+    $, el, auth, authHeaders, errorMessage, refused, getJson, isSafe, causeSpan, seconds,
+  } = Wentwrong;
 
   let watched = null;  // the episode followed now
-
-  function $(id) { return document.getElementById(id); }
-
-  // ---------------------------------------------------------------- token
-
-  // The token sent with every data request ('' : none), and whether the
-  // page waits for one from the prompt (polling pauses meanwhile).
-  const auth = { token: '', waiting: false };
-
-  function storeToken(token) {
-    auth.token = token;
-    try {
-      if (token) sessionStorage.setItem(TOKEN_KEY, token);
-      else sessionStorage.removeItem(TOKEN_KEY);
-    } catch (error) {
-      // Storage refused (a private window's policy): the token lasts as
-      // long as the page.
-    }
-  }
-
-  function loadToken() {
-    try {
-      auth.token = sessionStorage.getItem(TOKEN_KEY) || '';
-    } catch (error) {
-      auth.token = '';
-    }
-  }
-
-  // Takes `token=...` out of the URL's fragment (which the browser never
-  // sends) into sessionStorage and the address bar's URL without it.
-  // Returns whether the fragment had one.
-  function takeTokenFromFragment() {
-    const parts = location.hash.replace(/^#/, '').split('&').filter((p) => p !== '');
-    const at = parts.findIndex((p) => p.startsWith('token='));
-    if (at < 0) return false;
-    let token = parts[at].slice('token='.length);
-    try {
-      token = decodeURIComponent(token);
-    } catch (error) {
-      // Not percent-encoded text: taken as it is.
-    }
-    parts.splice(at, 1);
-    history.replaceState(history.state, '', location.pathname + location.search +
-      (parts.length ? '#' + parts.join('&') : ''));
-    storeToken(token.trim());
-    return true;
-  }
-
-  // Whether a header can carry `token`: a tokens file's tokens are
-  // printable ASCII without spaces.
-  function sendable(token) { return /^[\x21-\x7e]*$/.test(token); }
-
-  function authHeaders() {
-    return auth.token ? { Authorization: 'Bearer ' + auth.token } : {};
-  }
-
-  // The message of the service's JSON error body, else `fallback`.
-  function errorMessage(body, fallback) {
-    try {
-      const message = JSON.parse(body).error.message;
-      if (message) return String(message);
-    } catch (error) {
-      // Not the service's error shape.
-    }
-    return fallback;
-  }
-
-  // A 401 or 403 answer to a request made with `sentToken`: asks for a
-  // token, saying what the server said. An answer to a token already
-  // replaced is ignored.
-  function refused(status, body, sentToken) {
-    if (sentToken !== auth.token) return;
-    const said = errorMessage(body, 'HTTP ' + status);
-    let text;
-    if (status === 401) {
-      text = auth.token ? 'The server refused the token: ' + said + '.'
-        : 'This server needs a token with the read scope (' + said + ').';
-      if (auth.token) storeToken('');
-    } else {
-      text = 'The server refused this token: ' + said + '.';
-    }
-    askForToken(text, String(status));
-    if (status === 403) $('status').textContent = 'token refused';
-    const input = $('auth-token');
-    if (document.activeElement !== input) {
-      input.value = '';
-      input.focus();
-    }
-  }
-
-  // Asks for a token saying `text` (e.g. why the last one was not sent).
-  function askForToken(text, status) {
-    auth.waiting = true;
-    $('auth-message').textContent = text;
-    $('auth').dataset.status = status;
-    $('auth').hidden = false;
-    $('status').textContent = 'token needed';
-  }
-
-  // A new token (from the prompt or the fragment): every view asks again.
-  // A token no header can carry is not sent.
-  function tokenChanged() {
-    if (!sendable(auth.token)) {
-      storeToken('');
-      askForToken('A token is printable ASCII without spaces; that one is not.', 'invalid');
-      return;
-    }
-    auth.waiting = false;
-    $('auth').hidden = true;
-    $('auth').dataset.status = '';
-    refreshEpisodes();
-    refreshRecent();
-    if (watched) watch(watched.id);
-  }
-
-  class HttpError extends Error {
-    constructor(path, status, body) {
-      super(path + ': ' + errorMessage(body, 'HTTP ' + status));
-      this.status = status;
-    }
-  }
-
-  function el(tag, props, ...children) {
-    const node = document.createElement(tag);
-    Object.assign(node, props || {});
-    for (const child of children) {
-      node.append(child instanceof Node ? child : String(child));
-    }
-    return node;
-  }
-
-  async function getJson(path) {
-    const sentToken = auth.token;
-    const response = await fetch(path, { cache: 'no-store', headers: authHeaders() });
-    if (!response.ok) {
-      const body = await response.text();
-      if (response.status === 401 || response.status === 403) {
-        refused(response.status, body, sentToken);
-      }
-      throw new HttpError(path, response.status, body);
-    }
-    return response.json();
-  }
-
-  function isSafe(cause) { return /^safe$/i.test(cause || ''); }
-
-  function causeSpan(cause) {
-    if (!cause) return el('span', { className: 'muted' }, '–');
-    return el('span', { className: 'cause ' + (isSafe(cause) ? 'safe' : 'anomaly') },
-      cause);
-  }
-
-  function seconds(t) { return t == null ? '–' : t.toFixed(1) + ' s'; }
 
   // ---------------------------------------------------------------- lists
 
@@ -473,14 +322,16 @@
     watched = null;
   }
 
-  function watch(id) {
+  // Shows episode `id` afresh, charts empty, and returns its state.
+  function showEpisode(id) {
     stopWatching();
+    $('feedback').hidden = true;
     $('placeholder').hidden = true;
     $('episode').hidden = false;
     // Every step is one of: before watching, shown (a chart's
     // data-points), missed; the browser test checks they add up.
     Object.assign($('episode').dataset,
-      { reconnects: '0', stepsBefore: '', missed: '0', endSteps: '' });
+      { reconnects: '0', stepsBefore: '', missed: '0', endSteps: '', record: '' });
     $('episode-title').textContent = id;
     $('episode-meta').textContent = '';
     $('missed').hidden = true;
@@ -506,6 +357,12 @@
       nextStep: 0,  // the step event expected next
       ended: false,
     };
+    watched = episode;
+    return episode;
+  }
+
+  function watch(id) {
+    const episode = showEpisode(id);
     const handlers = {
       snapshot: onSnapshot,
       step: onStep,
@@ -539,8 +396,41 @@
           }
         },
       });
-    watched = episode;
     refreshEpisodes();
+  }
+
+  // A recorded episode (GET /v1/history/{id}; id is an episode id or
+  // #<record id>): its charts drawn at once from the record, through the
+  // live events' handlers, and the form to confirm or correct its verdict
+  // (record.js).
+  async function replay(id) {
+    const episode = showEpisode(id);
+    episode.recorded = true;
+    episode.source = { close() {} };
+    let answer;
+    try {
+      answer = await getJson('/v1/history/' + encodeURIComponent(id));
+    } catch (error) {
+      if (watched === episode) {
+        $('episode-meta').textContent = error.status === 401 || error.status === 403
+          ? 'a token is needed' : error.message;
+      }
+      return;
+    }
+    if (watched !== episode) return;
+    const events = WentwrongRecord.toEvents(answer);
+    onSnapshot(episode, events.snapshot);
+    for (const step of events.steps) onStep(episode, step);
+    for (const found of events.identifications) onIdentification(episode, found);
+    episode.ended = true;
+    $('episode').dataset.endSteps = String(events.steps.length);
+    $('episode').dataset.record = String(answer.entry.recordId);
+    $('episode-meta').textContent = WentwrongRecord.describe(answer);
+    document.querySelector('h1 span').textContent = 'episode';
+    document.title = 'wentwrong: episode ' + id;
+    WentwrongRecord.showFeedback(answer, events);
+    // Counts the records drawn (the browser test waits for a new one).
+    $('episode').dataset.replays = String(Number($('episode').dataset.replays || 0) + 1);
   }
 
   window.addEventListener('resize', () => {
@@ -552,23 +442,19 @@
     }
   });
 
-  loadToken();
-  if (takeTokenFromFragment() && !sendable(auth.token)) tokenChanged();
-  window.addEventListener('hashchange', () => {
-    if (takeTokenFromFragment()) tokenChanged();
-  });
-  $('auth').addEventListener('submit', (event) => {
-    event.preventDefault();
-    const token = $('auth-token').value.trim();
-    $('auth-token').value = '';
-    storeToken(token);
-    tokenChanged();
+  Wentwrong.start({
+    onToken: () => {
+      refreshEpisodes();
+      refreshRecent();
+      if (watched) (watched.recorded ? replay : watch)(watched.id);
+    },
   });
 
   refreshEpisodes();
   refreshRecent();
   setInterval(refreshEpisodes, POLL_MS);
   setInterval(refreshRecent, 2 * POLL_MS);
-  const wanted = new URLSearchParams(location.search).get('episode');
-  if (wanted) watch(wanted);
+  const query = new URLSearchParams(location.search);
+  if (query.get('record')) replay(query.get('record'));
+  else if (query.get('episode')) watch(query.get('episode'));
 }());

@@ -20,12 +20,16 @@
 //                       [--tokens on|off]
 'use strict';
 
-const { spawn, spawnSync } = require('child_process');
+const { spawnSync } = require('child_process');
 const crypto = require('crypto');
 const fs = require('fs');
 const http = require('http');
 const os = require('os');
 const path = require('path');
+const {
+  note, sleep, run, serverRefusal, newPage, checkPageLoaded, waitForPrompt, startDaemon,
+  stopDaemon, launchChromium,
+} = require('./browser_util.cjs');
 
 function parseArgs(argv) {
   const args = {};
@@ -41,33 +45,6 @@ function parseArgs(argv) {
   args.tokens = args.tokens || 'off';
   if (!['on', 'off'].includes(args.tokens)) throw new Error('--tokens: want on or off');
   return args;
-}
-
-const started = Date.now();
-const note = (what) => console.log('dashboard: ' + ((Date.now() - started) / 1000).toFixed(1) + ' s: ' + what);
-const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
-
-async function waitFor(what, test, timeoutMs) {
-  const deadline = Date.now() + timeoutMs;
-  for (;;) {
-    const value = await test();
-    if (value) return value;
-    if (Date.now() > deadline) throw new Error('timed out waiting for ' + what);
-    await sleep(50);
-  }
-}
-
-function run(program, args, log) {
-  const child = spawn(program, args, { stdio: ['ignore', 'pipe', 'pipe'] });
-  child.output = '';
-  const keep = (chunk) => {
-    child.output += chunk;
-    if (log) process.stdout.write(chunk);
-  };
-  child.stdout.on('data', keep);
-  child.stderr.on('data', keep);
-  child.exited = new Promise((resolve) => child.on('exit', (code) => resolve(code)));
-  return child;
 }
 
 // The first event stream the proxy passes is cut after this many steps.
@@ -113,70 +90,6 @@ async function startProxy(targetPort) {
   return proxy;
 }
 
-// The service's error message for a request to `url` with `token` ('':
-// none), checking the status (and, for 401, the challenge).
-async function serverRefusal(url, token, status) {
-  const response = await fetch(url, { headers: token ? { Authorization: 'Bearer ' + token } : {} });
-  const body = await response.text();
-  if (response.status !== status) {
-    throw new Error(url + ' with ' + (token ? 'a token' : 'no token') + ': want HTTP ' + status +
-      ', got ' + response.status + ' ' + body);
-  }
-  if (status === 401 && !/^Bearer/i.test(response.headers.get('WWW-Authenticate') || '')) {
-    throw new Error(url + ': 401 without WWW-Authenticate: Bearer');
-  }
-  return JSON.parse(body).error.message;
-}
-
-// A page that records its errors into page.problems. Answers of 401 and
-// 403 are expected while `page.refusalsExpected` holds, and an event
-// stream cut short is counted in page.cutStreams (the proxy's cut); any
-// other error fails the test.
-async function newPage(browser) {
-  const page = await browser.newPage({ viewport: { width: 1400, height: 1500 } });
-  page.problems = [];
-  page.refusalsExpected = false;
-  page.cutStreams = 0;
-  page.on('pageerror', (error) => page.problems.push('page error: ' + error.message));
-  page.on('console', (message) => {
-    if (message.type() !== 'error') return;
-    if (page.refusalsExpected && /status of 40[13]/.test(message.text())) return;
-    if (/ERR_INCOMPLETE_CHUNKED_ENCODING/.test(message.text()) &&
-        /\/events$/.test(message.location().url)) {
-      page.cutStreams++;
-      return;
-    }
-    page.problems.push('console: ' + message.text() + ' (' + message.location().url + ')');
-  });
-  return page;
-}
-
-async function checkPageLoaded(page) {
-  const title = await page.title();
-  if (!title.includes('wentwrong')) throw new Error('unexpected page title ' + title);
-  // The page's own script and uPlot's ran: they need no token.
-  await page.waitForFunction(() => typeof uPlot === 'function' &&
-    typeof WentwrongSse === 'object', null, { timeout: 10000 }).catch((error) => {
-    throw new Error(error.message + '\nthe page\'s scripts did not run; its errors:\n' +
-      (page.problems.join('\n') || 'none'));
-  });
-}
-
-// Waits for the token prompt to show `message` (the server's).
-async function waitForPrompt(page, message, status) {
-  await page.locator('#auth').waitFor({ state: 'visible', timeout: 10000 });
-  await page.waitForFunction(([want, code]) => {
-    const auth = document.getElementById('auth');
-    return auth.dataset.status === code &&
-      document.getElementById('auth-message').textContent.includes(want);
-  }, [message, String(status)], { timeout: 10000 }).catch(async () => {
-    const shown = await page.locator('#auth-message').textContent();
-    throw new Error('the prompt shows "' + shown + '", want HTTP ' + status +
-      ' with the server\'s "' + message + '"');
-  });
-  note('prompt: ' + await page.locator('#auth-message').textContent());
-}
-
 // The lists answered: the prompt gone and the status line updated.
 async function waitForLists(page) {
   await page.waitForFunction(() => document.getElementById('auth').hidden &&
@@ -203,7 +116,8 @@ async function checkTokens(browser, base, pageBase, tokens) {
   const unknown = await serverRefusal(base + '/v1/episodes', 'not-a-token', 401);
   const noScope = await serverRefusal(base + '/v1/identifications', tokens.scraper, 403);
   await serverRefusal(base + '/v1/episodes/some-episode/events', '', 401);
-  for (const file of ['/', '/app.js', '/sse.js', '/style.css', '/vendor/uPlot.iife.min.js']) {
+  for (const file of ['/', '/app.js', '/common.js', '/record.js', '/sse.js', '/style.css',
+    '/fleet.html', '/fleet.js', '/vendor/uPlot.iife.min.js']) {
     const response = await fetch(base + file);
     if (response.status !== 200) {
       throw new Error(file + ' without a token: HTTP ' + response.status + ', want 200');
@@ -274,10 +188,8 @@ async function main() {
   const args = parseArgs(process.argv.slice(2));
   const daemonPath = path.join(args.bin, 'wentwrongd');
   const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'dashboard-test-'));
-  const daemonArgs = [
-    '--models=' + args.models, '--grpc-address=127.0.0.1:0',
-    '--http-address=127.0.0.1:0', '--ready-file=' + path.join(tmp, 'ready.json'), '--threads=2',
-  ];
+  // The store in the test's folder, not under the working directory.
+  const daemonArgs = ['--models=' + args.models, '--store=sqlite:' + path.join(tmp, 'episodes.db')];
   const replayArgs = [];
   let tokens = null;
   if (args.tokens === 'on') {
@@ -300,36 +212,22 @@ async function main() {
     daemonArgs.push('--tokens-file=' + tokensFile);
     replayArgs.push('--token-file=' + robotFile);
   }
-  const chromium = process.env.CHROMIUM || '/usr/bin/chromium';
-  if (!fs.existsSync(chromium)) {
-    throw new Error(chromium + ' is missing: scripts/install-deps.sh installs chromium');
-  }
-  const { chromium: launcher } = require(path.join(args.modules, 'playwright-core'));
   fs.mkdirSync(args.out, { recursive: true });
-  const readyFile = path.join(tmp, 'ready.json');
   const episodeId = path.basename(args.episode, '.jsonl');
 
-  const daemon = run(daemonPath, daemonArgs);
+  let daemon = null;
   let browser = null;
   let replay = null;
   let proxy = null;
   try {
-    await waitFor('wentwrongd to get ready', () => daemon.exitCode === null
-      ? fs.existsSync(readyFile)
-      : Promise.reject(new Error('wentwrongd exited ' + daemon.exitCode + ':\n' + daemon.output)),
-    30000);
-    const ports = JSON.parse(fs.readFileSync(readyFile, 'utf8'));
+    let ports;
+    ({ daemon, ports } = await startDaemon(args.bin, daemonArgs, tmp));
     note('wentwrongd ready' + (tokens ? ', checking tokens' : ''));
     const base = 'http://127.0.0.1:' + ports.http_port;
     proxy = await startProxy(ports.http_port);
     const pageBase = 'http://127.0.0.1:' + proxy.port;
 
-    browser = await launcher.launch({
-      executablePath: chromium,
-      headless: true,
-      args: ['--no-sandbox', '--disable-gpu', '--disable-dev-shm-usage'],
-    });
-    note('chromium started');
+    browser = await launchChromium(args.modules);
     let page;
     if (tokens) {
       page = await checkTokens(browser, base, pageBase, tokens);
@@ -416,17 +314,7 @@ async function main() {
       proxy.server.closeAllConnections();
       proxy.server.close();
     }
-    daemon.kill('SIGTERM');
-    let timer = null;
-    const timeout = new Promise((resolve) => { timer = setTimeout(() => resolve('timeout'), 10000); });
-    const code = await Promise.race([daemon.exited, timeout]);
-    clearTimeout(timer);
-    if (code === 'timeout') daemon.kill('SIGKILL');
-    else if (code !== 0) {
-      console.error('wentwrongd exited ' + code + ' on SIGTERM:\n' + daemon.output);
-      process.exitCode = 1;
-    }
-    note('wentwrongd stopped');
+    if (daemon) await stopDaemon(daemon);
     fs.rmSync(tmp, { recursive: true, force: true });
   }
 }
