@@ -174,10 +174,22 @@
 
   function seconds(t) { return t == null ? '–' : t.toFixed(1) + ' s'; }
 
+  // The prompt's content, the same on every page.
+  function fillPrompt() {
+    const input = el('input', { id: 'auth-token', type: 'password', spellcheck: false, size: 40 });
+    const hint = el('p', { className: 'muted' }, 'Kept in this tab only (sessionStorage). ' +
+      'A link can carry it as ', el('code', {}, '#token=…'),
+      ', which the browser never sends to the server.');
+    $('auth').replaceChildren(el('p', { id: 'auth-message' }),
+      el('label', { htmlFor: 'auth-token' }, 'Token'), ' ', input, ' ',
+      el('button', { type: 'submit' }, 'Use this token'), hint);
+  }
+
   // Reads the kept token and the fragment's, and listens for a new one in
   // the fragment or the prompt.
   function start(hooks) {
     Object.assign(page, hooks);
+    fillPrompt();
     loadToken();
     if (takeTokenFromFragment() && !sendable(auth.token)) tokenChanged();
     window.addEventListener('hashchange', () => {

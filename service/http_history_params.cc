@@ -61,20 +61,27 @@ absl::StatusOr<uint32_t> BucketParam(const std::string& text) {
   return static_cast<uint32_t>(seconds);
 }
 
+// robot, site, since and until, which the listing and the summary share.
+template <typename Request>
+absl::Status RangeParams(const httplib::Request& req, Request* q) {
+  q->set_robot_id(req.get_param_value("robot"));
+  q->set_site(req.get_param_value("site"));
+  absl::StatusOr<int64_t> since = TimeParam(req, "since");
+  if (!since.ok()) return since.status();
+  absl::StatusOr<int64_t> until = TimeParam(req, "until");
+  if (!until.ok()) return until.status();
+  q->set_since_us(*since);
+  q->set_until_us(*until);
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::StatusOr<v1::ListHistoryRequest> HistoryListParams(
     const httplib::Request& req) {
   v1::ListHistoryRequest q;
-  q.set_robot_id(req.get_param_value("robot"));
-  q.set_site(req.get_param_value("site"));
+  if (absl::Status range = RangeParams(req, &q); !range.ok()) return range;
   q.set_cause(req.get_param_value("cause"));
-  absl::StatusOr<int64_t> since = TimeParam(req, "since");
-  if (!since.ok()) return since.status();
-  absl::StatusOr<int64_t> until = TimeParam(req, "until");
-  if (!until.ok()) return until.status();
-  q.set_since_us(*since);
-  q.set_until_us(*until);
   if (req.has_param("labelled")) {
     const std::string labelled = req.get_param_value("labelled");
     if (labelled == "true" || labelled == "1") {
@@ -100,14 +107,7 @@ absl::StatusOr<v1::ListHistoryRequest> HistoryListParams(
 absl::StatusOr<v1::HistorySummaryRequest> HistorySummaryParams(
     const httplib::Request& req) {
   v1::HistorySummaryRequest q;
-  q.set_robot_id(req.get_param_value("robot"));
-  q.set_site(req.get_param_value("site"));
-  absl::StatusOr<int64_t> since = TimeParam(req, "since");
-  if (!since.ok()) return since.status();
-  absl::StatusOr<int64_t> until = TimeParam(req, "until");
-  if (!until.ok()) return until.status();
-  q.set_since_us(*since);
-  q.set_until_us(*until);
+  if (absl::Status range = RangeParams(req, &q); !range.ok()) return range;
   if (req.has_param("bucket")) {
     absl::StatusOr<uint32_t> bucket =
         BucketParam(req.get_param_value("bucket"));

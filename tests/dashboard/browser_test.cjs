@@ -27,21 +27,13 @@ const http = require('http');
 const os = require('os');
 const path = require('path');
 const {
-  note, sleep, run, serverRefusal, newPage, checkPageLoaded, waitForPrompt, startDaemon,
+  parseArgs, note, sleep, run, serverRefusal, newPage, checkPageLoaded, waitForPrompt, startDaemon,
   stopDaemon, launchChromium,
 } = require('./browser_util.cjs');
 
-function parseArgs(argv) {
-  const args = {};
-  for (let i = 0; i < argv.length; i += 2) {
-    if (!argv[i].startsWith('--') || i + 1 >= argv.length) {
-      throw new Error('usage: --bin B --modules M --models D --episode E --out O');
-    }
-    args[argv[i].slice(2)] = argv[i + 1];
-  }
-  for (const name of ['bin', 'modules', 'models', 'episode', 'out']) {
-    if (!args[name]) throw new Error('--' + name + ' is required');
-  }
+function testArgs(argv) {
+  const args = parseArgs(argv, ['bin', 'modules', 'models', 'episode', 'out'],
+    '--bin B --modules M --models D --episode E --out O [--tokens on|off]');
   args.tokens = args.tokens || 'off';
   if (!['on', 'off'].includes(args.tokens)) throw new Error('--tokens: want on or off');
   return args;
@@ -185,7 +177,7 @@ async function checkTokens(browser, base, pageBase, tokens) {
 }
 
 async function main() {
-  const args = parseArgs(process.argv.slice(2));
+  const args = testArgs(process.argv.slice(2));
   const daemonPath = path.join(args.bin, 'wentwrongd');
   const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'dashboard-test-'));
   // The store in the test's folder, not under the working directory.

@@ -8,6 +8,20 @@ const { spawn } = require('child_process');
 const fs = require('fs');
 const path = require('path');
 
+// `--name value` pairs into { name: value }; each of `required` must be
+// there (`usage` says how).
+function parseArgs(argv, required, usage) {
+  const args = {};
+  for (let i = 0; i < argv.length; i += 2) {
+    if (!argv[i].startsWith('--') || i + 1 >= argv.length) throw new Error('usage: ' + usage);
+    args[argv[i].slice(2)] = argv[i + 1];
+  }
+  for (const name of required) {
+    if (!args[name]) throw new Error('--' + name + ' is required');
+  }
+  return args;
+}
+
 const started = Date.now();
 const note = (what) => console.log('dashboard: ' + ((Date.now() - started) / 1000).toFixed(1) + ' s: ' + what);
 const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
@@ -151,6 +165,6 @@ async function launchChromium(modules) {
 }
 
 module.exports = {
-  note, sleep, waitFor, run, serverRefusal, newPage, checkPageLoaded, waitForPrompt, startDaemon,
+  parseArgs, note, sleep, waitFor, run, serverRefusal, newPage, checkPageLoaded, waitForPrompt, startDaemon,
   stopDaemon, launchChromium,
 };

@@ -26,23 +26,9 @@ const fs = require('fs');
 const os = require('os');
 const path = require('path');
 const {
-  note, waitFor, run, serverRefusal, newPage, checkPageLoaded, waitForPrompt, startDaemon,
+  parseArgs, note, waitFor, run, serverRefusal, newPage, checkPageLoaded, waitForPrompt, startDaemon,
   stopDaemon, launchChromium,
 } = require('./browser_util.cjs');
-
-function parseArgs(argv) {
-  const args = {};
-  for (let i = 0; i < argv.length; i += 2) {
-    if (!argv[i].startsWith('--') || i + 1 >= argv.length) {
-      throw new Error('usage: --bin B --modules M --models D --data S --out O');
-    }
-    args[argv[i].slice(2)] = argv[i + 1];
-  }
-  for (const name of ['bin', 'modules', 'models', 'data', 'out']) {
-    if (!args[name]) throw new Error('--' + name + ' is required');
-  }
-  return args;
-}
 
 // The second robot's episode: its recording is the one corrected.
 const CORRECTED_EPISODE = 'ep004-dis-pick';
@@ -116,7 +102,8 @@ async function waitForEpisodePage(page, record) {
 }
 
 async function main() {
-  const args = parseArgs(process.argv.slice(2));
+  const args = parseArgs(process.argv.slice(2), ['bin', 'modules', 'models', 'data', 'out'],
+    '--bin B --modules M --models D --data S --out O');
   const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'fleet-test-'));
   const secret = () => crypto.randomBytes(18).toString('base64url');
   const tokens = { viewer: secret(), operator: secret(), robot: secret() };
