@@ -9,23 +9,37 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/time.h"
+#include "service/store/episode_store.h"
 
 namespace wentwrong::service {
 namespace {
 
 // A time parameter of /v1/history: RFC 3339 or seconds since 1970, as
-// microseconds. InvalidArgument naming the parameter.
+// microseconds. InvalidArgument naming the parameter, also for a time
+// before 1970 or past store::kMaxTimeUs (which no conversion overflows).
 absl::StatusOr<int64_t> TimeParam(const httplib::Request& req,
                                   const char* name) {
   if (!req.has_param(name)) return 0;
   const std::string text = req.get_param_value(name);
+  const auto out_of_range = [&] {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "%s \"%s\": want a time from 1970 to 9999", name, text));
+  };
   double seconds = 0;
-  if (absl::SimpleAtod(text, &seconds) && std::isfinite(seconds)) {
-    return static_cast<int64_t>(seconds * 1e6);
+  if (absl::SimpleAtod(text, &seconds)) {
+    const double us = seconds * 1e6;
+    if (!(us >= 0 && us <= static_cast<double>(store::kMaxTimeUs))) {
+      return out_of_range();
+    }
+    return static_cast<int64_t>(us);
   }
   absl::Time time;
   std::string error;
   if (absl::ParseTime(absl::RFC3339_full, text, &time, &error)) {
+    if (time < absl::UnixEpoch() ||
+        time > absl::FromUnixMicros(store::kMaxTimeUs)) {
+      return out_of_range();
+    }
     return absl::ToUnixMicros(time);
   }
   return absl::InvalidArgumentError(absl::StrFormat(

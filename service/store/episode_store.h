@@ -41,6 +41,10 @@ struct HistoryPage {
   int64_t next_before_record_id = 0;      // 0: no more
 };
 
+// The latest time a query may name: 9999-12-31 (microseconds since 1970),
+// so that no difference of two times overflows.
+inline constexpr int64_t kMaxTimeUs = 253'402'300'799'000'000;
+
 // A summary's range, split and bounds (v1::HistorySummaryRequest's
 // meaning; SummarizeHistory in history.h fills the defaults and checks the
 // flags' limits).

@@ -119,8 +119,17 @@ absl::StatusOr<v1::HistorySummaryResponse> SummarizeHistory(
           : std::chrono::duration_cast<std::chrono::microseconds>(
                 std::chrono::system_clock::now().time_since_epoch())
                 .count();
-  query.since_us = request.since_us() != 0 ? request.since_us()
-                                           : query.until_us - 86'400 * kSecond;
+  query.since_us =
+      request.since_us() != 0
+          ? request.since_us()
+          : std::max<int64_t>(0, query.until_us - 86'400 * kSecond);
+  for (const auto& [name, us] : {std::pair{"since", query.since_us},
+                                 std::pair{"until", query.until_us}}) {
+    if (us < 0 || us > kMaxTimeUs) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "%s: %d us is not a time from 1970 to 9999", name, us));
+    }
+  }
   if (query.since_us >= query.until_us) {
     return absl::InvalidArgumentError(
         absl::StrFormat("since: %.3f s is not before until (%.3f s)",

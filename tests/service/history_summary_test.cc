@@ -140,6 +140,9 @@ TEST(HistorySummaryTest, BadParametersAre400NamingThem) {
        std::vector<std::pair<std::string, std::string>>{
            {"since=yesterday", "since"},
            {"until=soon", "until"},
+           {"since=1e300", "since"},  // no overflow: refused
+           {"until=-5", "until"},
+           {"since=10000-01-01T00:00:00Z", "since"},
            {"since=2000&until=1000", "since"},
            {"bucket=0", "bucket"},
            {"bucket=1.5", "bucket"},
@@ -155,6 +158,20 @@ TEST(HistorySummaryTest, BadParametersAre400NamingThem) {
     EXPECT_THAT(answer->body, HasSubstr(name)) << query;
     EXPECT_THAT(answer->body, HasSubstr("INVALID_ARGUMENT")) << query;
   }
+  // The listing refuses times out of range the same way.
+  EXPECT_EQ(http.Get("/v1/history?since=1e300", viewer)->status, 400);
+  // gRPC's times are checked too.
+  auto stub = v1::AnomalyService::NewStub(f.server->InProcessChannel());
+  grpc::ClientContext context;
+  context.AddMetadata("authorization", "Bearer viewer-secret-0123456789");
+  v1::HistorySummaryRequest request;
+  request.set_since_us(INT64_MIN);
+  request.set_until_us(INT64_MAX);
+  v1::HistorySummaryResponse ignored;
+  const grpc::Status status =
+      stub->SummarizeHistory(&context, request, &ignored);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(status.error_message(), HasSubstr("since"));
   // At the bound: 48 buckets of 30 minutes.
   EXPECT_EQ(http.Get("/v1/history/summary?bucket=30m", viewer)->status, 200);
   EXPECT_EQ(http.Get("/v1/history/summary?bucket=1d&since=1", viewer)->status,
