@@ -1,11 +1,13 @@
 // The live dashboard: polls /v1/episodes and /v1/identifications, and for
 // the chosen episode follows /v1/episodes/{id}/events (server-sent events:
 // snapshot, step, identification, missed, end; read by sse.js), drawing
-// the paper's picture with uPlot as the steps arrive. docs/dashboard.md
-// describes the endpoints, the events and the token: when the server
-// checks tokens, every data request carries `Authorization: Bearer`
-// with the token the URL's #token=... fragment or the prompt gave, kept in
-// sessionStorage.
+// the paper's picture with uPlot as the steps arrive; with ?record=<id>
+// it draws a recorded episode the same way, all at once, with the form
+// that confirms or corrects its verdict (record.js). docs/dashboard.md
+// describes the endpoints, the events and the token (common.js): when the
+// server checks tokens, every data request carries `Authorization:
+// Bearer` with the token the URL's #token=... fragment or the prompt gave,
+// kept in sessionStorage.
 'use strict';
 
 (function () {
