@@ -80,7 +80,8 @@ SAN_CMAKE = cmake -S . -G Ninja -DCMAKE_CXX_COMPILER=clang++ \
   -DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_BUILD_TYPE=RelWithDebInfo
 SAN_TIMEOUT ?= 600
 SAN_ENV = UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
-  ASAN_OPTIONS=detect_leaks=1:abort_on_error=0
+  ASAN_OPTIONS=detect_leaks=1:abort_on_error=0 \
+  LSAN_OPTIONS=suppressions=$(CURDIR)/scripts/lsan.supp:print_suppressions=0
 
 asan-build: deps
 	@scripts/install-deps.sh --fuzz
