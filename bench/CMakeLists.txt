@@ -46,3 +46,10 @@ target_compile_options(raw_path_bench PRIVATE -Wno-maybe-uninitialized)
 # The limits' cost per message: Lease::Charge with 1 and 2 threads.
 add_executable(limits_bench limits_bench.cc)
 target_link_libraries(limits_bench PRIVATE wentwrong_limits absl::strings)
+
+# The transport's limit for StreamEpisode: a callback server of the same
+# method answering every observation with a fixed StepResult of wentwrongd's
+# size, no session (scripts/bench_serving.sh drives it beside wentwrongd).
+add_executable(stream_echo_server stream_echo_server.cc)
+target_link_libraries(stream_echo_server
+  PRIVATE wentwrong_service_proto absl::strings)

@@ -22,3 +22,6 @@ WENTWRONG_BENCH_DATA=$data "$bin/crf_objective_bench" --repeats 30 --epochs 20
 
 echo "== serving cost per step: every engine of models/default, a session step, End"
 "$bin/engine_step_bench" --models models --data data/sample --repeats 50
+
+echo "== serving against the transport: stream_echo_server and wentwrongd under the same load"
+scripts/bench_serving.sh "$build"

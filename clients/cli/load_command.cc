@@ -39,6 +39,8 @@ struct LoadFlags {
   std::string model_set;
   int64_t channels = 4;
   int64_t max_queued = 8;
+  int64_t in_flight = 0;
+  int64_t pacing_threads = 2;
   bool raw = false;
   double raw_batch_seconds = client::kRawBatchSeconds;
   double raw_check_hz = 100;
@@ -76,6 +78,13 @@ void AddFlags(FlagSet& flags, LoadFlags* f) {
                "gRPC connections the robots are spread over");
   flags.AddInt("max-queued-writes", &f->max_queued,
                "writes a robot may queue before it skips a tick");
+  flags.AddInt("in-flight", &f->in_flight,
+               "closed loop: each robot keeps this many observations "
+               "unanswered, writing the next as one is answered, unpaced "
+               "(--rate not used); reports the saturation throughput "
+               "(0: paced at --rate)");
+  flags.AddInt("pacing-threads", &f->pacing_threads,
+               "threads ticking the robots (robot i on thread i mod N)");
   flags.AddBool("raw", &f->raw,
                 "stream each episode's raw form (raw/<id>.rawpb, simulate "
                 "--raw) in real time instead of its observations");
@@ -205,6 +214,14 @@ void PrintReport(const client::LoadReport& r, bool raw) {
       "ticks late by more than a period\n",
       static_cast<unsigned long long>(r.skipped_ticks),
       static_cast<unsigned long long>(r.late_ticks));
+  if (r.ticks > 0) {
+    std::printf(
+        "tick lateness  %llu ticks: p50 %.3f ms  p99 %.3f ms  max %.3f ms "
+        "after they were due\n",
+        static_cast<unsigned long long>(r.ticks),
+        r.tick_lateness_p50_seconds * 1e3, r.tick_lateness_p99_seconds * 1e3,
+        r.tick_lateness_max_seconds * 1e3);
+  }
 }
 
 // The reconnecting robots and the mixed-in clients, when there were any.
@@ -291,7 +308,10 @@ std::string SummaryJson(const client::LoadReport& r) {
       ", \"request_errors\": ", r.request_errors,
       ", \"stream_errors\": ", r.stream_errors,
       ", \"skipped_ticks\": ", r.skipped_ticks,
-      ", \"late_ticks\": ", r.late_ticks,
+      ", \"late_ticks\": ", r.late_ticks, ", \"ticks\": ", r.ticks,
+      ", \"tick_lateness_p50_ms\": ", r.tick_lateness_p50_seconds * 1e3,
+      ", \"tick_lateness_p99_ms\": ", r.tick_lateness_p99_seconds * 1e3,
+      ", \"tick_lateness_max_ms\": ", r.tick_lateness_max_seconds * 1e3,
       ", \"open_streams_at_end\": ", r.open_streams_at_end,
       ", \"reconnects\": ", r.reconnects, ", \"resumed\": ", r.resumed,
       ", \"resume_refused\": ", r.resume_refused,
@@ -319,6 +339,17 @@ absl::Status CheckFlags(const LoadFlags& f) {
   }
   if (f.max_queued < 1) {
     return absl::InvalidArgumentError("--max-queued-writes: must be >= 1");
+  }
+  if (f.in_flight < 0 || f.in_flight > f.max_queued + 1) {
+    return absl::InvalidArgumentError(
+        "--in-flight: must be 0 .. --max-queued-writes + 1");
+  }
+  if (f.in_flight > 0 && f.raw) {
+    return absl::InvalidArgumentError(
+        "--in-flight: the closed loop streams observations, not --raw");
+  }
+  if (f.pacing_threads < 1 || f.pacing_threads > 64) {
+    return absl::InvalidArgumentError("--pacing-threads: must be 1 .. 64");
   }
   if (!(f.rate > 0)) return absl::InvalidArgumentError("--rate: must be > 0");
   if (!(f.duration > 0)) {
@@ -372,6 +403,8 @@ client::LoadOptions Options(const LoadFlags& f) {
     o.engines = absl::StrSplit(f.engines, ',', absl::SkipEmpty());
   }
   o.max_queued_writes = static_cast<int>(f.max_queued);
+  o.in_flight = static_cast<int>(f.in_flight);
+  o.pacing_threads = static_cast<int>(f.pacing_threads);
   o.raw_batch_seconds = f.raw_batch_seconds;
   o.raw_check_hz = f.raw_check_hz;
   o.report_every_seconds = f.report_every;
@@ -460,6 +493,13 @@ int RunLoad(const Args& args) {
         f.raw_batch_seconds > 0
             ? absl::StrFormat("batches of %g s", f.raw_batch_seconds).c_str()
             : "one request per sample",
+        f.duration, f.server.c_str(), static_cast<long long>(f.channels),
+        dataset->episodes.size());
+  } else if (f.in_flight > 0) {
+    std::printf(
+        "== load: %lld robots in closed loop, %lld observations in flight "
+        "each, for %g s against %s (%lld channels, %zu episodes looped)\n",
+        static_cast<long long>(f.robots), static_cast<long long>(f.in_flight),
         f.duration, f.server.c_str(), static_cast<long long>(f.channels),
         dataset->episodes.size());
   } else {

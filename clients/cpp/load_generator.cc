@@ -16,6 +16,7 @@
 #include "absl/strings/str_cat.h"
 #include "clients/cpp/episode_client.h"
 #include "clients/cpp/episode_requests.h"
+#include "clients/cpp/tick_lateness.h"
 #include "grpcpp/grpcpp.h"
 #include "wentwrong/v1/service.grpc.pb.h"
 
@@ -76,6 +77,8 @@ struct CallPlan {
   size_t cancel_at = 0;
   size_t replay = 0;
   bool track = false;
+  // Closed loop: observations kept unanswered (0: one request per tick).
+  size_t in_flight = 0;
 };
 
 // One episode on one stream. The pacing thread calls Advance() once per
@@ -117,7 +120,7 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
         context_.TryCancel();
         return;
       }
-      if (queue_.size() >= max_queued_) {
+      if (plan_.in_flight == 0 && queue_.size() >= max_queued_) {
         ++stats_.skipped_ticks;
         return;
       }
@@ -128,7 +131,9 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
           queue_.push_back(&(*requests_)[next_++]);
         }
       }
-      if (due_->empty()) {
+      if (plan_.in_flight > 0) {
+        FillLocked();
+      } else if (due_->empty()) {
         if (next_ < requests_->size()) queue_.push_back(&(*requests_)[next_]);
         ++next_;
       } else {
@@ -193,8 +198,10 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
       if (release) RemoveHold();
       return;
     }
-    Record(response_);
+    bool last = false;
+    const Request* write = Record(response_, &last);
     response_.Clear();
+    if (write != nullptr) Write(write, last);
     StartRead(&response_);
   }
 
@@ -208,6 +215,21 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
     uint64_t seq;
     Clock::time_point written;
   };
+
+  // Closed loop: queues the requests that follow until in_flight
+  // observations are unanswered (the others do not count: no answer is due
+  // for a plan event, and End goes out when its turn comes), never past a
+  // planned cut (Advance makes it) nor beyond the write queue's bound.
+  void FillLocked() {
+    while (next_ < requests_->size() && unanswered_ < plan_.in_flight &&
+           queue_.size() < max_queued_ &&
+           (plan_.cancel_at == 0 || next_ < plan_.cancel_at)) {
+      const Request* r = &(*requests_)[next_++];
+      if (r->has_observation()) ++unanswered_;
+      queue_.push_back(r);
+    }
+    if (next_ == requests_->size()) ++next_;  // as the paced calls count
+  }
 
   // The next queued write; notes when an observation or raw request goes
   // out.
@@ -250,13 +272,15 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
     return true;
   }
 
-  void Record(const Response& response) {
+  // Counts an answer; in closed loop returns the next write to start, if
+  // one is due and none is in flight (*last: it is End).
+  const Request* Record(const Response& response, bool* last) {
     const Clock::time_point now = Clock::now();
     const bool measuring = measuring_->load(std::memory_order_relaxed);
     std::lock_guard<std::mutex> lock(mu_);
     if (response.has_session()) {
       stats_.model_version = response.session().model_version();
-      return;
+      return nullptr;
     }
     ++stats_.answers;
     if (response.has_identification() && response.identification().trigger() ==
@@ -264,7 +288,7 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
       stats_.completed = true;
       stats_.end_cause = response.identification().cause();
     }
-    if (!response.has_step() && !response.has_error()) return;
+    if (!response.has_step() && !response.has_error()) return nullptr;
     if (plan_.track) stats_.answered_seqs.push_back(response.seq());
     if (response.has_error()) {
       ++stats_.request_errors;
@@ -278,7 +302,9 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
     }
     // Kept until a later request is answered: a raw request may close
     // several ticks.
-    if (pending_.empty() || pending_.front().seq != response.seq()) return;
+    if (pending_.empty() || pending_.front().seq != response.seq()) {
+      return nullptr;
+    }
     if (measuring && response.has_step()) {
       ++stats_.observations_answered;
       const float latency =
@@ -286,6 +312,16 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
       stats_.latencies.push_back(latency);
       stats_.interval.push_back(latency);
     }
+    if (plan_.in_flight == 0 || response.seq() <= last_counted_seq_) {
+      return nullptr;
+    }
+    // Closed loop: an observation's one answer (a step or its refusal).
+    last_counted_seq_ = response.seq();
+    if (unanswered_ > 0) --unanswered_;
+    if (writes_closed_ || cut_) return nullptr;
+    FillLocked();
+    if (writing_ || queue_.empty()) return nullptr;
+    return PopLocked(last);
   }
 
   grpc::ClientContext context_;
@@ -295,7 +331,7 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
   const std::atomic<bool>* const measuring_;
   const size_t max_queued_;
   const CallPlan plan_;
-  bool cut_ = false;   // the pacing thread's only
+  bool cut_ = false;   // set by the pacing thread, under mu_
   Response response_;  // the read in flight
   std::atomic<bool> done_{false};
   grpc::Status status_;
@@ -304,6 +340,8 @@ class EpisodeCall final : public grpc::ClientBidiReactor<Request, Response> {
   std::deque<const Request*> queue_;  // guarded by mu_
   std::deque<Pending> pending_;       // guarded by mu_
   size_t next_ = 0;                   // next index of *requests_ to queue
+  size_t unanswered_ = 0;             // closed loop: observations out
+  uint64_t last_counted_seq_ = 0;     // closed loop: the last one answered
   Clock::time_point started_;         // the stream's first tick
   bool writing_ = false;
   bool last_written_ = false;
@@ -404,13 +442,14 @@ class Robot {
  public:
   Robot(int index, v1::AnomalyService::Stub* stub,
         const std::vector<EpisodeStream>* episodes,
-        const std::atomic<bool>* measuring, int max_queued,
+        const std::atomic<bool>* measuring, int max_queued, int in_flight,
         bool reconnecting = false, bool resume = false)
       : index_(index),
         stub_(stub),
         episodes_(episodes),
         measuring_(measuring),
         max_queued_(max_queued),
+        in_flight_(static_cast<size_t>(in_flight)),
         reconnecting_(reconnecting),
         resume_(resume) {}
 
@@ -517,6 +556,7 @@ class Robot {
       Request start = stream.requests.front();
       CallPlan plan;
       plan.track = true;
+      plan.in_flight = in_flight_;
       if (reopen_->resume) {
         start.mutable_start()->set_episode_id(reopen_->episode_id);
         v1::Resume* resume =
@@ -540,6 +580,7 @@ class Robot {
                                start.start().episode_id());
     start.mutable_start()->set_episode_id(episode_id_);
     CallPlan plan;
+    plan.in_flight = in_flight_;
     if (reconnecting_) {
       plan.cancel_at = CutPoint(stream.requests.size(), index_, streams_);
       plan.track = true;
@@ -555,6 +596,7 @@ class Robot {
   const std::vector<EpisodeStream>* const episodes_;
   const std::atomic<bool>* const measuring_;
   const int max_queued_;
+  const size_t in_flight_;
   const bool reconnecting_;
   const bool resume_;
   std::unique_ptr<EpisodeCall> call_;
@@ -583,6 +625,12 @@ absl::Status ValidateOptions(const std::vector<Episode>& episodes,
   if (o.channels < 1) return bad("channels", o.channels, ">= 1");
   if (o.max_queued_writes < 1) {
     return bad("max_queued_writes", o.max_queued_writes, ">= 1");
+  }
+  if (o.in_flight < 0 || o.in_flight > o.max_queued_writes + 1) {
+    return bad("in_flight", o.in_flight, "in 0..max_queued_writes + 1");
+  }
+  if (o.pacing_threads < 1) {
+    return bad("pacing_threads", o.pacing_threads, ">= 1");
   }
   if (!(o.rate_hz > 0) || !std::isfinite(o.rate_hz)) {
     return bad("rate_hz", o.rate_hz, "> 0");
@@ -665,79 +713,121 @@ double Quantile(std::vector<float>& values, double q) {
   return values[k];
 }
 
-// Ticks the robots in turn, `rate` times a second each (one slot of
-// 1 / (robots * rate) seconds each), until the run's end. Returns the
-// seconds it ran.
-// With report_every_seconds, `report(t0, now)` runs at the end of each
-// interval.
-double Pace(
-    std::vector<Robot>& robots, double rate, const LoadOptions& o,
-    Totals& totals,
-    const std::function<void(Clock::time_point, Clock::time_point)>& report) {
-  using Seconds = std::chrono::duration<double>;
-  const auto slot = std::chrono::duration_cast<Clock::duration>(
-      Seconds(1.0 / (rate * robots.size())));
-  const auto period =
-      std::chrono::duration_cast<Clock::duration>(Seconds(1.0 / rate));
-  const Clock::time_point t0 = Clock::now();
-  const Clock::time_point end =
-      t0 +
-      std::chrono::duration_cast<Clock::duration>(Seconds(o.duration_seconds));
-  const auto every = std::chrono::duration_cast<Clock::duration>(
-      Seconds(o.report_every_seconds));
-  Clock::time_point next_report = t0 + every;
-  uint64_t s = 0;
-  Clock::time_point now = t0;
-  while (now < end) {
-    if (o.report_every_seconds > 0 && now >= next_report) {
-      report(t0, now);
-      next_report += every;
-    }
-    for (Clock::time_point due = t0 + static_cast<int64_t>(s) * slot;
-         due <= now && now < end; due = t0 + static_cast<int64_t>(s) * slot) {
-      if (now - due > period) ++totals.report.late_ticks;
-      robots[s % robots.size()].Tick(totals, now);
-      ++s;
-      now = Clock::now();
-    }
-    Clock::time_point next = std::min(t0 + static_cast<int64_t>(s) * slot, end);
-    if (o.report_every_seconds > 0) next = std::min(next, next_report);
-    std::this_thread::sleep_until(next);
-    now = Clock::now();
+// One pacing thread's share of the robots: those it alone creates,
+// advances and deletes the calls of, and what their finished streams
+// counted. The thread holds mu while it ticks; the interval reports take
+// it to read.
+struct Pacer {
+  std::mutex mu;
+  std::vector<Robot*> robots;  // robot k is the run's robot g + k * threads
+  Totals totals;
+  TickLateness lateness;
+};
+
+// Adds `from`'s counters, latencies and examples to `into`.
+void Merge(Totals& from, Totals& into) {
+  LoadReport& a = into.report;
+  const LoadReport& b = from.report;
+  for (auto field :
+       {&LoadReport::observations_sent, &LoadReport::requests_sent,
+        &LoadReport::raw_samples_sent, &LoadReport::observations_answered,
+        &LoadReport::episodes_started, &LoadReport::episodes_completed,
+        &LoadReport::request_errors, &LoadReport::stream_errors,
+        &LoadReport::skipped_ticks, &LoadReport::late_ticks,
+        &LoadReport::reconnects, &LoadReport::resumed,
+        &LoadReport::resume_refused, &LoadReport::reconnects_checked,
+        &LoadReport::reconnect_failures}) {
+    a.*field += b.*field;
   }
-  return Seconds(now - t0).count();
+  for (const std::string& e : b.error_examples) into.AddExample(e);
+  into.latencies.insert(into.latencies.end(), from.latencies.begin(),
+                        from.latencies.end());
 }
 
-// The run over prepared streams, ticking each robot `rate` times a second.
-// The figures of the interval that ends `now`.
-LoadInterval Interval(std::vector<Robot>& robots, Totals& totals,
+// Pacing thread g of `threads` over a run of `robots` robots: robot i of
+// the run is due at t0 + (i + n * robots) / (robots * rate) for n = 0, 1,
+// ... (so that starts spread over the first period), until `end`. In
+// closed loop every robot is ticked once a millisecond instead (a tick
+// only opens the next stream; the answers drive the writes).
+void Pace(Pacer& p, int g, int threads, int robots, double rate, bool closed,
+          Clock::time_point t0, Clock::time_point end) {
+  using Seconds = std::chrono::duration<double>;
+  const size_t m = p.robots.size();
+  if (m == 0) return;
+  const auto slot = std::chrono::duration_cast<Clock::duration>(
+      Seconds(1.0 / (rate * robots)));
+  const auto period =
+      std::chrono::duration_cast<Clock::duration>(Seconds(1.0 / rate));
+  const auto due_of = [&](uint64_t j) {
+    return t0 + static_cast<int64_t>((j / m) * robots + g + (j % m) * threads) *
+                    slot;
+  };
+  uint64_t j = 0;
+  Clock::time_point now = Clock::now();
+  while (now < end) {
+    if (closed) {
+      {
+        std::lock_guard<std::mutex> lock(p.mu);
+        for (Robot* r : p.robots) r->Tick(p.totals, now);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      now = Clock::now();
+      continue;
+    }
+    {
+      std::lock_guard<std::mutex> lock(p.mu);
+      for (Clock::time_point due = due_of(j); due <= now && now < end;
+           due = due_of(j)) {
+        const Clock::duration late = now - due;
+        p.lateness.Add(Seconds(late).count());
+        if (late > period) ++p.totals.report.late_ticks;
+        p.robots[j % m]->Tick(p.totals, now);
+        ++j;
+        now = Clock::now();
+      }
+    }
+    std::this_thread::sleep_until(std::min(due_of(j), end));
+    now = Clock::now();
+  }
+}
+
+// The figures of the interval that ends `now`, from every pacer (each
+// locked in turn).
+LoadInterval Interval(std::vector<std::unique_ptr<Pacer>>& pacers,
                       const MixClients* mix, Clock::time_point t0,
                       Clock::time_point last, Clock::time_point now) {
   LoadInterval interval;
   interval.t_seconds = std::chrono::duration<double>(now - t0).count();
   interval.seconds = std::chrono::duration<double>(now - last).count();
-  std::vector<float> latencies = std::move(totals.interval);
-  totals.interval.clear();
-  interval.request_errors = totals.report.request_errors;
-  interval.skipped_ticks = totals.report.skipped_ticks;
-  for (Robot& r : robots) {
-    r.TakeInterval(&latencies, &interval.request_errors,
-                   &interval.skipped_ticks);
-    interval.open_streams += r.open();
+  std::vector<float> latencies;
+  for (auto& p : pacers) {
+    std::lock_guard<std::mutex> lock(p->mu);
+    Totals& totals = p->totals;
+    latencies.insert(latencies.end(), totals.interval.begin(),
+                     totals.interval.end());
+    totals.interval.clear();
+    interval.request_errors += totals.report.request_errors;
+    interval.skipped_ticks += totals.report.skipped_ticks;
+    for (Robot* r : p->robots) {
+      r->TakeInterval(&latencies, &interval.request_errors,
+                      &interval.skipped_ticks);
+      interval.open_streams += r->open();
+    }
+    interval.episodes_completed += totals.report.episodes_completed;
+    interval.stream_errors += totals.report.stream_errors;
+    interval.late_ticks += totals.report.late_ticks;
+    interval.reconnects += totals.report.reconnects;
+    interval.reconnect_failures += totals.report.reconnect_failures;
   }
   interval.answered = latencies.size();
   interval.latency_p50_seconds = Quantile(latencies, 0.5);
   interval.latency_p99_seconds = Quantile(latencies, 0.99);
   interval.latency_max_seconds = Quantile(latencies, 1.0);
-  interval.episodes_completed = totals.report.episodes_completed;
-  interval.stream_errors = totals.report.stream_errors;
-  interval.late_ticks = totals.report.late_ticks;
-  interval.reconnects = totals.report.reconnects;
-  interval.reconnect_failures = totals.report.reconnect_failures;
   if (mix != nullptr) interval.mix = mix->report();
   return interval;
 }
 
+// The run over prepared streams, ticking each robot `rate` times a second.
 absl::StatusOr<LoadReport> Run(const std::string& target,
                                const std::vector<Episode>& episodes,
                                const std::vector<EpisodeStream>& requests,
@@ -770,31 +860,63 @@ absl::StatusOr<LoadReport> Run(const std::string& target,
         static_cast<int64_t>(i + 1) * reconnecting / streaming >
         static_cast<int64_t>(i) * reconnecting / streaming;
     robots.emplace_back(i, (*stubs)[i % stubs->size()].get(), &requests,
-                        &measuring, options.max_queued_writes, reconnects,
-                        options.resume);
+                        &measuring, options.max_queued_writes,
+                        options.in_flight, reconnects, options.resume);
   }
-  Totals totals;
-  totals.causes.resize(requests.size());
-  Clock::time_point last = Clock::now();
-  const auto report_interval = [&](Clock::time_point t0,
-                                   Clock::time_point now) {
-    const LoadInterval interval =
-        Interval(robots, totals, mix.get(), t0, last, now);
-    last = now;
-    if (options.on_interval) options.on_interval(interval);
-  };
+  const int threads = std::min(options.pacing_threads, streaming);
+  std::vector<std::unique_ptr<Pacer>> pacers;
+  for (int g = 0; g < threads; ++g) {
+    pacers.push_back(std::make_unique<Pacer>());
+    pacers.back()->totals.causes.resize(requests.size());
+  }
+  for (int i = 0; i < streaming; ++i) {
+    pacers[i % threads]->robots.push_back(&robots[i]);
+  }
   if (options.on_start) options.on_start();
   if (mix != nullptr) mix->Start();
-  const double elapsed = Pace(robots, rate, options, totals, report_interval);
+  using Seconds = std::chrono::duration<double>;
+  const Clock::time_point t0 = Clock::now();
+  const Clock::time_point end =
+      t0 + std::chrono::duration_cast<Clock::duration>(
+               Seconds(options.duration_seconds));
+  std::vector<std::thread> pacing;
+  for (int g = 0; g < threads; ++g) {
+    pacing.emplace_back([&, g] {
+      Pace(*pacers[g], g, threads, streaming, rate, options.in_flight > 0, t0,
+           end);
+    });
+  }
+  if (options.report_every_seconds > 0) {
+    const auto every = std::chrono::duration_cast<Clock::duration>(
+        Seconds(options.report_every_seconds));
+    Clock::time_point last = t0;
+    for (Clock::time_point next = t0 + every; next <= end; next += every) {
+      std::this_thread::sleep_until(next);
+      const Clock::time_point now = Clock::now();
+      const LoadInterval interval = Interval(pacers, mix.get(), t0, last, now);
+      last = now;
+      if (options.on_interval) options.on_interval(interval);
+    }
+  }
+  for (std::thread& t : pacing) t.join();
+  const double elapsed = Seconds(Clock::now() - t0).count();
   measuring.store(false);
+  Totals totals;
   for (const Robot& r : robots) totals.report.open_streams_at_end += r.open();
   if (options.on_end) options.on_end(totals.report.open_streams_at_end);
 
   if (mix != nullptr) mix->Stop();
   for (Robot& r : robots) r.Cancel();
-  for (Robot& r : robots) {
-    while (r.open()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
-    r.Finish(totals);
+  TickLateness lateness;
+  for (auto& p : pacers) {
+    for (Robot* r : p->robots) {
+      while (r->open()) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      }
+      r->Finish(p->totals);
+    }
+    Merge(p->totals, totals);
+    lateness.Merge(p->lateness);
   }
   if (mix != nullptr) totals.report.mix = mix->report();
   LoadReport report = std::move(totals.report);
@@ -803,6 +925,10 @@ absl::StatusOr<LoadReport> Run(const std::string& target,
   report.latency_p50_seconds = Quantile(totals.latencies, 0.5);
   report.latency_p99_seconds = Quantile(totals.latencies, 0.99);
   report.latency_max_seconds = Quantile(totals.latencies, 1.0);
+  report.ticks = lateness.count();
+  report.tick_lateness_p50_seconds = lateness.Quantile(0.5);
+  report.tick_lateness_p99_seconds = lateness.Quantile(0.99);
+  report.tick_lateness_max_seconds = lateness.max_seconds();
   return report;
 }
 
@@ -843,6 +969,10 @@ absl::StatusOr<LoadReport> RunRawLoad(
   if (options.reconnect_fraction > 0) {
     return absl::InvalidArgumentError(
         "RunRawLoad: reconnect_fraction is for the fused load only");
+  }
+  if (options.in_flight > 0) {
+    return absl::InvalidArgumentError(
+        "RunRawLoad: in_flight (the closed loop) is for the fused load only");
   }
   const EpisodeRequestOptions request_options = RequestOptions(options);
   std::vector<EpisodeStream> requests;

@@ -60,6 +60,16 @@ struct LoadOptions {
   // finds the queue full is skipped and counted in LoadReport.skipped_ticks.
   // Default 8.
   int max_queued_writes = 8;
+  // Closed loop (RunLoad only): each robot keeps this many observations
+  // written and not yet answered, writing the next as soon as one is
+  // answered, with no pacing (rate_hz is not used); the run then measures
+  // the server's saturation throughput. 0: paced at rate_hz (the default).
+  // At most max_queued_writes + 1.
+  int in_flight = 0;
+  // Threads pacing the robots (>= 1, at most robots): robot i is ticked by
+  // thread i % pacing_threads, so that the generator keeps up with more
+  // robots than one thread can tick. Default 2.
+  int pacing_threads = 2;
   // RunRawLoad: the raw samples of each window of this many seconds go out
   // as one RawBatch (EpisodeRequestOptions.raw_batch_seconds); 0: every
   // sample its own request. Default 0.1, one request per tick.
@@ -96,11 +106,11 @@ struct LoadOptions {
   bool resume = false;
   MixOptions mix;
   // Every this many seconds (0: never, the default) on_interval is called
-  // on the pacing thread with the interval's figures.
+  // on the thread that called RunLoad with the interval's figures.
   double report_every_seconds = 0;
   std::function<void(const LoadInterval&)> on_interval;
-  // Called on the pacing thread just before the first robot starts and
-  // just after the last tick (before the streams still running are
+  // Called on the thread that called RunLoad just before the first robot
+  // starts and just after the last tick (before the streams still running are
   // cancelled), with the number of streams open then. May be empty.
   std::function<void()> on_start;
   std::function<void(int open_streams)> on_end;
@@ -133,6 +143,12 @@ struct LoadReport {
   // generator (or the server behind it) did not keep up.
   uint64_t skipped_ticks = 0;
   uint64_t late_ticks = 0;
+  // How late the pacing threads ran the ticks (from when each was due to
+  // when it ran; to 10 %, the maximum exact); zero in closed loop.
+  uint64_t ticks = 0;
+  double tick_lateness_p50_seconds = 0;
+  double tick_lateness_p99_seconds = 0;
+  double tick_lateness_max_seconds = 0;
   int open_streams_at_end = 0;
   // The first few error messages, "seq N: message" or "stream: status",
   // and reconnection check failures, "reconnect: ...".
@@ -162,6 +178,8 @@ struct LoadReport {
 // one observation per tick, End), its first tick i / (robots * rate_hz)
 // seconds into the run, so that starts spread over the first period; it
 // opens its next stream at the first tick after the previous one closed.
+// In closed loop (in_flight > 0) every robot starts at once and opens its
+// next stream within a millisecond of the previous one's end.
 // The idle and misbehaving clients (LoadOptions.idle_fraction, ...) run
 // from the first tick to the last on threads of their own and take their
 // robots' places. After duration_seconds every stream still open is
