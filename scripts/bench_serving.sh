@@ -11,7 +11,8 @@
 # (default 10), CLOSED_ROBOTS and IN_FLIGHT for the closed loop (default 200
 # robots keeping 4 observations each unanswered), PACERS (the generator's
 # pacing threads, default 2), SERVER_FLAGS (extra wentwrongd flags),
-# KEEP=DIR (keep every run's output there).
+# WENTWRONGD (another wentwrongd binary, to compare builds against the same
+# echo and load), KEEP=DIR (keep every run's output there).
 set -euo pipefail
 build=${1:-build}
 bin=$build/bin
@@ -21,8 +22,9 @@ closed_robots=${CLOSED_ROBOTS:-200}
 in_flight=${IN_FLIGHT:-4}
 pacers=${PACERS:-2}
 server_flags=${SERVER_FLAGS:-}
-for b in wentwrongd wentwrong stream_echo_server; do
-  [[ -x $bin/$b ]] || { echo "bench_serving: $bin/$b is not built" >&2; exit 1; }
+wentwrongd=${WENTWRONGD:-$bin/wentwrongd}
+for b in $wentwrongd $bin/wentwrong $bin/stream_echo_server; do
+  [[ -x $b ]] || { echo "bench_serving: $b is not built" >&2; exit 1; }
 done
 work=${KEEP:-$(mktemp -d)}
 mkdir -p "$work"
@@ -42,7 +44,7 @@ start_server() {
       >"$work/server.log" 2>&1 &
   else
     # shellcheck disable=SC2086
-    "$bin/wentwrongd" --models models --grpc-address 127.0.0.1:0 \
+    "$wentwrongd" --models models --grpc-address 127.0.0.1:0 \
       --http-address 127.0.0.1:0 --ready-file "$ready" $server_flags \
       >"$work/server.log" 2>&1 &
   fi

@@ -51,7 +51,8 @@ add_library(wentwrong_server
   server.cc
   service_core.cc
   status_codes.cc
-  stream_reactor.cc)
+  stream_reactor.cc
+  work_pool.cc)
 target_link_libraries(wentwrong_server
   PUBLIC wentwrong_session wentwrong_service_proto wentwrong_security
          wentwrong_store gRPC::grpc++ prometheus-cpp::core PkgConfig::HTTPLIB

@@ -49,6 +49,7 @@ struct Flags {
   double reload_every;
   double unknown_confidence;
   int64_t threads;
+  int64_t work_threads;
   bool require_detection;
   bool weighted_consensus;
   bool engines_detect;
@@ -143,6 +144,10 @@ void Register(wentwrong::cli::FlagSet& set, Flags& f) {
   set.AddDouble("unknown-confidence", &f.unknown_confidence,
                 "an anomaly is UNKNOWN below this engine confidence");
   set.AddInt("threads", &f.threads, "HTTP worker threads (0: one per CPU)");
+  set.AddInt("work-threads", &f.work_threads,
+             "threads that start streams' sessions and make their "
+             "identifications (first detection, End) off gRPC's callback "
+             "threads (0: inline on them)");
   set.AddBool("require-detection", &f.require_detection,
               "with a nominal detector, an episode nothing was detected in "
               "is safe whatever the engines voted");
@@ -405,6 +410,9 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   if (f.threads < 0 || f.threads > 1024) {
     return absl::InvalidArgumentError("--threads: want 0..1024");
   }
+  if (f.work_threads < 0 || f.work_threads > 64) {
+    return absl::InvalidArgumentError("--work-threads: want 0..64");
+  }
   if (f.dashboard_max_watchers < 0 || f.dashboard_max_watchers > 1024) {
     return absl::InvalidArgumentError(
         "--dashboard-max-watchers: want 0..1024 (each holds an HTTP thread)");
@@ -494,6 +502,7 @@ absl::Status ToOptions(const Flags& f, ServerOptions* options) {
   options->drain_tell_timeout_s = f.drain_tell_timeout;
   options->reload_every_s = f.reload_every;
   options->threads = static_cast<uint32_t>(f.threads);
+  options->work_threads = static_cast<int>(f.work_threads);
   options->session.max_steps = static_cast<uint32_t>(f.max_steps);
   options->session.max_objects = static_cast<uint32_t>(f.max_objects);
   options->session.max_plan_events = static_cast<uint32_t>(f.max_plan_events);
@@ -576,6 +585,7 @@ int main(int argc, char** argv) {
           defaults.reload_every_s,
           defaults.session.verdict.unknown_confidence,
           defaults.threads,
+          defaults.work_threads,
           defaults.session.verdict.require_detection,
           defaults.session.weighted_consensus,
           defaults.session.verdict.engines_detect,

@@ -100,7 +100,7 @@ Server::Server(ServerOptions options)
       feed_(options_.dashboard),
       core_(&models_, &metrics_, options_.max_sessions, options_.session,
             &feed_),
-      streams_(options_.idle_timeout_s),
+      streams_(options_.idle_timeout_s, options_.work_threads),
       service_(&core_, &streams_, &gate_, &limits_) {}
 
 Server::~Server() { Shutdown(); }

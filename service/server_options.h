@@ -85,6 +85,14 @@ struct ServerOptions {
   // Worker threads of the HTTP server, and the most threads gRPC may use
   // for its callbacks (--threads; 0: the number of CPUs).
   uint32_t threads = 0;
+  // Threads that start the streams' sessions and make their
+  // identifications (at the first detection and at End) so that gRPC's
+  // callback threads go on answering the other streams meanwhile
+  // (--work-threads; service/work_pool.h). They run at a lower priority
+  // (nice + WorkPool::kNiceIncrement). Two, so that one long End (a
+  // quarter of a second at 100,000 steps) does not hold every other
+  // stream's Start behind it. 0: inline on the callback threads.
+  int work_threads = 2;
   // The live dashboard's limits: --dashboard-max-watchers (default 16),
   // --dashboard-queue (1024 step events per watcher), --dashboard-recent
   // (100 identifications); docs/dashboard.md.

@@ -202,6 +202,12 @@ struct Session::State {
   std::string robot_note;
   std::optional<v1::Detection> detection;
   bool ended = false;
+  // Session::set_defer_identification; defer_now: for the request being
+  // handled (an observation); deferred_seq: the seq of a detection's
+  // Identification left for TakeDeferred (0: none).
+  bool defer = false;
+  bool defer_now = false;
+  uint64_t deferred_seq = 0;
 
   // Raw samples: the fusion (made at the first one), the plan events that
   // wait for the open ticks before them, and what was last reported.
@@ -408,6 +414,10 @@ void Session::State::OnFirstDetection(uint64_t seq, const v1::Detection& fired,
   recorder.Note(note);
   if (observer != nullptr) observer->OnDetection(fired);
   if (start.identify_at_end_only()) return;
+  if (defer_now) {
+    deferred_seq = seq;
+    return;
+  }
   v1::EpisodeResponse& response = out->emplace_back();
   response.set_seq(seq);
   *response.mutable_identification() =
@@ -661,12 +671,29 @@ Session::~Session() {
 
 const v1::SessionInfo& Session::info() const { return state_->info; }
 bool Session::ended() const { return state_->ended; }
+void Session::set_defer_identification(bool defer) { state_->defer = defer; }
+bool Session::identification_deferred() const {
+  return state_->deferred_seq != 0;
+}
+
+void Session::TakeDeferred(std::vector<v1::EpisodeResponse>* out) {
+  State& s = *state_;
+  if (s.deferred_seq == 0) return;
+  v1::EpisodeResponse& response = out->emplace_back();
+  response.set_seq(s.deferred_seq);
+  s.deferred_seq = 0;
+  *response.mutable_identification() =
+      s.Identification(v1::Identification::TRIGGER_DETECTION);
+}
 uint32_t Session::steps() const { return state_->position.steps; }
 
 void Session::Handle(const v1::EpisodeRequest& request,
                      std::vector<v1::EpisodeResponse>* out) {
   State& s = *state_;
   const uint64_t seq = request.seq();
+  TakeDeferred(out);  // a caller that did not take it gets it first
+  s.defer_now =
+      s.defer && request.kind_case() == v1::EpisodeRequest::kObservation;
   if (request.kind_case() == v1::EpisodeRequest::KIND_NOT_SET) {
     s.Refuse(seq,
              {absl::StatusCode::kInvalidArgument, "kind",

@@ -219,6 +219,20 @@ class Session {
   bool ended() const;
   uint32_t steps() const;  // observations accepted so far
 
+  // Deferred identification, for a caller that makes it on another thread
+  // (the stream reactor's work pool) so that its own thread answers other
+  // streams meanwhile. With `defer` set, Handle of an observation (not of
+  // raw samples, whose ticks step after it) that first detects answers its
+  // StepResult and leaves out the Identification (TRIGGER_DETECTION) that
+  // would follow it; identification_deferred() is then true, and
+  // TakeDeferred appends that Identification (the observation's seq) made
+  // from the same history, so that the answers are exactly those of a
+  // session that does not defer. Handle takes a deferred one first itself,
+  // so that nothing is lost or reordered. Default: not deferred.
+  void set_defer_identification(bool defer);
+  bool identification_deferred() const;
+  void TakeDeferred(std::vector<v1::EpisodeResponse>* out);
+
  private:
   struct State;
   explicit Session(std::unique_ptr<State> state);

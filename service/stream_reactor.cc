@@ -45,8 +45,8 @@ const char* KindName(const v1::EpisodeRequest& request) {
 // ---------------------------------------------------------------------------
 // StreamRegistry
 
-StreamRegistry::StreamRegistry(double idle_timeout_s)
-    : idle_timeout_s_(idle_timeout_s) {
+StreamRegistry::StreamRegistry(double idle_timeout_s, int work_threads)
+    : idle_timeout_s_(idle_timeout_s), work_(work_threads) {
   if (idle_timeout_s_ > 0) reaper_ = std::thread([this] { ReapLoop(); });
 }
 
@@ -176,14 +176,64 @@ void EpisodeReactor::OnReadDone(bool ok) {
                          session_ == nullptr
                              ? "as the first request"
                              : absl::StrFormat("after seq %d", last_seq_));
+    } else if ((session_ == nullptr &&
+                request_.kind_case() == v1::EpisodeRequest::kStart) ||
+               (session_ != nullptr &&
+                request_.kind_case() == v1::EpisodeRequest::kEnd)) {
+      Offload([this] {
+        std::optional<grpc::Status> end;
+        std::vector<v1::EpisodeResponse> made = Handle(&end);
+        Deliver(std::move(made), std::move(end), false);
+      });
+      return;
     } else {
       answers = Handle(&finish);
+      if (session_ != nullptr && session_->identification_deferred()) {
+        Deliver(std::move(answers), std::move(finish), true);
+        Offload([this] {
+          std::vector<v1::EpisodeResponse> made;
+          session_->TakeDeferred(&made);
+          Suppress(&made);
+          Deliver(std::move(made), std::nullopt, false);
+        });
+        return;
+      }
     }
   } else if (context_->IsCancelled()) {
     finish = grpc::Status(grpc::StatusCode::CANCELLED, "cancelled");
   } else {
-    answers = HandleHalfClose(&finish);
+    Offload([this] {
+      std::optional<grpc::Status> end;
+      std::vector<v1::EpisodeResponse> made = HandleHalfClose(&end);
+      Deliver(std::move(made), std::move(end), false);
+    });
+    return;
   }
+  Deliver(std::move(answers), std::move(finish), false);
+}
+
+void EpisodeReactor::Offload(std::function<void()> work) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    working_ = true;
+  }
+  registry_->work().Run([this, work = std::move(work)] {
+    {
+      std::unique_lock<std::mutex> lock(mu_);
+      if (finish_.has_value()) {  // ending meanwhile: the work is not due
+        working_ = false;
+        reading_ = false;
+        Pump(lock);
+        return;
+      }
+    }
+    work();
+  });
+}
+
+void EpisodeReactor::Deliver(std::vector<v1::EpisodeResponse> answers,
+                             std::optional<grpc::Status> finish,
+                             bool then_work) {
   // Serialized outside mu_: the writes wait for nothing but the queue.
   std::vector<grpc::ByteBuffer> serialized(answers.size());
   for (size_t i = 0; i < answers.size(); ++i) {
@@ -195,7 +245,8 @@ void EpisodeReactor::OnReadDone(bool ok) {
     }
   }
   std::unique_lock<std::mutex> lock(mu_);
-  reading_ = false;
+  working_ = then_work;
+  if (!then_work) reading_ = false;
   if (!finish_.has_value()) {
     for (grpc::ByteBuffer& bytes : serialized) {
       queue_.emplace_back().Swap(&bytes);  // ByteBuffer has no move
@@ -264,6 +315,7 @@ std::vector<v1::EpisodeResponse> EpisodeReactor::HandleStart(
     core_->metrics().StreamResumed();
   }
   session_ = *std::move(session);
+  session_->set_defer_identification(!registry_->work().inline_only());
   v1::EpisodeResponse& info = answers.emplace_back();
   info.set_seq(request_.seq());
   *info.mutable_session() = session_->info();
@@ -365,7 +417,8 @@ void EpisodeReactor::RequestFinish(grpc::Status status,
 void EpisodeReactor::Pump(std::unique_lock<std::mutex>& lock) {
   if (finished_) return;
   const bool failing = finish_.has_value() && !finish_->ok();
-  if (finish_.has_value() && !writing_ && (queue_.empty() || failing)) {
+  if (finish_.has_value() && !writing_ && !working_ &&
+      (queue_.empty() || failing)) {
     finished_ = true;
     queue_.clear();
     // Under mu_: gRPC never runs a reaction inline in the call that starts

@@ -6,6 +6,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -20,6 +21,7 @@
 #include "service/security/principal.h"
 #include "service/service_core.h"
 #include "service/session.h"
+#include "service/work_pool.h"
 #include "wentwrong/v1/service.grpc.pb.h"
 
 namespace wentwrong::service {
@@ -28,11 +30,13 @@ class EpisodeReactor;
 
 // The live stream reactors. A reaper thread ends streams that made no
 // progress (no request read, no response written) for `idle_timeout_s`
-// seconds with DEADLINE_EXCEEDED. Thread-safe.
+// seconds with DEADLINE_EXCEEDED. The streams' long work (Start, End, the
+// identification at the first detection) runs on `work_threads` threads of
+// a WorkPool (0: inline on gRPC's callback threads). Thread-safe.
 class StreamRegistry {
  public:
   // idle_timeout_s <= 0: streams are never reaped (no thread runs).
-  explicit StreamRegistry(double idle_timeout_s);
+  explicit StreamRegistry(double idle_timeout_s, int work_threads = 0);
   StreamRegistry(const StreamRegistry&) = delete;
   StreamRegistry& operator=(const StreamRegistry&) = delete;
   // Stops the reaper. Every reactor must have been removed (the gRPC
@@ -48,6 +52,7 @@ class StreamRegistry {
   // live. Streams added meanwhile are not ended.
   size_t EndAll(const grpc::Status& status);
   double idle_timeout_s() const { return idle_timeout_s_; }
+  WorkPool& work() { return work_; }
 
  private:
   void ReapLoop();
@@ -58,6 +63,7 @@ class StreamRegistry {
   std::set<EpisodeReactor*> reactors_ ABSL_GUARDED_BY(mu_);
   bool stop_ ABSL_GUARDED_BY(mu_) = false;
   std::thread reaper_;
+  WorkPool work_;  // empty by the destructor: every stream has ended
 };
 
 // One StreamEpisode call. Requests are read one at a time and handled in
@@ -72,6 +78,13 @@ class StreamRegistry {
 // Identification); only a half-close answers as End does. Answers are
 // serialized as they are queued. Created by the service, deleted by itself
 // in OnDone.
+//
+// Start, End (or the half-close) and the Identification that follows a
+// first detection are made on the registry's WorkPool: the StepResult of
+// the detecting observation is queued at once, the Identification after
+// it, and the stream reads its next request only once the work is done, so
+// the answers and their order are those of inline handling. Finish waits
+// for work in flight (it may not delete the session under it).
 class EpisodeReactor final
     : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
  public:
@@ -119,6 +132,15 @@ class EpisodeReactor final
   // The client closed its side: answers as if End came.
   std::vector<v1::EpisodeResponse> HandleHalfClose(
       std::optional<grpc::Status>* finish);
+  // Runs `work` (which ends with Deliver) on the registry's pool; skipped
+  // when the stream is ending meanwhile.
+  void Offload(std::function<void()> work);
+  // Serializes and queues `answers`, asks for `finish` if set, and starts
+  // what can start. `then_work`: handling of this request goes on in work
+  // about to be offloaded (reading stays paused, Finish waits for it);
+  // otherwise the next request may be read.
+  void Deliver(std::vector<v1::EpisodeResponse> answers,
+               std::optional<grpc::Status> finish, bool then_work);
   // Asks for the stream to end with `status` once the queue is written (OK)
   // or at once (errors drop the queue).
   void RequestFinish(grpc::Status status, EpisodeOutcome outcome)
@@ -153,6 +175,7 @@ class EpisodeReactor final
   bool writing_ ABSL_GUARDED_BY(mu_) = false;  // queue_.front() in flight
   bool reading_ ABSL_GUARDED_BY(mu_) = true;   // a read out or in handling
   bool input_done_ ABSL_GUARDED_BY(mu_) = false;
+  bool working_ ABSL_GUARDED_BY(mu_) = false;  // work out on the pool
   std::optional<grpc::Status> finish_ ABSL_GUARDED_BY(mu_);
   bool finished_ ABSL_GUARDED_BY(mu_) = false;  // Finish called
   EpisodeOutcome outcome_ ABSL_GUARDED_BY(mu_) = EpisodeOutcome::kCancelled;

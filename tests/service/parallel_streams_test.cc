@@ -67,5 +67,53 @@ TEST(ParallelStreamsTest, ParallelAnswersEqualSerialAnswers) {
   EXPECT_EQ(server->core().open_sessions(), 0u);
 }
 
+// Start, End and the identification at the first detection made on the
+// work pool (--work-threads) answer what inline handling answers, in the
+// same order, with many streams at once.
+TEST(ParallelStreamsTest, TheWorkPoolAnswersWhatInlineHandlingAnswers) {
+  service::ServerOptions inline_options = InProcessOptions();
+  inline_options.work_threads = 0;
+  std::unique_ptr<service::Server> inline_server = StartServer(inline_options);
+  ASSERT_NE(inline_server, nullptr);
+  service::ServerOptions pool_options = InProcessOptions();
+  pool_options.work_threads = 2;
+  std::unique_ptr<service::Server> pool_server = StartServer(pool_options);
+  ASSERT_NE(pool_server, nullptr);
+  auto inline_stub =
+      v1::AnomalyService::NewStub(inline_server->InProcessChannel());
+  auto pool_stub = v1::AnomalyService::NewStub(pool_server->InProcessChannel());
+  const std::vector<Episode>& episodes = SampleEpisodes().episodes;
+
+  std::vector<StreamResult> want;
+  int detections = 0;
+  for (const Episode& episode : episodes) {
+    want.push_back(RunStream(*inline_stub, EpisodeStream(episode)));
+    ASSERT_TRUE(want.back().status.ok());
+    for (const v1::EpisodeResponse& r : want.back().responses) {
+      detections +=
+          r.has_identification() &&
+          r.identification().trigger() == v1::Identification::TRIGGER_DETECTION;
+    }
+  }
+  ASSERT_GT(detections, 0) << "no episode detects: the deferral is not run";
+
+  std::vector<StreamResult> got(episodes.size());
+  std::vector<std::thread> threads;
+  for (size_t e = 0; e < episodes.size(); ++e) {
+    threads.emplace_back(
+        [&, e] { got[e] = RunStream(*pool_stub, EpisodeStream(episodes[e])); });
+  }
+  for (std::thread& thread : threads) thread.join();
+  for (size_t e = 0; e < episodes.size(); ++e) {
+    ASSERT_TRUE(got[e].status.ok()) << got[e].status.error_message();
+    ASSERT_EQ(got[e].responses.size(), want[e].responses.size()) << e;
+    for (size_t i = 0; i < got[e].responses.size(); ++i) {
+      ASSERT_TRUE(
+          MessageDifferencer::Equals(got[e].responses[i], want[e].responses[i]))
+          << "episode " << e << ", answer " << i;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace wentwrong::testing

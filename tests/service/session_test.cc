@@ -443,16 +443,22 @@ class CountingObserver : public SessionObserver {
   std::vector<v1::Identification::Trigger> identifications;
 };
 
+// How RunFlagged takes a deferred identification (Session::TakeDeferred).
+enum class Deferral { kNone, kTakenAtOnce, kLeftToHandle };
+
 // Drives `e` with the robot's flag raised before step `flag_at` (and again
 // later) and returns every answer.
 std::vector<v1::EpisodeResponse> RunFlagged(const Episode& e, size_t flag_at,
                                             const v1::StartOptions& options,
-                                            SessionObserver* observer) {
+                                            SessionObserver* observer,
+                                            Deferral deferral = Deferral::kNone,
+                                            int* deferred = nullptr) {
   v1::Start start = StartFor(e.info.id());
   *start.mutable_options() = options;
   auto s = NewSession(start, {}, observer);
   std::vector<v1::EpisodeResponse> out;
   if (s == nullptr) return out;
+  s->set_defer_identification(deferral != Deferral::kNone);
   uint64_t seq = 2;
   for (size_t i = 0; i < e.steps.size(); ++i) {
     const double t = e.steps[i].observation().t();
@@ -463,9 +469,40 @@ std::vector<v1::EpisodeResponse> RunFlagged(const Episode& e, size_t flag_at,
       s->Handle(flag, &out);
     }
     s->Handle(Obs(seq++, e.steps[i].observation()), &out);
+    if (s->identification_deferred()) {
+      if (deferred != nullptr) ++*deferred;
+      // The StepResult is answered; the Identification is not yet.
+      if (!out.empty() && out.back().has_identification()) return {};
+      if (deferral == Deferral::kTakenAtOnce) s->TakeDeferred(&out);
+    }
   }
   s->Handle(End(seq), &out);
   return out;
+}
+
+// The stream reactor makes a detection's identification on its work pool:
+// the answers are the same as inline, whether taken at once or by the next
+// Handle, and made once.
+TEST(SessionTest, ADeferredIdentificationIsTheAnswerInlineHandlingGives) {
+  const Episode& e = Sample("ep004-dis-pick");
+  constexpr size_t kFlagAt = 12;
+  const auto inline_answers = RunFlagged(e, kFlagAt, {}, nullptr);
+  for (Deferral deferral : {Deferral::kTakenAtOnce, Deferral::kLeftToHandle}) {
+    CountingObserver observer;
+    int deferred = 0;
+    const auto out = RunFlagged(e, kFlagAt, {}, &observer, deferral, &deferred);
+    EXPECT_EQ(deferred, 1);
+    ASSERT_EQ(out.size(), inline_answers.size());
+    for (size_t i = 0; i < out.size(); ++i) {
+      ASSERT_TRUE(MessageDifferencer::Equals(out[i], inline_answers[i]))
+          << "answer " << i << ":\n"
+          << out[i].DebugString() << "inline:\n"
+          << inline_answers[i].DebugString();
+    }
+    EXPECT_THAT(observer.identifications,
+                ElementsAre(v1::Identification::TRIGGER_DETECTION,
+                            v1::Identification::TRIGGER_END));
+  }
 }
 
 TEST(SessionTest, TheRobotsFlagDetectsOnceRightAfterItsStep) {
