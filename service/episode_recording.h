@@ -54,7 +54,9 @@ class EpisodeRecording final : public SessionObserver {
   bool recording() const { return recorder_ != nullptr; }
 
   // A request the session (or the stream layer, for a Start) handled and
-  // the answers it made, suppressed ones of a resumed stream included.
+  // the answers it made, suppressed ones of a resumed stream included. An
+  // observation whose identification was deferred (Session::TakeDeferred)
+  // comes twice: with its StepResult, then with the Identification.
   void OnHandled(const v1::EpisodeRequest& request,
                  const std::vector<v1::EpisodeResponse>& answers);
   // The episode is over: submits the record (once; later calls do

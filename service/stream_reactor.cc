@@ -193,6 +193,8 @@ void EpisodeReactor::OnReadDone(bool ok) {
         Offload([this] {
           std::vector<v1::EpisodeResponse> made;
           session_->TakeDeferred(&made);
+          // The same request's answers, in two parts (as they are made).
+          observer_->OnHandled(request_, made);
           Suppress(&made);
           Deliver(std::move(made), std::nullopt, false);
         });

@@ -39,6 +39,9 @@ ww_test(limits_tokens_test limits_tokens_test.cc LIBS wentwrong_server_test_util
 ww_test(concurrency_test concurrency_test.cc LIBS wentwrong_test_models
         wentwrong_server wentwrong_model_files)
 
+# The pool that runs the streams' Start, End and detection identification.
+ww_test(work_pool_test work_pool_test.cc LIBS wentwrong_server)
+
 # The server: gRPC through an in-process channel, HTTP on a free port, and
 # the real wentwrongd.
 add_library(wentwrong_server_test_util server_test_util.cc)
