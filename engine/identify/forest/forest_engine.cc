@@ -23,26 +23,28 @@ const std::string& EngineName() {
 // trees' votes on that step's features.
 class ForestState final : public EngineState {
  public:
-  explicit ForestState(const ForestModel& forest) : forest_(forest) {}
+  explicit ForestState(const PackedForest& forest) : forest_(forest) {}
   void Step(const float* x, float* probs) override {
     forest_.Predict(x, probs);
   }
 
  private:
-  const ForestModel& forest_;
+  const PackedForest& forest_;
 };
 
 class ForestEngine final : public Engine {
  public:
   ForestEngine(std::vector<std::string> classes, ForestModel forest)
-      : classes_(std::move(classes)), forest_(std::move(forest)) {}
+      : classes_(std::move(classes)),
+        forest_(std::move(forest)),
+        packed_(forest_) {}
 
   const std::string& name() const override { return EngineName(); }
   const std::vector<std::string>& classes() const override { return classes_; }
   int num_features() const override { return forest_.num_features; }
 
   std::unique_ptr<EngineState> NewState() const override {
-    return std::make_unique<ForestState>(forest_);
+    return std::make_unique<ForestState>(packed_);
   }
 
   absl::StatusOr<Labelling> Label(const FeatureMatrix& history) const override {
@@ -59,7 +61,7 @@ class ForestEngine final : public Engine {
     out.labels.resize(static_cast<size_t>(history.rows()));
     for (Eigen::Index t = 0; t < history.rows(); ++t) {
       float* probs = out.posteriors.row(t).data();
-      forest_.Predict(history.row(t).data(), probs);
+      packed_.Predict(history.row(t).data(), probs);
       // Ties go to the lower class index.
       out.labels[static_cast<size_t>(t)] = static_cast<int>(
           std::max_element(probs, probs + num_classes()) - probs);
@@ -70,6 +72,7 @@ class ForestEngine final : public Engine {
  private:
   const std::vector<std::string> classes_;
   const ForestModel forest_;
+  const PackedForest packed_;  // what Step and Label walk
 };
 
 }  // namespace

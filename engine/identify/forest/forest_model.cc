@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <string>
+#include <utility>
 
 #include "absl/strings/str_cat.h"
 
@@ -82,6 +83,44 @@ void ForestModel::Predict(const float* x, float* probs) const {
   }
   const float inverse = roots.empty() ? 0.0f : 1.0f / num_trees();
   for (int k = 0; k < num_classes; ++k) probs[k] *= inverse;
+}
+
+PackedForest::PackedForest(const ForestModel& forest)
+    : num_classes_(forest.num_classes),
+      inverse_(forest.roots.empty() ? 0.0f : 1.0f / forest.num_trees()) {
+  nodes_.reserve(forest.var.size());
+  std::vector<std::pair<int32_t, int32_t>> stack;  // (node, parent's slot)
+  for (int32_t root : forest.roots) {
+    roots_.push_back(static_cast<int32_t>(nodes_.size()));
+    stack.assign(1, {root, -1});
+    while (!stack.empty()) {
+      const auto [node, parent] = stack.back();
+      stack.pop_back();
+      const int32_t slot = static_cast<int32_t>(nodes_.size());
+      if (parent >= 0) nodes_[parent].next = slot;  // a right child
+      const bool leaf = forest.var[node] < 0;
+      nodes_.push_back({leaf ? -1 : forest.var[node], forest.threshold[node],
+                        leaf ? forest.leaf_class[node] : 0});
+      if (!leaf) {
+        // The left child is visited first and so comes next; the right
+        // child's slot is written into this node when it is reached.
+        stack.push_back({forest.right[node], slot});
+        stack.push_back({forest.left[node], -1});
+      }
+    }
+  }
+}
+
+void PackedForest::Predict(const float* x, float* probs) const {
+  for (int k = 0; k < num_classes_; ++k) probs[k] = 0;
+  const Node* nodes = nodes_.data();
+  for (int32_t i : roots_) {
+    while (nodes[i].var >= 0) {
+      i = x[nodes[i].var] <= nodes[i].threshold ? i + 1 : nodes[i].next;
+    }
+    probs[nodes[i].next] += 1;
+  }
+  for (int k = 0; k < num_classes_; ++k) probs[k] *= inverse_;
 }
 
 absl::Status CheckForest(const ForestModel& f) {

@@ -34,6 +34,32 @@ struct ForestModel {
   void Predict(const float* x, float* probs) const;
 };
 
+// The same trees laid out for serving's walk: the nodes of each tree in
+// depth-first order, a left child right after its parent, each node 12
+// bytes holding all a visit reads (the split's feature and threshold, the
+// right child; a leaf's class), so that a walk goes forward through memory
+// and touches one cache line per visit instead of one per array of
+// ForestModel. Predict gives exactly ForestModel::Predict's
+// probabilities (the same votes added in the same order). Immutable; safe
+// for concurrent use.
+class PackedForest {
+ public:
+  // `forest` must pass CheckForest.
+  explicit PackedForest(const ForestModel& forest);
+  void Predict(const float* x, float* probs) const;
+
+ private:
+  struct Node {
+    int32_t var;      // < 0: a leaf
+    float threshold;  // x[var] <= threshold: the next node; else `next`
+    int32_t next;     // the right child; a leaf's class
+  };
+  std::vector<Node> nodes_;
+  std::vector<int32_t> roots_;
+  int num_classes_ = 0;
+  float inverse_ = 0;
+};
+
 // InvalidArgument naming the array and node unless: the arrays have one
 // entry per node, every root and child is a node, every inner node splits
 // on a feature in [0, num_features) at a finite threshold, every leaf's

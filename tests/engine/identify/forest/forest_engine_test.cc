@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "engine/identify/forest/forest_engine.h"
+#include "engine/identify/forest/forest_model.h"
 #include "engine/identify/registry.h"
 #include "engine/model/bundle_file.h"
 #include "engine/train/train.h"
@@ -66,6 +67,34 @@ TEST(ForestEngineTest, LearnsThePlantedSignalAndStepsAsItLabels) {
     }
   }
   EXPECT_GT(right, 0.85 * steps);
+}
+
+// Serving walks the packed layout; it must vote exactly as the arrays do,
+// on the training rows and on inputs nowhere near them.
+TEST(ForestEngineTest, ThePackedForestPredictsExactlyAsTheArrays) {
+  const Dataset d = testing::ToyDataset(8, 30);
+  const v1::ModelBundle bundle = Trained(d);
+  auto engine = LoadEngine(bundle);
+  ASSERT_TRUE(engine.ok()) << engine.status();
+  const int features = (*engine)->num_features();
+  const int classes = (*engine)->num_classes();
+  absl::StatusOr<forest::ForestModel> arrays =
+      forest::ReadForest(bundle, features, classes);
+  ASSERT_TRUE(arrays.ok()) << arrays.status();
+  const forest::PackedForest packed(*arrays);
+  std::vector<float> x(static_cast<size_t>(features));
+  std::vector<float> want(static_cast<size_t>(classes));
+  std::vector<float> got(static_cast<size_t>(classes));
+  uint32_t seed = 12345;
+  for (int row = 0; row < 2000; ++row) {
+    for (float& v : x) {
+      seed = seed * 1664525u + 1013904223u;
+      v = (static_cast<float>(seed >> 8) / (1 << 24) - 0.5f) * 8;
+    }
+    arrays->Predict(x.data(), want.data());
+    packed.Predict(x.data(), got.data());
+    ASSERT_EQ(got, want) << "row " << row;
+  }
 }
 
 TEST(ForestEngineTest, BadParametersAreNamed) {
