@@ -6,12 +6,17 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "service/server.h"
+#include "tests/sanitizer_build.h"
 #include "tests/service/test_models.h"
 
 namespace wentwrong::client {
 namespace {
 
 using ::testing::HasSubstr;
+
+// Under ThreadSanitizer (ten times slower) the same ticks over a longer
+// run, so that the counts below still hold.
+constexpr double kSlow = wentwrong::testing::kThreadSanitizer ? 4 : 1;
 
 const std::vector<Episode>& Episodes() {
   return wentwrong::testing::SampleEpisodes().episodes;
@@ -57,8 +62,8 @@ TEST(LoadGeneratorTest, RobotsStreamAndEveryObservationIsTimed) {
 
   LoadOptions load;
   load.robots = 3;
-  load.rate_hz = 20;
-  load.duration_seconds = 1;
+  load.rate_hz = 20 / kSlow;
+  load.duration_seconds = 1 * kSlow;
   load.channels = 2;
   load.engines = {"lstm", "crf-arow"};
   int starts = 0, ends = 0, open_at_end = -1;
@@ -95,8 +100,8 @@ TEST(LoadGeneratorTest, SeveralPacingThreadsTickEveryRobotAtItsRate) {
   LoadOptions load;
   load.robots = 7;
   load.pacing_threads = 3;  // 3, 2 and 2 robots
-  load.rate_hz = 20;
-  load.duration_seconds = 1;
+  load.rate_hz = 20 / kSlow;
+  load.duration_seconds = 1 * kSlow;
   load.engines = {"crf-arow"};
   absl::StatusOr<LoadReport> report =
       RunLoad(absl::StrCat("127.0.0.1:", port), Episodes(), load);
@@ -119,7 +124,7 @@ TEST(LoadGeneratorTest, TheClosedLoopStreamsUnpaced) {
   load.robots = 2;
   load.in_flight = 3;
   load.rate_hz = 0.01;
-  load.duration_seconds = 2;
+  load.duration_seconds = 2 * kSlow;
   load.engines = {"crf-arow"};
   absl::StatusOr<LoadReport> report =
       RunLoad(absl::StrCat("127.0.0.1:", port), Episodes(), load);
