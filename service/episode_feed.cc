@@ -154,6 +154,9 @@ struct FeedWatcher::Queue {
   }
 
   const size_t capacity;
+  // The steps the watcher's snapshot counted: step events of earlier steps
+  // are not queued (set before the queue is registered, under Entry::mu).
+  uint64_t first_step = 0;
   std::mutex mu;
   std::condition_variable ready;
   std::deque<FeedEvent> events ABSL_GUARDED_BY(mu);
@@ -215,10 +218,14 @@ class EpisodeFeed::Observer final : public SessionObserver {
   void OnStep(const std::vector<std::string>& engines,
               const std::vector<double>& seconds) override {
     if (inner_ != nullptr) inner_->OnStep(engines, seconds);
-    // One writer (the session's thread): a plain load and store.
+    // One writer (the session's thread). Sequentially consistent, as are
+    // the loads of `watched` after it and Watch's snapshot of the count
+    // before it sets `watched`: with weaker orders each side could miss the
+    // other's write (a store buffered past a load), and a step taken while
+    // a watcher joins would be in neither the snapshot nor the stream.
     if (entry_ != nullptr) {
       entry_->steps.store(entry_->steps.load(std::memory_order_relaxed) + 1,
-                          std::memory_order_relaxed);
+                          std::memory_order_seq_cst);
     }
   }
   void OnRefused(int code) override {
@@ -249,7 +256,7 @@ class EpisodeFeed::Observer final : public SessionObserver {
     const FeedEvent event = Event("step", StepJson(observation, step));
     std::lock_guard<std::mutex> lock(entry_->mu);
     for (const std::shared_ptr<Queue>& queue : entry_->queues) {
-      queue->PushStep(event);
+      if (step.step() >= queue->first_step) queue->PushStep(event);
     }
   }
   void OnSessionIdentification(const v1::SessionInfo& info,
@@ -367,8 +374,15 @@ absl::StatusOr<std::unique_ptr<FeedWatcher>> EpisodeFeed::Watch(
   auto queue =
       std::make_shared<Queue>(std::max<uint32_t>(1, options_.queue_length));
   {
+    // `watched` first, then the count for the snapshot (both sequentially
+    // consistent, as the session's count and its load of `watched`): a
+    // step the session took is in the snapshot, or it saw `watched` and
+    // sends its event, which waits for entry->mu and so comes after the
+    // snapshot; one that did both is dropped by first_step.
     std::lock_guard<std::mutex> lock(entry->mu);
+    entry->watched.store(true, std::memory_order_seq_cst);
     const v1::SessionInfo& info = entry->info;
+    queue->first_step = entry->steps.load(std::memory_order_seq_cst);
     Json snapshot = {
         {"session", entry->session},
         {"episodeId", info.episode_id()},
@@ -380,13 +394,12 @@ absl::StatusOr<std::unique_ptr<FeedWatcher>> EpisodeFeed::Watch(
                                              info.engines().end())},
         {"nominalDetector", info.nominal_detector()},
         {"startedUnixMs", entry->started_unix_ms},
-        {"steps", entry->steps.load(std::memory_order_relaxed)},
+        {"steps", queue->first_step},
         {"detected", entry->detected},
         {"cause", entry->cause},
         {"identification", entry->last_identification}};
     queue->Push(Event("snapshot", snapshot));
     entry->queues.push_back(queue);
-    entry->watched.store(true, std::memory_order_relaxed);
   }
   const uint64_t session = entry->session;
   return std::unique_ptr<FeedWatcher>(

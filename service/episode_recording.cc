@@ -185,7 +185,7 @@ void EpisodeRecording::OnWatchedStep(const v1::SessionInfo& info,
     *recorded->mutable_result() = step;
   }
   if (inner_watch_ != nullptr &&
-      inner_watch_->load(std::memory_order_relaxed)) {
+      inner_watch_->load(std::memory_order_seq_cst)) {
     inner_->OnWatchedStep(info, observation, step);
   }
 }

@@ -336,7 +336,9 @@ void Session::State::Observe(uint64_t seq, const v1::Observation& observation,
       Detect(step, t, running.type(), score, observation, running);
   result->set_detected(detection.has_value() || fired.has_value());
   if (observer != nullptr) observer->OnStep(engine_names, seconds);
-  if (watched != nullptr && watched->load(std::memory_order_relaxed)) {
+  // seq_cst: see EpisodeFeed's step count (a watcher joining now gets
+  // this step either in its snapshot or as an event).
+  if (watched != nullptr && watched->load(std::memory_order_seq_cst)) {
     observer->OnWatchedStep(info, observation, *result);
   }
   if (fired.has_value()) OnFirstDetection(seq, *fired, score, out);

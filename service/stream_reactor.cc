@@ -219,17 +219,23 @@ void EpisodeReactor::Offload(std::function<void()> work) {
     std::lock_guard<std::mutex> lock(mu_);
     working_ = true;
   }
+  // The work holds a reference, dropped when it is done (after mu_ is
+  // released): the reactor outlives it whichever thread drops the last
+  // one, and that drop orders the work's writes before the delete.
+  Ref();
   registry_->work().Run([this, work = std::move(work)] {
+    bool due = true;
     {
       std::unique_lock<std::mutex> lock(mu_);
       if (finish_.has_value()) {  // ending meanwhile: the work is not due
         working_ = false;
         reading_ = false;
         Pump(lock);
-        return;
+        due = false;
       }
     }
-    work();
+    if (due) work();
+    Unref();
   });
 }
 

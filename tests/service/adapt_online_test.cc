@@ -124,7 +124,10 @@ TEST(AdaptOnlineTest, ACorrectedCauseChangesTheNextIdenticalEpisode) {
   const grpc::Status status =
       Feedback(*a.stub, episode.info.id(), corrected, onset);
   ASSERT_TRUE(status.ok()) << status.error_message();
-  for (int i = 0; i < 1500 && Served(*a.server) == first_version; ++i) {
+  // The adapter reloads the new version before it counts it: wait for both.
+  for (int i = 0; i < 1500 && (Served(*a.server) == first_version ||
+                               a.server->adapter()->adapted() == 0);
+       ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   const std::string adapted_version = Served(*a.server);
