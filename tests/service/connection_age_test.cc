@@ -29,15 +29,18 @@ std::chrono::system_clock::time_point In(double seconds) {
 }
 
 TEST(ConnectionAgeTest, OldConnectionsGoAwayWhileTheirStreamsFinish) {
+  // The requests first: the connection's age counts from its start, and
+  // reading the sample is slow under the sanitizers.
+  const std::vector<EpisodeRequest> requests =
+      EpisodeStream(SampleEpisodes().episodes.at(0));
   service::ServerOptions options = InProcessOptions();
-  options.max_connection_age_s = 0.3;
+  // Time enough for a stream to start first, under the sanitizers too.
+  options.max_connection_age_s = 2;
   options.max_connection_age_grace_s = 30;
   TcpServer tcp = StartTcpServer(options);
   ASSERT_NE(tcp.server, nullptr);
   std::shared_ptr<grpc::Channel> channel = tcp.channel;
   auto stub = v1::AnomalyService::NewStub(channel);
-  const std::vector<EpisodeRequest> requests =
-      EpisodeStream(SampleEpisodes().episodes.at(0));
 
   // A stream opened on the first connection.
   grpc::ClientContext context;
@@ -100,13 +103,15 @@ TEST(ConnectionAgeTest, OldConnectionsGoAwayWhileTheirStreamsFinish) {
 
 TEST(ConnectionAgeTest, StreamsPastTheGraceAreCut) {
   service::ServerOptions options = InProcessOptions();
-  options.max_connection_age_s = 0.2;
-  options.max_connection_age_grace_s = 0.2;
+  // Time enough for the stream to start, under the sanitizers too; then
+  // it is cut half a second after the age.
+  options.max_connection_age_s = 2;
+  options.max_connection_age_grace_s = 0.5;
+  const std::vector<EpisodeRequest> requests =
+      EpisodeStream(SampleEpisodes().episodes.at(0));
   TcpServer tcp = StartTcpServer(options);
   ASSERT_NE(tcp.server, nullptr);
   auto stub = v1::AnomalyService::NewStub(tcp.channel);
-  const std::vector<EpisodeRequest> requests =
-      EpisodeStream(SampleEpisodes().episodes.at(0));
 
   // A stream that stays open, sending nothing, past the age and its grace.
   grpc::ClientContext context;
