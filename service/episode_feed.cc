@@ -219,10 +219,11 @@ class EpisodeFeed::Observer final : public SessionObserver {
               const std::vector<double>& seconds) override {
     if (inner_ != nullptr) inner_->OnStep(engines, seconds);
     // One writer (the session's thread). Sequentially consistent, as are
-    // the loads of `watched` after it and Watch's snapshot of the count
-    // before it sets `watched`: with weaker orders each side could miss the
-    // other's write (a store buffered past a load), and a step taken while
-    // a watcher joins would be in neither the snapshot nor the stream.
+    // the session's load of `watched` after it and, in Watch, the store of
+    // `watched` and then the load of this count: with weaker orders each
+    // side could miss the other's write (a store buffered past a load), and
+    // a step taken while a watcher joins would be in neither the snapshot
+    // nor the stream.
     if (entry_ != nullptr) {
       entry_->steps.store(entry_->steps.load(std::memory_order_relaxed) + 1,
                           std::memory_order_seq_cst);
